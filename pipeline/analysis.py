@@ -350,6 +350,22 @@ def _abrupt(protocol: Protocol, ref_t, ref_sig, tgt_t, tgt_sig, *, delay_s: floa
     )
 
 
+def _common_clock(rec: Recording, link, target: Stream) -> sync.SyncResult:
+    """The ``common-clock`` link: both devices' clock-offset residuals from the devices metadata."""
+    devices = rec.devices
+    residual = []
+    for name in (link.reference, link.target):
+        value = devices.get(name, {}).get("clock_offset_residual_s")
+        if value is None:
+            raise StageError(
+                "sync-common-clock",
+                f"{rec.path}: device {name!r} has no clock_offset_residual_s; the common-clock "
+                "method needs streams recorded on one clock (e.g. an XDF import)",
+            )
+        residual.append(float(value))
+    return sync.sync_common_clock(*residual, target.time_s, target.nominal_rate_hz)
+
+
 def _burst_signal(raw: Stream, protocol: Protocol) -> tuple[np.ndarray, np.ndarray]:
     """Times (s) and values of the EMG event signal over the stretch the sync search can reach
     (the event window, the correlation window and the largest lag, plus 1 s of filter
@@ -440,27 +456,34 @@ def _task_clocks(
     """Sync every stream onto the reference clock (robot if worn, else EMG); the limb angle."""
     a, m = protocol.devices.aurora, protocol.movement
     ua_speed = sync.angular_speed(tracker.time_s, tracker.quaternion[a.arm_sensor])
+    links = {link.target: link for link in protocol.sync.links_for(trial.condition)}
     if trial.condition in protocol.robot_conditions:
         joints = rec.stream("/robot/joints")
-        trig = rec.stream("/robot/trigger")
-        digital = rec.stream("/emg/digital")
-        emg_sync = sync.sync_trigger(
-            trig.time_s[trig.data[:, 0] > 0.5],
-            digital.time_s,
-            digital.data[:, 0],
-            pair_tolerance_s=protocol.sync.pair_tolerance_s,
-        )
+        if links["emg"].method == "common-clock":
+            emg_sync = _common_clock(rec, links["emg"], raw)
+        else:
+            trig = rec.stream("/robot/trigger")
+            digital = rec.stream("/emg/digital")
+            emg_sync = sync.sync_trigger(
+                trig.time_s[trig.data[:, 0] > 0.5],
+                digital.time_s,
+                digital.data[:, 0],
+                pair_tolerance_s=protocol.sync.pair_tolerance_s,
+            )
         _sync_row(rows, "robot", "emg", emg_sync)
         cols = [joints.channels.index(j) for j in SYNC_JOINTS]
-        trk_sync = _abrupt(
-            protocol,
-            joints.time_s,
-            sync.joint_speed(joints.time_s, joints.data[:, cols]),
-            tracker.time_s,
-            ua_speed,
-            delay_s=0.0,
-            smooth_s=protocol.sync.smooth_s,
-        )
+        if links["aurora"].method == "common-clock":
+            trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, a.arm_sensor))
+        else:
+            trk_sync = _abrupt(
+                protocol,
+                joints.time_s,
+                sync.joint_speed(joints.time_s, joints.data[:, cols]),
+                tracker.time_s,
+                ua_speed,
+                delay_s=0.0,
+                smooth_s=protocol.sync.smooth_s,
+            )
         _sync_row(rows, "robot", "aurora", trk_sync)
         enc = {
             c: joints.column(c) for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
@@ -475,16 +498,19 @@ def _task_clocks(
             trk_sync,
             sync.to_reference_time(emg_sync, raw.time_s),
         )
-    burst_t, burst = _burst_signal(raw, protocol)
-    trk_sync = _abrupt(
-        protocol,
-        burst_t,
-        burst,
-        tracker.time_s,
-        ua_speed,
-        delay_s=protocol.sync.electromechanical_delay_s,
-        smooth_s=protocol.sync.emg_smooth_s,
-    )
+    if links["aurora"].method == "common-clock":
+        trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, a.arm_sensor))
+    else:
+        burst_t, burst = _burst_signal(raw, protocol)
+        trk_sync = _abrupt(
+            protocol,
+            burst_t,
+            burst,
+            tracker.time_s,
+            ua_speed,
+            delay_s=protocol.sync.electromechanical_delay_s,
+            smooth_s=protocol.sync.emg_smooth_s,
+        )
     _sync_row(rows, "emg", "aurora", trk_sync)
     ua = _sensor(rec, a.arm_sensor)
     q0 = angles.zero_pose(

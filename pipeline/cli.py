@@ -25,6 +25,7 @@ COMMANDS = {
     "kinematics": "pipeline.commands.kinematics",
     "record": "pipeline.commands.record",
     "replay": "pipeline.commands.replay",
+    "import": "pipeline.commands.import_",
 }
 
 

@@ -145,7 +145,7 @@ class SyncLink:
     conditions: tuple[str, ...]
     reference: Literal["robot", "aurora", "emg"]
     target: Literal["robot", "aurora", "emg"]
-    method: Literal["trigger", "abrupt-movement"]
+    method: Literal["trigger", "abrupt-movement", "common-clock"]
 
 
 @dataclass(frozen=True)

@@ -513,7 +513,8 @@ def test_lsl_missing_stream_names_what_to_check():
 
 def test_c3d_import(tmp_path):
     ezc3d = pytest.importorskip("ezc3d", reason="ezc3d not installed")
-    from pipeline.acquisition.c3d import import_c3d
+    from pipeline.importers.c3d import read_c3d
+    from pipeline.importers.common import maps_by_format, write_trial
 
     n_frames, per_frame = 20, 10  # 100 Hz points, 1 kHz analogs
     c = ezc3d.c3d()
@@ -532,9 +533,8 @@ def test_c3d_import(tmp_path):
     c["data"]["analogs"] = analogs
     src = tmp_path / "emg.c3d"
     c.write(str(src))
-    out = import_c3d(
-        src, tmp_path / "t.mcap", trial=TRIAL, muscles=MUSCLES, trigger_label="Trigger"
-    )
+    out = tmp_path / "t.mcap"
+    write_trial(out, TRIAL, [read_c3d(src, maps_by_format([])["c3d"], MUSCLES)], ())
     rec = load_recording(out)
     emg = rec.stream("/emg/raw")
     assert emg.channels == MUSCLES and emg.n_samples == n

@@ -32,13 +32,26 @@ def example(tmp_path_factory):
     return path, arrays
 
 
+def test_marker_events_round_trip(tmp_path):
+    """String markers (kind marker, MarkerEvent): times bit-exact, texts as written, in order."""
+    path = tmp_path / "m.mcap"
+    t = np.array([0.25, 1.0 / 3.0, 2.0])
+    texts = np.array([["start"], ["Zürich ✓"], [""]], dtype=object)
+    with RecordingWriter(path, trial=sample.TRIAL, devices=sample.devices()) as w:
+        w.add_stream("/markers/session", kind="marker")
+        w.write_stream("/markers/session", t, texts)
+    st = load_recording(path).stream("/markers/session")
+    assert st.kind == "marker" and st.nominal_rate_hz is None and st.channels == ("text",)
+    assert same_bits(st.time_s, t) and st.data[:, 0].tolist() == ["start", "Zürich ✓", ""]
+
+
 def test_round_trip_is_bit_exact_for_every_kind(example):
     path, arrays = example
     rec = load_recording(path)
     assert rec.problems == ()
     assert not rec.recovered and rec.recovered_messages == 0
     assert set(rec.streams) == set(arrays)
-    assert {s.kind for s in rec.streams.values()} == set(KIND_SPECS)
+    assert {s.kind for s in rec.streams.values()} == set(KIND_SPECS) - {"marker"}  # see below
     for topic, src in arrays.items():
         st = rec.stream(topic)
         assert st.kind == src["kind"]

@@ -11,9 +11,13 @@ The stream's LSL type decides where it goes in the recording:
 | EMG | any | /emg/raw | emg (channel labels from the stream, else the protocol's muscles) |
 | Joints, Robot | 9 | /robot/joints | joints |
 | Pose, Mocap, EMTracker | 8 (x y z qw qx qy qz error) | /aurora/<stream name> | pose |
+| Digital | any | /emg/digital | digital (the EMG system's digital input, 0/1) |
+| Trigger | 1 | /robot/trigger | trigger (irregular: one sample per edge, the level after it) |
 | anything else | any | /lsl/<stream name> | emg (generic float32 channels) |
 
-Only regular-rate numeric streams can be recorded (the recording format has no string markers).
+Only regular-rate numeric streams can be recorded live. ``pipeline.importers.xdf`` routes the
+streams of a LabRecorder file with the same ``route``, so a live recording and an import of the
+same session agree; it also takes the irregular Trigger and string-marker streams.
 """
 
 from __future__ import annotations
@@ -34,7 +38,14 @@ from pipeline.acquisition.device import (
     import_driver,
     monotonic,
 )
-from pipeline.recording.schema import JOINT_CHANNELS, JOINT_UNITS, POSE_CHANNELS, POSE_UNITS
+from pipeline.recording.schema import (
+    JOINT_CHANNELS,
+    JOINT_UNITS,
+    POSE_CHANNELS,
+    POSE_UNITS,
+    TRIGGER_CHANNELS,
+    TRIGGER_UNITS,
+)
 
 CHECK_FIND = ("the sending program is running", "stream name", "same network", "firewall")
 
@@ -61,6 +72,11 @@ def route(stream_type: str, stream_name: str, n: int, labels: Sequence[str], mus
         return "robot", ("/robot/joints", "joints", JOINT_CHANNELS, JOINT_UNITS)
     if t in ("pose", "mocap", "emtracker") and n == len(POSE_CHANNELS):
         return "aurora", (f"/aurora/{safe}", "pose", POSE_CHANNELS, POSE_UNITS)
+    if t == "digital":
+        chans = tuple(labels) or tuple(f"ch{i + 1}" for i in range(n))
+        return "emg", ("/emg/digital", "digital", chans, ("1",) * n)
+    if t == "trigger" and n == len(TRIGGER_CHANNELS):
+        return "robot", ("/robot/trigger", "trigger", TRIGGER_CHANNELS, TRIGGER_UNITS)
     chans = tuple(labels) or tuple(f"ch{i + 1}" for i in range(n))
     return f"lsl-{safe}", (f"/lsl/{safe}", "emg", chans, ("",) * n)
 

@@ -109,8 +109,9 @@ def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Str
     channels = _json_tuple(ch.metadata.get("channels")) or spec.channels
     units = _json_tuple(ch.metadata.get("units"))
     rate = _float_or_none(ch.metadata.get("nominal_rate_hz"))
-    if spec.layout == "event":
-        time_s, data, gaps, problems = _decode_events(scan.data, starts, stops, spec)
+    if spec.layout in ("event", "text"):
+        decode = _decode_events if spec.layout == "event" else _decode_markers
+        time_s, data, gaps, problems = decode(scan.data, starts, stops, spec)
         valid = np.ones(time_s.size, dtype=bool)
         rate = None
     else:
@@ -167,11 +168,34 @@ def _decode_events(buf: bytes, starts, stops, spec: KindSpec):
         seq.append(s)
         times.append(t)
         levels.append(1.0 if level else 0.0)
+    data = np.array(levels, dtype=np.float64)
+    return _event_stream(seq, times, data, problems)
+
+
+def _decode_markers(buf: bytes, starts, stops, spec: KindSpec):
+    """String markers (few, so decoded by the compiled class): (time_s, texts (n, 1), ...)."""
+    cls = MESSAGE_CLASSES[spec.message]
+    problems: list[str] = []
+    seq, times, texts = [], [], []
+    for a, b in zip(starts, stops, strict=True):
+        try:
+            msg = cls.FromString(buf[a:b])
+        except Exception:  # protobuf's DecodeError
+            problems.append("skipped an undecodable marker")
+            continue
+        seq.append(int(msg.sequence))
+        times.append(float(msg.time_s))
+        texts.append(str(msg.text))
+    return _event_stream(seq, times, np.array(texts, dtype=object), problems)
+
+
+def _event_stream(seq, times, values, problems):
+    """Events in sequence order: (time_s (n,), values (n, 1), gaps, problems)."""
     s = np.array(seq, dtype=np.int64)
     order = np.argsort(s, kind="stable")
     s = s[order]
     time_s = np.array(times, dtype=np.float64)[order]
-    data = np.array(levels, dtype=np.float64)[order].reshape(-1, 1)
+    data = values[order].reshape(-1, 1)
     gaps = tuple(
         Gap(int(s[g]), int(s[g + 1] - s[g] - 1), float(time_s[g]), float(time_s[g + 1]))
         for g in np.flatnonzero(np.diff(s) > 1).tolist()

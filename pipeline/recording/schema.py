@@ -35,6 +35,8 @@ POSE_CHANNELS = ("x", "y", "z", "qw", "qx", "qy", "qz", "error")
 POSE_UNITS = ("m", "m", "m", "1", "1", "1", "1", "mm")
 TRIGGER_CHANNELS = ("level",)
 TRIGGER_UNITS = ("1",)
+MARKER_CHANNELS = ("text",)
+MARKER_UNITS = ("",)
 
 # Field numbers shared by every block message (see the .proto).
 F_SEQUENCE, F_T0, F_PERIOD, F_TIME, F_MISSING = 1, 2, 3, 4, 5
@@ -44,6 +46,8 @@ FIRST_COLUMN = 8
 F_NAMES, F_VALUES = 8, 9
 # TriggerEvent fields.
 F_EVENT_TIME, F_EVENT_LEVEL = 2, 3
+# MarkerEvent fields (sequence and time as in TriggerEvent).
+F_EVENT_TEXT = 3
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,8 @@ class KindSpec:
 
     message: full protobuf message name (the MCAP schema name).
     layout: "columns" (one packed double field per fixed channel), "float32" (EMG),
-    "levels" (packed varint 0/1) or "event" (one message per event).
+    "levels" (packed varint 0/1), "event" (one message per event) or "text" (one string marker
+    per message).
     channels, units: fixed channel names and default units (None: chosen by the writer).
     """
 
@@ -71,6 +76,7 @@ KIND_SPECS = {
     "trigger": KindSpec(
         "trigger", f"{PACKAGE}.TriggerEvent", "event", TRIGGER_CHANNELS, TRIGGER_UNITS
     ),
+    "marker": KindSpec("marker", f"{PACKAGE}.MarkerEvent", "text", MARKER_CHANNELS, MARKER_UNITS),
 }
 SPEC_BY_MESSAGE = {spec.message: spec for spec in KIND_SPECS.values()}
 
@@ -81,6 +87,7 @@ MESSAGE_CLASSES = {
     f"{PACKAGE}.EmgBlock": pb.EmgBlock,
     f"{PACKAGE}.DigitalBlock": pb.DigitalBlock,
     f"{PACKAGE}.TriggerEvent": pb.TriggerEvent,
+    f"{PACKAGE}.MarkerEvent": pb.MarkerEvent,
 }
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from pipeline.errors import RecordingError
 
 #: Stream kinds and the MCAP topics they normally use.
-KINDS = ("joints", "trigger", "pose", "emg", "digital")
+KINDS = ("joints", "trigger", "pose", "emg", "digital", "marker")
 
 
 @dataclass(frozen=True)
@@ -34,9 +34,10 @@ class Stream:
     """One topic of a recording, all blocks concatenated in sequence order.
 
     time_s: (n,) float64, device time of each sample (s, the device's own clock).
-    data: (n, c) array; float64, except EMG which stays float32 (V) as written.
+    data: (n, c) array; float64, except EMG which stays float32 (V) as written, and markers
+        (n, 1) of str.
     channels, units: c names and c unit strings, in column order.
-    nominal_rate_hz: the device's nominal sample rate; None for event streams (trigger).
+    nominal_rate_hz: the device's nominal sample rate; None for event streams (trigger, marker).
     valid: (n,) bool, False where the device flagged the sample missing.
     gaps: dropped blocks, in time order.
     n_messages: number of MCAP messages (blocks or events) the stream was read from.

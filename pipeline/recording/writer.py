@@ -27,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 from pipeline.recording import wire
 from pipeline.recording.schema import (
     F_EVENT_LEVEL,
+    F_EVENT_TEXT,
     F_EVENT_TIME,
     F_MISSING,
     F_NAMES,
@@ -138,12 +139,13 @@ class RecordingWriter:
     ) -> None:
         """Register a topic.
 
-        kind: "joints", "trigger", "pose", "emg" or "digital".
+        kind: "joints", "trigger", "pose", "emg", "digital" or "marker".
         channels: column names. Fixed for joints (schema.JOINT_CHANNELS), pose
-            (schema.POSE_CHANNELS) and trigger ("level",); None takes those. Required for
+            (schema.POSE_CHANNELS), trigger ("level",) and marker ("text",); None takes those. Required for
             emg and digital (e.g. muscle names).
         units: one unit string per channel; None takes the kind's defaults where it has them.
-        nominal_rate_hz: the device's nominal rate (Hz); required except for "trigger".
+        nominal_rate_hz: the device's nominal rate (Hz); required except for events (trigger,
+            marker).
         """
         self._check_open()
         if topic in self._streams:
@@ -165,7 +167,7 @@ class RecordingWriter:
             raise ValueError(f"{topic}: kind {kind!r} needs one unit per channel")
         if len(unit_t) != len(chans):
             raise ValueError(f"{topic}: {len(chans)} channels but {len(unit_t)} units")
-        if kind == "trigger":
+        if spec.layout in ("event", "text"):
             rate = None
             block_samples = 1
         else:
@@ -351,6 +353,16 @@ class RecordingWriter:
                 self._add(st, sequence + i, log_ns, payload)
             st.next_sequence = sequence + t.shape[0]
             return
+        if st.layout == "text":
+            for i in range(t.shape[0]):
+                payload = (
+                    wire.fixed64_field(F_SEQUENCE, sequence + i)
+                    + wire.double_field(F_EVENT_TIME, float(t[i]))
+                    + wire.bytes_field(F_EVENT_TEXT, str(d[i, 0]).encode())
+                )
+                self._add(st, sequence + i, log_ns, payload)
+            st.next_sequence = sequence + t.shape[0]
+            return
         self._add(st, sequence, log_ns, _encode_block(st, sequence, t, d, v))
         st.next_sequence = sequence + 1
 
@@ -401,7 +413,7 @@ def _check_block(st: _StreamState, time_s, data, valid, allow_empty: bool = Fals
     k = t.shape[0]
     if k == 0 and not allow_empty:
         raise ValueError(f"{st.topic}: empty block")
-    dtype = np.float32 if st.layout == "float32" else np.float64
+    dtype = {"float32": np.float32, "text": object}.get(st.layout, np.float64)
     d = np.asarray(data, dtype=dtype)
     c = len(st.channels)
     if d.ndim == 1 and c == 1:
@@ -416,8 +428,8 @@ def _check_block(st: _StreamState, time_s, data, valid, allow_empty: bool = Fals
         v = np.asarray(valid, dtype=bool)
         if v.shape != (k,):
             raise ValueError(f"{st.topic}: valid must have shape ({k},), got {v.shape}")
-        if st.layout == "event" and not v.all():
-            raise ValueError(f"{st.topic}: trigger events cannot be flagged missing")
+        if st.layout in ("event", "text") and not v.all():
+            raise ValueError(f"{st.topic}: events cannot be flagged missing")
     return t, d, v
 
 

@@ -15,6 +15,7 @@ _METHOD_NAMES = {
     "trigger": "the wired digital trigger the robot sends to the EMG system",
     "abrupt-movement": "an abrupt movement at the start of the trial (cross-correlation of the "
     "event signals)",
+    "common-clock": "their common recording clock (Lab Streaming Layer time stamps; offset 0)",
 }
 _ADJUST_NAMES = {"bonf": "Bonferroni", "holm": "Holm–Bonferroni"}
 _CONDITION_NAMES = {"baseline": "baseline", "unlocked": "HIL-unlocked", "locked": "HIL-locked"}

@@ -5,7 +5,7 @@ A ``SyncResult`` says ``t_reference = t_target + offset_s`` at the target time `
 
     t_reference = t_target + offset_s + drift_ppm * 1e-6 * (t_target - target_start_s)
 
-Two methods:
+Three methods:
 
 * ``sync_trigger``: the robot's digital-output edges (robot clock) against the rising edges the
   EMG system saw on its digital input (EMG clock). Exact to one EMG sample; with two or more
@@ -15,6 +15,9 @@ Two methods:
   are resampled onto a fine common grid, smoothed by the same zero-phase kernel (so a 1 kHz and a
   40 Hz signal have comparable bandwidth and the correlation peak is not biased towards the
   sharper one), and cross-correlated; the lag is refined by a parabola through the peak.
+* ``sync_common_clock``: streams already on one clock (an XDF import: LabRecorder put every
+  stream on the recording host's LSL clock). Offset 0; the quality comes from the residuals of
+  the clock-offset measurements that mapping was fitted to.
 """
 
 from __future__ import annotations
@@ -36,10 +39,11 @@ class SyncResult:
     offset_s: t_reference - t_target at ``target_start_s`` (s).
     drift_ppm: rate difference of the clocks (1e-6 s per s of target time).
     quality: dimensionless in [0, 1]; trigger: fraction of edges paired; abrupt movement: peak
-        normalised cross-correlation.
-    method: ``"trigger"`` or ``"abrupt-movement"``.
+        normalised cross-correlation; common clock: 1 - clock residual / target sample interval.
+    method: ``"trigger"``, ``"abrupt-movement"`` or ``"common-clock"``.
     target_start_s: target device time at which ``offset_s`` holds (its first sample).
-    residual_s: RMS residual of the edge fit (trigger) or 0 (abrupt movement) (s).
+    residual_s: RMS residual of the edge fit (trigger), of the clock-offset fits (common clock)
+        or 0 (abrupt movement) (s).
     n_events: edges paired (trigger) or 1 (abrupt movement).
     peak_ratio: main over second correlation peak (abrupt movement; inf if no second peak).
     """
@@ -353,4 +357,34 @@ def sync_abrupt_movement(
         residual_s=0.0,
         n_events=1,
         peak_ratio=peak_ratio,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Common clock
+
+
+def sync_common_clock(
+    reference_residual_s: float, target_residual_s: float, target_time_s, target_rate_hz: float
+) -> SyncResult:
+    """Mapping of two streams recorded on one clock: offset 0, no drift.
+
+    reference_residual_s, target_residual_s: RMS residual (s) of each stream's clock-offset
+        measurements about the mapping that put it on the common clock (an XDF import records
+        them as ``clock_offset_residual_s`` of each device).
+    target_time_s: ``(n,)`` target sample times (s); target_rate_hz: its nominal rate (Hz).
+
+    The residuals add in quadrature; quality is 1 minus their sum in target sample intervals
+    (1: exact; 0: off by a sample or more).
+    """
+    residual = float(np.hypot(reference_residual_s, target_residual_s))
+    t = np.asarray(target_time_s, dtype=np.float64)
+    return SyncResult(
+        offset_s=0.0,
+        drift_ppm=0.0,
+        quality=max(0.0, 1.0 - residual * float(target_rate_hz)),
+        method="common-clock",
+        target_start_s=float(t[0]) if t.size else 0.0,
+        residual_s=residual,
+        n_events=0,
     )

@@ -1,0 +1,147 @@
+"""Import recordings a lab already has (XDF, NDI Track CSV, C3D, CSV) into a study folder.
+
+One trial: ``exocompat import FILE [FILE ...] --subject S --task T [--condition C] [--run N]
+--out STUDY`` converts the trial's source files, in any mix of formats, into one recording in
+the documented format (docs/recording-format.md) and adds the subject to STUDY/study.toml. The
+format of each file comes from its content (``--format`` overrides); map files (``--map``, one
+per format; defaults in protocols/import/) say which stream or column goes where. Source streams
+or columns that map to nothing are listed. Source files are only read.
+
+Whole study: ``exocompat import --batch IMPORT.toml`` with one ``[[trial]]`` table per trial
+(docs/import.md). A trial that fails is reported and the others are still imported.
+
+Exit 0 when every trial was imported, 1 when a source could not be imported, 2 for usage errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+from pipeline.errors import ExocompatError, UsageError
+from pipeline.importers.common import DEFAULT_MAPS, load_map, maps_by_format
+from pipeline.importers.trial import import_trial
+from pipeline.layout import TrialId
+
+HELP = "import XDF, NDI Track CSV, C3D or CSV recordings into a study folder"
+
+#: Formats imported a whole dataset folder at a time: name -> function(source_dir, study_dir).
+DATASET_FORMATS: dict[str, object] = {}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="*", type=Path, help="source files of one trial")
+    parser.add_argument("--subject", help="subject label, e.g. sub-01")
+    parser.add_argument("--task", help="task, e.g. abd-frontal, cor, calib, mvc-TD")
+    parser.add_argument("--condition", default="", help="baseline, unlocked or locked (tasks)")
+    parser.add_argument("--run", type=int, default=1, help="repetition of the trial (default 1)")
+    parser.add_argument(
+        "--format",
+        choices=[*DEFAULT_MAPS, *DATASET_FORMATS],
+        help="format of every FILE (default: detected from each file's content)",
+    )
+    parser.add_argument(
+        "--map",
+        action="append",
+        default=[],
+        type=Path,
+        help="map file (repeatable, one per format; default protocols/import/*.toml)",
+    )
+    parser.add_argument("--batch", type=Path, help="IMPORT.toml listing the sources per trial")
+    parser.add_argument("--out", type=Path, help="study folder to write into (created)")
+    parser.add_argument(
+        "--protocol", default="nesm-gamma", help="protocol of a new study (default nesm-gamma)"
+    )
+    parser.add_argument("--force", action="store_true", help="replace existing recordings")
+    parser.add_argument(
+        "--allow-missing",
+        action="store_true",
+        help="write the recording even if a topic the trial's analysis needs is absent",
+    )
+
+
+def _report(label: str, result) -> None:
+    print(f"import: {label} -> {result.path} ({', '.join(result.topics)})")
+    for u in result.unmapped:
+        print(f"import:   unmapped: {u}")
+    for n in result.notes:
+        print(f"import:   note: {n}")
+
+
+def _one(args, maps) -> int:
+    missing = [k for k in ("subject", "task", "out") if not getattr(args, k)]
+    if missing or not args.files:
+        need = ", ".join(["FILE"] * (not args.files) + [f"--{k}" for k in missing])
+        raise UsageError(f"give {need} (or --batch IMPORT.toml)")
+    trial = TrialId(args.subject, args.task, args.condition)
+    result = import_trial(
+        [(f, args.format) for f in args.files],
+        trial,
+        args.run,
+        args.out,
+        maps,
+        protocol=args.protocol,
+        overwrite=args.force,
+        allow_missing=args.allow_missing,
+    )
+    _report(trial.label, result)
+    return 0
+
+
+def _paths(base: Path, table: dict) -> list[Path]:
+    """The table's ``maps`` (files relative to the batch file), which override the batch's."""
+    return [base / m for m in table.get("maps", [])]
+
+
+def _batch(args) -> int:
+    path = args.batch
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read the batch file ({exc})") from None
+    base = path.parent
+    head = table.get("import", {})
+    study = args.out or (base / head["study"] if "study" in head else None)
+    if study is None:
+        raise UsageError(f"{path}: give import.study or --out")
+    maps = maps_by_format(_paths(base, head) + args.map)
+    trials = table.get("trial", [])
+    if not trials:
+        raise UsageError(f"{path}: no [[trial]] tables")
+    failed = 0
+    for i, t in enumerate(trials):
+        where = f"{path}:trial[{i}]"
+        try:
+            if not {"subject", "task", "sources"} <= set(t):
+                raise UsageError(f"{where}: needs subject, task and sources")
+            trial = TrialId(str(t["subject"]), str(t["task"]), str(t.get("condition", "")))
+            trial_maps = {**maps, **{m["format"]: m for m in map(load_map, _paths(base, t))}}
+            result = import_trial(
+                [(base / s, t.get("format")) for s in t["sources"]],
+                trial,
+                int(t.get("run", 1)),
+                Path(study),
+                trial_maps,
+                protocol=str(head.get("protocol", args.protocol)),
+                overwrite=args.force,
+                allow_missing=bool(t.get("allow_missing", args.allow_missing)),
+            )
+            _report(trial.label, result)
+        except ExocompatError as exc:
+            failed += 1
+            print(f"exocompat import: error: {where}: {exc}", file=sys.stderr)
+    print(f"import: {len(trials) - failed} of {len(trials)} trials imported into {study}")
+    return 1 if failed else 0
+
+
+def run(args) -> int:
+    if args.format in DATASET_FORMATS:
+        if len(args.files) != 1 or not args.out:
+            raise UsageError(f"--format {args.format} takes one DIR and --out STUDY")
+        DATASET_FORMATS[args.format](args.files[0], args.out)
+        return 0
+    if args.batch:
+        return _batch(args)
+    return _one(args, maps_by_format(args.map))

@@ -1,0 +1,249 @@
+"""What every importer shares: the parsed source, map files, format detection, the trial writer.
+
+An importer turns one source file into a ``Part``: the topics it provides (arrays on the source's
+own clock, in the units of docs/recording-format.md), the devices they came from, and what it
+could not map. ``write_trial`` merges the parts of one trial into one recording with
+``pipeline.recording.writer.RecordingWriter``, adding the provenance (source file names and
+sha256) to the devices metadata. Sources are only ever opened for reading.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import atomic_path
+from pipeline.cache import file_sha256
+from pipeline.errors import ExocompatError, RecordingError
+
+#: The ready map files (protocols/import/*.toml), one per format.
+MAPS_DIR = Path(__file__).resolve().parents[2] / "protocols" / "import"
+DEFAULT_MAPS = {
+    "xdf": "xdf-lsl.toml",
+    "ndi-csv": "ndi-track-csv.toml",
+    "c3d": "bts-c3d.toml",
+    "csv": "robot-csv.toml",
+}
+
+
+class SourceError(ExocompatError):
+    """A source cannot be imported; the message names the file, the stream and the reason."""
+
+    exit_code = 1
+
+
+@dataclass
+class Topic:
+    """One stream of the trial to write.
+
+    time_s: (n,) float64 device time (s) of each sample or event, on the source's clock.
+    data: (n, c) values in ``channels`` order, in ``units``.
+    valid: (n,) bool, False where the device flagged the sample missing (None: all valid).
+    rate_hz: nominal rate (Hz); None for event topics (trigger, marker).
+    device: the device (key of the devices metadata) the topic came from.
+    """
+
+    device: str
+    topic: str
+    kind: str
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    rate_hz: float | None
+    time_s: np.ndarray
+    data: np.ndarray
+    valid: np.ndarray | None = None
+
+
+@dataclass
+class Part:
+    """What one source file provides.
+
+    devices: device name (robot, aurora, emg, ...) -> description (model, serial,
+        nominal_rate_hz and anything else known, e.g. clock_offset_residual_s).
+    unmapped: source streams or channels that map to no topic (listed by the command).
+    notes: other findings worth showing (empty streams, clock resets handled).
+    """
+
+    source: Path
+    format: str
+    topics: list[Topic] = field(default_factory=list)
+    devices: dict[str, dict] = field(default_factory=dict)
+    unmapped: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+# -- map files --------------------------------------------------------------------------------
+
+
+def load_map(path: str | os.PathLike) -> dict:
+    """A map file: ``{"format": ..., <format>: {...}}``; SourceError naming file and key."""
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SourceError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SourceError(f"{path}: not valid TOML ({exc})") from None
+    fmt = table.get("map", {}).get("format")
+    if fmt not in DEFAULT_MAPS:
+        raise SourceError(f"{path}:map.format: must be one of {', '.join(DEFAULT_MAPS)}")
+    section = table.get(fmt, {})
+    if not isinstance(section, dict):
+        raise SourceError(f"{path}:{fmt}: must be a table")
+    return {"format": fmt, "path": path, **section}
+
+
+def maps_by_format(paths: Sequence[str | os.PathLike]) -> dict[str, dict]:
+    """format -> map: the given map files, and the ready map of protocols/import/ for the rest."""
+    out = {fmt: load_map(MAPS_DIR / name) for fmt, name in DEFAULT_MAPS.items()}
+    for p in paths:
+        m = load_map(p)
+        out[m["format"]] = m
+    return out
+
+
+def setting(cfg: dict, key: str, kind: type | tuple):
+    """``cfg[key]`` checked against ``kind``; SourceError naming the map file and the key."""
+    if key not in cfg:
+        raise SourceError(f"{cfg['path']}:{cfg['format']}.{key}: missing key")
+    value = cfg[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        raise SourceError(f"{cfg['path']}:{cfg['format']}.{key}: wrong type ({value!r})")
+    return value
+
+
+# -- format detection -------------------------------------------------------------------------
+
+#: Header words of an NDI Track / ToolBox CSV export (any one tool group has them all).
+NDI_MARKERS = ("Q0", "Qx", "Tx", "State")
+
+
+def detect_format(path: Path) -> str:
+    """The source format from the file's content: XDF magic, C3D header key, or a CSV header."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError as exc:
+        raise SourceError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if head.startswith(b"XDF:"):
+        return "xdf"
+    if len(head) >= 512 and head[1] == 0x50:  # C3D: parameter-section key 80 in byte 2
+        return "c3d"
+    try:
+        first = head.decode("utf-8-sig").splitlines()[0] if head else ""
+    except UnicodeDecodeError:
+        first = ""
+    cells = {c.strip().strip('"') for c in first.split(",")}
+    if len(cells) > 1:
+        return "ndi-csv" if all(m in cells for m in NDI_MARKERS) else "csv"
+    raise SourceError(f"{path}: unknown format (not XDF, C3D or CSV); give --format")
+
+
+# -- writing ----------------------------------------------------------------------------------
+
+
+def merge(parts: Sequence[Part]) -> tuple[list[Topic], dict[str, dict]]:
+    """All topics of the parts and their devices, each device with the sources it came from."""
+    topics: dict[str, tuple[Topic, Path]] = {}
+    devices: dict[str, dict] = {}
+    for part in parts:
+        for t in part.topics:
+            if t.topic in topics:
+                raise SourceError(
+                    f"{part.source} [{t.topic}]: also provided by {topics[t.topic][1]}; "
+                    "map one of them elsewhere"
+                )
+            topics[t.topic] = (t, part.source)
+        source = {"file": part.source.name, "format": part.format}
+        source["sha256"] = file_sha256(part.source)
+        for name, desc in part.devices.items():
+            dev = devices.setdefault(name, {"channels": [], "units": [], "sources": []})
+            for key, value in desc.items():
+                dev.setdefault(key, value)
+            if source not in dev["sources"]:
+                dev["sources"].append(source)
+    for name, dev in devices.items():
+        for t, _ in topics.values():
+            if t.device == name:
+                dev["channels"] += [c for c in t.channels if c not in dev["channels"]]
+                dev["units"] = dev["units"] + list(t.units)[len(dev["units"]) :]
+        dev.setdefault("model", name)
+        dev.setdefault("serial", "import")
+        dev.setdefault("nominal_rate_hz", 0.0)
+    return [t for t, _ in topics.values()], devices
+
+
+def write_trial(
+    out_path: Path,
+    trial: dict[str, str],
+    parts: Sequence[Part],
+    required: Sequence[str],
+    *,
+    overwrite: bool = False,
+) -> list[Topic]:
+    """Write the parts of one trial as one recording at ``out_path`` (atomically).
+
+    required: topics the trial's analysis needs; a missing one is an error naming it.
+    Log times are the device times shifted so the earliest sample of the trial is at 0 s (an
+    import has no host receive times). Returns the topics written.
+    """
+    from pipeline.recording.writer import RecordingWriter
+
+    topics, devices = merge(parts)
+    have = {t.topic for t in topics}
+    missing = [t for t in required if t not in have]
+    if missing:
+        sources = ", ".join(p.source.name for p in parts)
+        raise SourceError(
+            f"{out_path.name}: no source provides the required topic(s) {', '.join(missing)} "
+            f"(sources: {sources}; topics found: {', '.join(sorted(have)) or 'none'})"
+        )
+    if out_path.exists() and not overwrite:
+        raise SourceError(f"{out_path}: exists (raw recordings are not replaced; use --force)")
+    starts = [float(t.time_s[0]) for t in topics if len(t.time_s)]
+    t_min = min(starts) if starts else 0.0
+    with atomic_path(out_path) as tmp:
+        with RecordingWriter(tmp, trial=trial, devices=devices, overwrite=True) as w:
+            for t in topics:
+                w.add_stream(
+                    t.topic,
+                    kind=t.kind,
+                    channels=t.channels,
+                    units=t.units,
+                    nominal_rate_hz=t.rate_hz,
+                )
+            w.write_streams(
+                {
+                    t.topic: {
+                        "time_s": t.time_s,
+                        "data": t.data,
+                        "valid": t.valid,
+                        "host_time_s": np.asarray(t.time_s, dtype=np.float64) - t_min,
+                    }
+                    for t in topics
+                }
+            )
+    return topics
+
+
+def read_csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    """(header cells stripped, non-empty data rows) of a CSV file; SourceError if unreadable."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise source_error(path, f"cannot read as CSV ({exc})") from None
+    if len(rows) < 2:
+        raise source_error(path, "no data rows")
+    return [h.strip() for h in rows[0]], rows[1:]
+
+
+def source_error(path: Path, reason: str, stream: str | None = None) -> SourceError:
+    """A one-line error naming the source file (and stream) and the reason."""
+    return SourceError(str(RecordingError(path, reason, stream)))

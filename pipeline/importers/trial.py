@@ -1,0 +1,127 @@
+"""Import one trial: its source files, in any mix of formats, into one recording of a study.
+
+The recording gets the study's file name (docs/recording-format.md); run 1 keeps the plain name
+the analysis reads, a repeated run N > 1 is kept apart as ``..._run-N.mcap``. The subject is
+added to ``STUDY/study.toml``, which is created (protocol ``nesm-gamma`` unless told) when absent.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from pipeline.atomic import write_bytes
+from pipeline.importers.common import Part, SourceError, detect_format, write_trial
+from pipeline.layout import TrialId, required_topics
+from pipeline.protocol import Protocol, load_protocol, load_study
+
+
+@dataclass(frozen=True)
+class Imported:
+    """What one trial import wrote and found."""
+
+    path: Path
+    topics: tuple[str, ...]
+    unmapped: tuple[str, ...]
+    notes: tuple[str, ...]
+
+
+def read_source(path: Path, fmt: str, cfg: dict, protocol: Protocol) -> Part:
+    """One source file as a Part, by its format's importer (imported only when used)."""
+    if fmt == "xdf":
+        from pipeline.importers.xdf import read_xdf
+
+        return read_xdf(path, cfg, protocol.devices.emg.muscles)
+    if fmt == "ndi-csv":
+        from pipeline.importers.ndi_csv import read_ndi_csv
+
+        a = protocol.devices.aurora
+        return read_ndi_csv(path, cfg, (*a.sensors, a.calibration_sensor))
+    if fmt == "c3d":
+        from pipeline.importers.c3d import read_c3d
+
+        return read_c3d(path, cfg, protocol.devices.emg.muscles)
+    from pipeline.importers.csv_table import read_csv
+
+    return read_csv(path, cfg)
+
+
+def trial_path(study_dir: Path, trial: TrialId, run: int) -> Path:
+    """Where the trial's recording goes; runs after the first get a ``_run-N`` suffix."""
+    path = trial.path(study_dir)
+    return path if run == 1 else path.with_name(f"{path.stem}_run-{run}.mcap")
+
+
+def study_protocol(study_dir: Path, default: str) -> tuple[Protocol, str]:
+    """The study's protocol (from study.toml, else ``default``) and the name to record."""
+    if (study_dir / "study.toml").is_file():
+        ref = load_study(study_dir).protocol_ref
+        return load_protocol(ref, study_dir), ref
+    return load_protocol(default), default
+
+
+def add_subject(study_dir: Path, subject: str, protocol_ref: str) -> None:
+    """List ``subject`` in STUDY/study.toml (written atomically), creating the file if absent."""
+    path = study_dir / "study.toml"
+    if not path.is_file():
+        text = (
+            f'[study]\nname = "{study_dir.resolve().name}"\nprotocol = "{protocol_ref}"\n'
+            f'subjects = ["{subject}"]\n'
+        )
+        write_bytes(path, text.encode())
+        return
+    subjects = list(load_study(study_dir).subjects)
+    if subject in subjects:
+        return
+    text = path.read_text(encoding="utf-8")
+    listed = ", ".join(f'"{s}"' for s in sorted([*subjects, subject]))
+    new, n = re.subn(r"(?m)^subjects\s*=\s*\[[^\]]*\]", f"subjects = [{listed}]", text, count=1)
+    if n != 1:
+        raise SourceError(f"{path}: cannot find the study.subjects list to add {subject}")
+    write_bytes(path, new.encode())
+
+
+def import_trial(
+    sources: list[tuple[Path, str | None]],
+    trial: TrialId,
+    run: int,
+    study_dir: Path,
+    maps: dict[str, dict],
+    *,
+    protocol: str = "nesm-gamma",
+    overwrite: bool = False,
+    allow_missing: bool = False,
+) -> Imported:
+    """Convert ``sources`` ((file, format or None to detect it)) into the trial's recording.
+
+    maps: format -> map (``common.maps_by_format``). allow_missing: write the recording even
+    when a topic the trial's analysis needs is absent (e.g. to inspect foreign data).
+    """
+    proto, ref = study_protocol(study_dir, protocol)
+    parts = []
+    for path, fmt in sources:
+        if not path.is_file():
+            raise SourceError(f"{path}: no such source file")
+        fmt = fmt or detect_format(path)
+        parts.append(read_source(path, fmt, maps[fmt], proto))
+    info = {
+        "subject": trial.subject,
+        "condition": trial.condition,
+        "task": trial.task,
+        "run": str(run),
+        "protocol": proto.name,
+        "protocol_version": proto.version,
+        "imported": "true",
+    }
+    out = trial_path(study_dir, trial, run)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    required = () if allow_missing else required_topics(proto, trial)
+    topics = write_trial(out, info, parts, required, overwrite=overwrite)
+    add_subject(study_dir, trial.subject, ref)
+    return Imported(
+        out,
+        tuple(t.topic for t in topics),
+        tuple(f"{p.source.name}: {u}" for p in parts for u in p.unmapped),
+        tuple(f"{p.source.name}: {n}" for p in parts for n in p.notes),
+    )
