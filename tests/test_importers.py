@@ -23,6 +23,7 @@ from pipeline.importers.common import detect_format, maps_by_format
 from pipeline.importers.xdf import offset_residual_s, read_xdf
 from pipeline.recording.reader import load_recording
 from pipeline.stages.sync import sync_common_clock
+from pipeline.study import run_study
 from tests.conftest import REPO
 
 pyxdf = pytest.importorskip("pyxdf", reason="pyxdf not installed (extra 'import')")
@@ -370,7 +371,8 @@ def _exo(*argv):
 
 
 def _run(study: Path, out: Path) -> dict[str, pd.DataFrame]:
-    _exo("run", str(study), "--out", str(out), "--quiet", "--jobs", "2")
+    """The study's tables (no report: the comparison needs only the tables)."""
+    run_study(study, out, jobs=2, report=False, use_cache=False, progress=None)
     return {name: pd.read_csv(out / "tables" / name) for name in (*COMPARED, "sync.csv", "qc.csv")}
 
 
