@@ -198,6 +198,57 @@ def test_common_clock_quality_from_residuals():
     assert sync_common_clock(0.02, 0.0, t, 100.0).quality == 0.0
 
 
+def test_ndi_csv_map_settings(tmp_path):
+    """Ports or tool names to sensors, mm to m, missing states, unmapped tools, frame times."""
+    from pipeline.importers.ndi_csv import read_ndi_csv
+
+    src = tmp_path / "tools.csv"
+    head = "Port,Tool Info,Frame,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error"
+    src.write_text(
+        f"{head},{head}\n"
+        "1,probe,10,OK,1,0,0,0,100,200,300,0.12,7,other,10,OK,1,0,0,0,1,1,1,0.1\n"
+        "1,probe,11,Missing,,,,,,,,,7,other,11,OK,1,0,0,0,1,1,1,0.1\n"
+        "1,probe,12,Out of Volume,1,0,0,0,101,201,301,0.5,7,other,12,OK,1,0,0,0,1,1,1,0.1\n"
+    )
+    cfg = {**MAPS["ndi-csv"], "tools": {"probe": "UA"}}
+    cfg["columns"] = {**cfg["columns"], "time": "", "tool": "Tool Info"}
+    part = read_ndi_csv(src, cfg, ("SC", "UA", "AM"))
+    (ua,) = part.topics
+    assert ua.topic == "/aurora/UA" and ua.valid.tolist() == [True, False, False]
+    assert ua.data[0].tolist() == [0.1, 0.2, 0.3, 1.0, 0.0, 0.0, 0.0, 0.12]  # m; error in mm
+    assert np.allclose(ua.time_s, np.array([10, 11, 12]) / 40.0)  # frame / frame_rate_hz
+    assert part.unmapped == ["tool on port '7': not in [ndi-csv.tools]"]
+    metres = read_ndi_csv(src, {**cfg, "position_unit": "m"}, ("UA",))
+    assert metres.topics[0].data[0, :3].tolist() == [100.0, 200.0, 300.0]
+
+
+def test_csv_map_scale_rate_and_unmapped_columns(tmp_path):
+    from pipeline.importers.csv_table import read_csv
+
+    src = tmp_path / "log.csv"
+    src.write_text("a_deg,b_deg,note\n90,180,x\n45,,y\n")
+    cfg = {
+        "path": tmp_path / "m.toml",
+        "format": "csv",
+        "topics": [
+            {
+                "topic": "/emg/raw",
+                "kind": "emg",
+                "device": "emg",
+                "rate_hz": 4.0,
+                "start_s": 2.0,
+                "columns": {"TD": "a_deg", "MD": "b_deg"},
+                "scale": {"TD": 0.5},
+            }
+        ],
+    }
+    part = read_csv(src, cfg)
+    (emg,) = part.topics
+    assert emg.time_s.tolist() == [2.0, 2.25] and emg.units == ("V", "V")
+    assert emg.data[0].tolist() == [45.0, 180.0] and emg.valid.tolist() == [True, False]
+    assert part.unmapped == ["column 'note'"]
+
+
 # -- the shared real XDF files -----------------------------------------------------------------
 
 
