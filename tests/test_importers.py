@@ -249,6 +249,20 @@ def test_csv_map_scale_rate_and_unmapped_columns(tmp_path):
     assert part.unmapped == ["column 'note'"]
 
 
+def test_c3d_events_become_markers_in_time_order():
+    from pipeline.importers.c3d import _events
+
+    event = {
+        "TIMES": {"value": np.array([[0.0, 0.0, 1.0], [1.5, 0.5, 2.0]])},  # (minutes, seconds)
+        "LABELS": {"value": ["Start", "Stop", "Late"]},
+        "CONTEXTS": {"value": ["General", "General", "Right"]},
+    }
+    (topic,) = _events({"parameters": {"EVENT": event}})
+    assert topic.kind == "marker" and topic.time_s.tolist() == [0.5, 1.5, 62.0]
+    assert topic.data[:, 0].tolist() == ["General Stop", "General Start", "Right Late"]
+    assert _events({"parameters": {}}) == []
+
+
 # -- the shared real XDF files -----------------------------------------------------------------
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 from pipeline.errors import ExocompatError, UsageError
@@ -28,7 +29,7 @@ from pipeline.layout import TrialId
 HELP = "import XDF, NDI Track CSV, C3D or CSV recordings into a study folder"
 
 #: Formats imported a whole dataset folder at a time: name -> function(source_dir, study_dir).
-DATASET_FORMATS: dict[str, object] = {}
+DATASET_FORMATS: dict[str, Callable[[Path, Path], object]] = {}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

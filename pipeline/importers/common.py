@@ -170,9 +170,10 @@ def merge(parts: Sequence[Part]) -> tuple[list[Topic], dict[str, dict]]:
                 dev["sources"].append(source)
     for name, dev in devices.items():
         for t, _ in topics.values():
-            if t.device == name:
-                dev["channels"] += [c for c in t.channels if c not in dev["channels"]]
-                dev["units"] = dev["units"] + list(t.units)[len(dev["units"]) :]
+            for c, u in zip(t.channels, t.units, strict=True):
+                if t.device == name and c not in dev["channels"]:
+                    dev["channels"].append(c)
+                    dev["units"].append(u)
         dev.setdefault("model", name)
         dev.setdefault("serial", "import")
         dev.setdefault("nominal_rate_hz", 0.0)
