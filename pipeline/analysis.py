@@ -20,15 +20,18 @@ import numpy as np
 import pandas as pd
 
 from pipeline.errors import StageError
+from pipeline.kinematics.model import cached_device_model
+from pipeline.kinematics.passive import PASSIVE_JOINTS, gh_point
 from pipeline.layout import TrialId
 from pipeline.protocol import Protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
-from pipeline.stages import angles, calibrate, gaps, ghfit, metrics, segment, sync
+from pipeline.stages import angles, calibrate, cor_tracking, gaps, ghfit, metrics, segment, sync
 from pipeline.stages.emg_cycles import cycle_profiles, normalise_to_mvc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial
 from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is_usable
+from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.emg import compare_emg
 from pipeline.stats.kinematic import compare_kinematics
 from pipeline.tables import qc_row
@@ -423,7 +426,9 @@ def analyse_task(
     raw = rec.stream("/emg/raw")
     env = _envelope(raw, protocol) if emg else None
     clocks = _task_clocks(rec, trial, protocol, tracker, raw, rows)
-    means, bounds, keep = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
+    means, bounds, keep, p_gh = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
+    if trial.condition in protocol.robot_conditions:
+        _task_cor_tracking(rows, rec, protocol, p_gh, clocks.trk_t, bounds, keep)
     if emg:
         _task_emg(rows, protocol, raw, env, clocks.emg_t, bounds, mvc)
     return Outcome(rows.tables, TaskSummary(trial, means, int(keep.sum())))
@@ -568,7 +573,55 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
     _trajectory_rows(
         rows, "delta_trunk", ["x", "y", "z"], means.delta_trunk_m * 1e3, tr_c.sd * 1e3, "mm"
     )
-    return means, bounds, keep
+    return means, bounds, keep, p_gh
+
+
+def _task_cor_tracking(rows: _Rows, rec: Recording, protocol: Protocol, p_gh, trk_t, bounds, keep):
+    """Robot CoR (passive encoders, eq. 5) against P_GH on the tracker samples: cor_tracking.csv
+    rows and the CoR's mean cycle (trajectories.csv ``delta_cor``, from GH's first point).
+
+    A fault here (encoder gaps over too many cycles, say) becomes a qc error for the CoR
+    tracking of this trial only; its other results stand.
+    """
+    joints = rec.stream("/robot/joints")
+    model = cached_device_model(str(protocol.robot_model_path))
+    cor = gh_point(model, np.column_stack([joints.column(j) for j in PASSIVE_JOINTS]))
+    long_gaps = cor_tracking.encoder_long_gaps(
+        joints.time_s, joints.valid, joints.nominal_rate_hz, protocol.gaps.max_fill_samples
+    )
+    use = keep & ~gaps.cycles_touching_gaps(bounds, long_gaps)
+    c, t = protocol.cor_tracking, rows.trial
+    try:
+        if use.sum() < protocol.gaps.min_cycles:
+            raise StageError(
+                "cor-encoder-gap",
+                f"{rec.path} [{joints.topic}]: {int(use.sum())} cycles free of tracker and encoder "
+                f"gaps, need {protocol.gaps.min_cycles}; CoR tracking not computed",
+            )
+        cor_s = cor_tracking.cor_on_samples(joints.time_s, cor, joints.valid, trk_t)
+        res = cor_tracking.track(
+            trk_t,
+            cor_s,
+            p_gh,
+            np.column_stack([bounds[:-1], bounds[1:]]),
+            use,
+            max_lag_s=c.max_lag_s,
+            lag_min_sd_m=c.lag_min_sd_mm / 1000,
+            subtract_noise=c.subtract_noise,
+            stream=f"{rec.path} CoR tracking",
+        )
+        pts = protocol.movement.cycle_points
+        cor_c = segment.cycle_stats(segment.time_normalise(trk_t, cor_s, bounds, pts), use)
+        gh_c = segment.cycle_stats(segment.time_normalise(trk_t, p_gh, bounds, pts), use)
+    except StageError as exc:
+        rows.qc("cor_tracking", "error", exc.code, str(exc))
+        return
+    ident = {"subject": t.subject, "task": t.task, "condition": t.condition}
+    for quantity, axis, value, unit in res.rows():
+        rows.add("cor_tracking.csv", **ident, quantity=quantity, axis=axis, value=value, unit=unit)
+    # Same origin as delta_gh (the GH mean cycle's first point): the static offset shows.
+    delta_cor = (cor_c.mean - gh_c.mean[0]) * 1e3
+    _trajectory_rows(rows, "delta_cor", ["x", "y", "z"], delta_cor, cor_c.sd * 1e3, "mm")
 
 
 def _task_emg(rows: _Rows, protocol: Protocol, raw: Stream, env, emg_t, bounds, mvc) -> None:
@@ -680,10 +733,13 @@ def subject_metrics(
 def cohort_statistics(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """stats_kinematics.csv and stats_emg.csv from the per-subject tables, plus qc rows."""
+    """stats_kinematics.csv, stats_emg.csv and stats_cor_tracking.csv from the per-subject
+    tables, plus qc rows."""
     st = protocol.statistics
     kin, qc_k = compare_kinematics(tables["kinematics.csv"], alpha=st.alpha)
     emg, qc_e = compare_emg(
         tables["emg_peaks.csv"], alpha=st.alpha, adjust=st.adjust, normality=st.emg_normality
     )
-    return {"stats_kinematics.csv": kin, "stats_emg.csv": emg}, [*qc_k, *qc_e]
+    cor, qc_c = compare_cor_tracking(tables["cor_tracking.csv"], alpha=st.alpha)
+    out = {"stats_kinematics.csv": kin, "stats_emg.csv": emg, "stats_cor_tracking.csv": cor}
+    return out, [*qc_k, *qc_e, *qc_c]

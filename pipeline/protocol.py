@@ -199,6 +199,15 @@ class Gaps:
 
 
 @dataclass(frozen=True)
+class CorTracking:
+    """Robot CoR against P_GH (``pipeline.stages.cor_tracking``, docs/method.md)."""
+
+    max_lag_s: float = field(metadata=_rng(0, None, lo_open=True))  # lag searched, either sign
+    lag_min_sd_mm: float = field(metadata=_rng(0, None))  # axes moving less get no lag
+    subtract_noise: bool  # dynamic RMS corrected for white tracker noise (second differences)
+
+
+@dataclass(frozen=True)
 class Statistics:
     alpha: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
     kinematic_normality: Literal["differences"]
@@ -243,6 +252,7 @@ class Protocol(ProtocolFile):
     gh_fit: GhFit
     gaps: Gaps
     statistics: Statistics
+    cor_tracking: CorTracking
 
     @property
     def reference_results_path(self) -> Path | None:
@@ -396,6 +406,13 @@ def _check_rules(p: Protocol, file: Path) -> None:
     window("movement.zero_pose_window_s", m.zero_pose_window_s)
     window("movement.sync_event_window_s", m.sync_event_window_s)
     window("calibration.static_window_s", p.calibration.static_window_s)
+    if p.cor_tracking.max_lag_s >= m.repetition_s / 2:
+        _fail(
+            file,
+            "cor_tracking.max_lag_s",
+            f"must be below half a repetition ({m.repetition_s / 2:g} s): a periodic movement "
+            f"correlates again one period later, got {p.cor_tracking.max_lag_s}",
+        )
 
     r = p.devices.robot
     if len(r.joints) != len(r.units):

@@ -44,6 +44,7 @@ SUBJECT_TABLES = (
     "emg_profiles.csv",
     "cycles.csv",
     "trajectories.csv",
+    "cor_tracking.csv",
     "qc.csv",
 )
 
@@ -295,10 +296,11 @@ def run_study(
 
     texts = {name: csv_text(table) for name, table in tables.items()}
     progress.start("statistics", 1)
-    # Statistics depend only on two tables and the protocol: reuse them when both are unchanged.
+    # Statistics depend only on three tables and the protocol: reuse them when all are unchanged.
     stats_cache = Cache(cache_root, protocol.sha256)
     stats_inputs = [
-        hashlib.sha256(texts[n].encode()).hexdigest() for n in ("kinematics.csv", "emg_peaks.csv")
+        hashlib.sha256(texts[n].encode()).hexdigest()
+        for n in ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv")
     ]
     stats_tables, stats_qc = stats_cache.get_or_compute(
         "statistics",

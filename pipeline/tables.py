@@ -85,7 +85,15 @@ COLUMNS: dict[str, tuple[str, ...]] = {
         "effect_size_name",
     ),
     "qc.csv": ("subject", "task", "condition", "stage", "severity", "code", "message"),
+    "cor_tracking.csv": ("subject", "task", "condition", "quantity", "axis", "value", "unit"),
 }
+# The CoR tracking test has the kinematic test's columns, keyed by quantity instead of metric.
+COLUMNS["stats_cor_tracking.csv"] = (
+    "task",
+    "quantity",
+    "axis",
+    *COLUMNS["stats_kinematics.csv"][3:],
+)
 
 # Columns that identify a row (sort keys); the rest are values.
 _KEYS: dict[str, tuple[str, ...]] = {
@@ -100,6 +108,8 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "stats_kinematics.csv": ("task", "metric", "axis"),
     "stats_emg.csv": ("task", "muscle", "comparison"),
     "qc.csv": ("subject", "task", "condition", "stage", "severity", "code", "message"),
+    "cor_tracking.csv": ("subject", "task", "condition", "quantity", "axis"),
+    "stats_cor_tracking.csv": ("task", "quantity", "axis"),
 }
 
 QC_SEVERITIES = ("info", "warning", "error")

@@ -10,8 +10,8 @@ from pipeline.armswing.angles import rest_orientation, swing_angle
 from pipeline.armswing.cycles import steady_cycles, upward_crossings
 from pipeline.armswing.dynamics import ArmPlant, MotorProfile, simulate
 from pipeline.armswing.pendulum import derivatives, pendulum_torque
-from pipeline.armswing.xcorr import cross_correlation, parabolic_vertex
 from pipeline.errors import StageError
+from pipeline.stages.xcorr import cross_correlation, parabolic_vertex
 
 RATE = 60.0
 

@@ -32,7 +32,7 @@ MUSCLES = ("TD", "MD", "AD", "PD", "PM")
 SUBJECTS = ["sub-01", "sub-02", "sub-03"]
 POINTS = 21
 SECTIONS = ("summary", "methods", "figures", "tables", "qc", "provenance")
-FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b")
+FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b", "fig-cor-tracking")
 EVIL = "<script>alert(1)</script>"
 
 
@@ -47,6 +47,7 @@ def hand_tables(subjects: list[str]) -> dict[str, pd.DataFrame]:
                     ("limb_angle", [""], "deg", 90.0),
                     ("delta_gh", ["x", "y", "z"], "mm", 10.0 * (c_i + 1)),
                     ("delta_trunk", ["x", "y", "z"], "mm", 5.0 * (c_i + 1)),
+                    ("delta_cor", ["x", "y", "z"] if c != "baseline" else [], "mm", 8.0 * c_i),
                 ):
                     for axis in axes:
                         for k in range(POINTS):

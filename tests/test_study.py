@@ -5,6 +5,7 @@ Bounds are issue 4's and issue 5's accuracy targets.
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from pipeline.synth.cohort import generate_study
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
+from cor_tracking import compare as compare_cor_tracking  # noqa: E402
 
 PAPER = REPO / "data/synthetic/paper-cohort.toml"
 FAULTS = REPO / "data/synthetic/test-cohort.toml"
@@ -52,6 +54,28 @@ def test_sync_against_truth(paper):
     assert err_ms[robot].median() <= 5.0 and err_ms[robot].max() <= 12.5
     assert err_ms[~trig].median() <= 5.0 and err_ms[~trig].max() <= 12.5
     assert (s.loc[trig, "drift_ppm_result"] - s.loc[trig, "drift_ppm_truth"]).abs().max() < 20
+
+
+@pytest.mark.slow
+def test_cor_tracking_against_truth_stats_and_report(paper):
+    """Issue 19 targets: static offset 0.5 mm, dynamic RMS 0.3 mm, lag 5 ms of the truth."""
+    study, out, _ = paper
+    m = compare_cor_tracking(study, out)
+    assert m["value_result"].notna().all() and m["value_truth"].notna().all()
+    assert len(m) > 3 * 6 * 12  # 12 mm rows per HIL trial, plus the lags of moving axes
+    err = m.groupby("quantity")["error"].agg(lambda e: e.abs().max())
+    assert err["static_offset"] <= 0.5 and err["dynamic_rms"] <= 0.3 and err["lag_s"] <= 5.0
+    assert set(m.loc[m["quantity"] == "lag_s", "condition"]) == {"unlocked"}
+    stats = pd.read_csv(out / "tables" / "stats_cor_tracking.csv")
+    assert set(stats["quantity"]) == {"static_offset", "dynamic_rms", "dynamic_max"}
+    assert len(stats) == 3 * 3 * 4 and (stats["n"] == 3).all()
+    rms = stats[(stats["quantity"] == "dynamic_rms") & (stats["axis"] == "3d")]
+    assert (rms["median_locked"] > 2 * rms["median_unlocked"]).all()
+    html = (out / "report.html").read_text("utf-8")
+    figure = re.search(r'<figure id="fig-cor-tracking">(.*?)</figure>', html, re.S).group(1)
+    assert "data:image/png;base64," in figure
+    table = html[html.find('id="table-cor-tracking"') :]
+    assert "dynamic_rms" in table[: table.find("</table>")]
 
 
 def test_calibration_against_truth(paper):

@@ -15,12 +15,13 @@ from statsmodels.stats.anova import AnovaRM
 
 from pipeline.errors import UsageError
 from pipeline.kinematics.fk import forward_kinematics
+from pipeline.kinematics.model import cached_device_model as device_model
 from pipeline.protocol import load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.rotations import quat_to_matrix
 from pipeline.synth import trials
 from pipeline.synth.cohort import emg_median_changes, generate_study, group_medians, truth_tables
-from pipeline.synth.robot import device_model
+from pipeline.synth.cor_tracking import chain_cor, draw_tracking
 from pipeline.synth.spec import load_cohort_spec
 from pipeline.synth.subject import draw_subject
 
@@ -59,7 +60,9 @@ def test_unlocked_chain_puts_robot_gh_on_true_gh(name):
     t, _, q = _joints(td)
     model = device_model(str(ctx().protocol.robot_model_path))
     gh_robot = forward_kinematics(model, q, upto="O_GH")[:, :3, 3]
-    gh_true = td.motion.state(t)["gh"]
+    # the chain follows GH through the cohort's tracking model (offset, deadband, lag)
+    tracking = draw_tracking(ctx().spec, ctx().seed, ctx().subject.index)
+    gh_true = chain_cor(tracking, t, td.motion.state(t)["gh"])
     assert np.max(np.linalg.norm(gh_robot - gh_true, axis=1)) < 1e-4  # 0.1 mm
 
 

@@ -2,7 +2,8 @@
 
 Modules: ``protocol`` (schema of protocols/armswing-induction.toml, trial names), ``dynamics``
 (forward model of the bench), ``synth`` (synthetic bench generator), ``angles`` (IMU quaternion
-to swing angle), ``xcorr`` (cross-correlation and lag), ``pendulum`` (filtered derivatives and
+to swing angle), ``pendulum`` (filtered derivatives and
 the one-DOF pendulum torque), ``cycles`` (steady cycles from the motor angle), ``analysis`` (one
-trial), ``study`` (runner), ``report`` (HTML + PDF). See docs/armswing.md.
+trial, cross-correlation by ``pipeline.stages.xcorr``), ``study`` (runner), ``report`` (HTML +
+PDF). See docs/armswing.md.
 """

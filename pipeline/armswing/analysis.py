@@ -24,10 +24,10 @@ from pipeline.armswing.angles import rest_orientation, swing_angle
 from pipeline.armswing.cycles import steady_cycles
 from pipeline.armswing.pendulum import derivatives, pendulum_torque
 from pipeline.armswing.protocol import ArmswingProtocol, SwingTrial
-from pipeline.armswing.xcorr import cross_correlation
 from pipeline.errors import StageError
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Stream
+from pipeline.stages.xcorr import cross_correlation
 from pipeline.tables import qc_row
 
 TRACE_CYCLES = 3  # cycles of motor and arm angle kept for the report's Fig. 9 analogue

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -451,3 +452,9 @@ def load_device_model(path: str | Path, **parameters: float) -> DeviceModel:
         raise ProtocolError(f"{path}: not valid TOML ({exc})") from None
     model = parse_device_model(doc, str(path))
     return model.with_parameters(**parameters) if parameters else model
+
+
+@cache
+def cached_device_model(path: str) -> DeviceModel:
+    """``load_device_model(path)`` read once per process (the model of every trial's robot)."""
+    return load_device_model(Path(path))

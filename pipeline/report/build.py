@@ -25,7 +25,7 @@ from markupsafe import Markup
 from pipeline import __version__ as _pkg_version
 from pipeline.atomic import write_bytes, write_text
 from pipeline.protocol import Protocol
-from pipeline.report import figures, qc, results
+from pipeline.report import cor_tracking, figures, qc, results
 from pipeline.report.methods import methods_paragraphs
 from pipeline.report.representative import choose_representative
 from pipeline.report.views import flatten_provenance
@@ -127,7 +127,20 @@ def _figures(
             "(stats_emg p_adj): * ≤ 0.05, ** ≤ 0.01, *** ≤ 0.001.",
             figures.emg_peak_boxes(t["emg_peaks.csv"], t["stats_emg.csv"], tasks, muscles, conds),
         ),
+        FigureView(
+            "fig-cor-tracking",
+            "11",
+            "CoR tracking of a representative subject",
+            "Robot CoR (solid; passive encoders) and GH centre (dashed; tracker) over the mean "
+            "cycle in the vertical and horizontal planes, both from the GH path's first point, "
+            f"unlocked against locked (a frozen chain is a point); one row per task. Shown: {who}.",
+            _png_or_none(cor_tracking.cor_tracking_figure(t["trajectories.csv"], subject, tasks)),
+        ),
     ]
+
+
+def _png_or_none(fig) -> bytes | None:
+    return figures._png(fig) if fig is not None else None
 
 
 def render_html(
@@ -164,6 +177,9 @@ def render_html(
             protocol.tasks,
             protocol.devices.emg.muscles,
             protocol.conditions,
+        ),
+        "cor_tracking": cor_tracking.cor_tracking_view(
+            t["cor_tracking.csv"], t["stats_cor_tracking.csv"], protocol.tasks, protocol.conditions
         ),
         "replication": results.replication_view(replication),
         "sync": qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions),

@@ -8,6 +8,7 @@ escapes them) meant to be pasted into a paper's methods section and edited there
 from __future__ import annotations
 
 from pipeline.protocol import Protocol, SyncLink
+from pipeline.report.cor_tracking import methods_paragraph as cor_tracking_paragraph
 from pipeline.stages.emg_filters import envelope_window_samples
 
 _STREAM_NAMES = {"robot": "robot", "aurora": "EM tracker", "emg": "EMG"}
@@ -148,6 +149,8 @@ def methods_paragraphs(protocol: Protocol) -> list[str]:
         "contractions. The peak of each cycle was the mean of the top "
         f"{_num(emg.peak_top_fraction * 100)} % of its normalised values, and a subject's peak "
         "the mean over the analysed cycles.",
+        #
+        cor_tracking_paragraph(p),
         #
         f"Statistics used a significance level α = {_num(st.alpha)}. Normality was assessed with "
         "the Shapiro-Wilk test (normal when p ≥ α). Kinematic metrics were compared between "

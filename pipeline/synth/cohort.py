@@ -79,6 +79,7 @@ def run_subject(spec_path: str, seed: int, index: int, out: str | None) -> Subje
             "faults",
             "field_generator",
             "subjects",
+            "cor_tracking",
         )
     }
     done: list[trials.TrialData] = []
@@ -140,6 +141,7 @@ def run_subject(spec_path: str, seed: int, index: int, out: str | None) -> Subje
     for td in done:
         rows["sync"] += td.sync_rows
         rows["cycles"] += td.cycle_rows
+        rows["cor_tracking"] += td.cor_tracking_rows
         if sensors:
             _write(ctx, Path(out), td, rows["faults"])
         rows["faults"] += td.fault_rows
@@ -195,7 +197,7 @@ def _frames(results: list[SubjectResult]) -> dict[str, pd.DataFrame]:
         for k, v in r.rows.items():
             rows.setdefault(k, []).extend(v)
     out = {}
-    for k in ("sync", "calibration", "kinematics", "emg_peaks", "emg_mvc"):
+    for k in ("sync", "calibration", "kinematics", "emg_peaks", "emg_mvc", "cor_tracking"):
         out[k] = make_table(f"{k}.csv", rows.get(k, []))
     out["cycles"] = (
         pd.DataFrame(rows.get("cycles", []))

@@ -40,6 +40,15 @@ Each other device samples regularly on its own clock, with
 - `emg_peaks.csv`: the same chain on each task trial's clean EMG, divided by the MVC (% MVC);
   per analysed cycle (true boundaries mapped to the EMG clock) the mean of the top
   `peak_top_fraction` of the samples with t0 <= t <= t1; the trial's peak = mean over cycles.
+- `cor_tracking.csv` (trials with the robot): subject, task, condition, quantity, axis, value,
+  unit, as the results table. pipeline.stages.cor_tracking applied on the robot clock (100 Hz)
+  to the noise-free robot CoR (the passive chain's O_GH before encoder quantisation) and the
+  true GH centre over the true analysed cycles, without noise correction. The cohort spec's
+  `[cor_tracking]` table sets the chain model: a per-subject donning offset
+  (normal, `donning_offset_sd_mm` per axis), a friction deadband (play operator per axis of
+  frame O, width uniform in `deadband_mm`) and a first-order lag (time constant uniform in
+  `time_constant_s`); the locked chain is frozen where the model puts it at the first robot
+  sample. Without the table the chain follows GH exactly (offsets and errors 0).
 
 ## Other files
 - `cycles.csv`: subject, task, condition, cycle (1..12), analysed, t_start_s, t_end_s (true

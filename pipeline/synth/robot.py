@@ -11,18 +11,10 @@ arm lateral: θ2 = π/2), θ2 = π/2 - θ_lb (flex-sagittal, θ1 = π/2), θ2 = 
 
 from __future__ import annotations
 
-from functools import cache
-from pathlib import Path
-
 import numpy as np
 
-from pipeline.kinematics.model import DeviceModel, load_device_model
+from pipeline.kinematics.model import DeviceModel
 from pipeline.kinematics.passive import passive_inverse
-
-
-@cache
-def device_model(path: str) -> DeviceModel:
-    return load_device_model(Path(path))
 
 
 def passive_joints(model: DeviceModel, gh: np.ndarray, yaw: np.ndarray, locked: bool, elbow: int):

@@ -12,12 +12,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.kinematics.model import cached_device_model
 from pipeline.layout import TrialId
 from pipeline.protocol import Protocol
 from pipeline.recording.writer import DEFAULT_BLOCK_S
+from pipeline.stages.cor_tracking import track
 from pipeline.synth import emg as emg_model
 from pipeline.synth import robot, tracker, truth
 from pipeline.synth.clocks import ROBOT_CLOCK, DeviceClock, regular_times, relation
+from pipeline.synth.cor_tracking import chain_cor, draw_tracking
 from pipeline.synth.motion import make_cor_motion, make_task_motion
 from pipeline.synth.seeds import rng
 from pipeline.synth.spec import CohortSpec
@@ -39,6 +42,7 @@ class TrialData:
     emg_peaks: dict = field(default_factory=dict)  # muscle -> % MVC
     mvc: dict = field(default_factory=dict)  # muscle -> V
     motion: object = None  # the trial's TaskMotion / CorMotion (noise-free model)
+    cor_tracking_rows: list = field(default_factory=list)  # HIL trials: cor_tracking.csv truth
 
 
 @dataclass(frozen=True)
@@ -312,6 +316,7 @@ def task_trial(ctx: Context, task: str, condition: str, *, sensors: bool = True)
         td.sync_rows.append(
             _sync_row(trial, "robot", "aurora", "abrupt-movement", ROBOT_CLOCK, aurora_clock)
         )
+        td.cor_tracking_rows = _cor_truth(ctx, trial, motion, condition == "locked", analysed)
     else:
         td.sync_rows.append(
             _sync_row(trial, "emg", "aurora", "abrupt-movement", emg_clock, aurora_clock)
@@ -335,25 +340,54 @@ def task_trial(ctx: Context, task: str, condition: str, *, sensors: bool = True)
             "data": np.array([[1], [0], [1], [0]]),
             "host_time_s": _host(edges),
         }
-        _robot_stream(ctx, td, motion, task, condition == "locked", t_end)
+        _robot_stream(ctx, td, motion, task, condition == "locked")
     _emg_streams(td, t_emg, t_emg_true, samples, levels, e.muscles)
     _drop_emg_blocks(ctx, td, t_emg)
     _aurora_streams(ctx, td, motion, aurora_clock, t_end + gc.uniform(0, 0.2), g)
     return td
 
 
-def _robot_stream(ctx: Context, td: TrialData, motion, task: str, locked: bool, t_end: float):
-    p, s = ctx.protocol, ctx.spec
-    r = p.devices.robot
-    n = int(np.floor(t_end * r.rate_hz)) + 1
+def _robot_cor(ctx: Context, motion):
+    """Robot sample times (s), the noise-free state there and the chain's O_GH (n, 3) m."""
+    r = ctx.protocol.devices.robot
+    n = int(np.floor(motion.t_end * r.rate_hz)) + 1
     t = regular_times(0.0, r.rate_hz, n)
     st = motion.state(t)
+    model = draw_tracking(ctx.spec, ctx.seed, ctx.subject.index)
+    return t, st, chain_cor(model, t, st["gh"])
+
+
+def _cor_truth(ctx: Context, trial: TrialId, motion, locked: bool, analysed) -> list[dict]:
+    """cor_tracking.csv truth rows: the stage on the noise-free CoR and GH (robot clock)."""
+    t, st, cor = _robot_cor(ctx, motion)
+    if locked:
+        cor = np.broadcast_to(cor[:1], cor.shape)
+    c = ctx.protocol.cor_tracking
+    res = track(
+        t,
+        cor,
+        st["gh"],
+        analysed,
+        np.ones(len(analysed), bool),
+        max_lag_s=c.max_lag_s,
+        lag_min_sd_m=c.lag_min_sd_mm / 1000,
+        subtract_noise=False,  # noise-free: nothing to subtract
+        stream=f"{trial.filename} truth",
+    )
+    ident = {"subject": trial.subject, "task": trial.task, "condition": trial.condition}
+    return [{**ident, "quantity": q, "axis": a, "value": v, "unit": u} for q, a, v, u in res.rows()]
+
+
+def _robot_stream(ctx: Context, td: TrialData, motion, task: str, locked: bool):
+    p, s = ctx.protocol, ctx.spec
+    r = p.devices.robot
+    t, st, cor = _robot_cor(ctx, motion)
     q = robot.encoders(
-        robot.device_model(str(p.robot_model_path)),
+        cached_device_model(str(p.robot_model_path)),
         task,
         locked,
         st["theta_deg"],
-        st["gh"],
+        cor,
         st["yaw"],
         ctx.subject.p7_m,
         joints=r.joints,

@@ -1,6 +1,12 @@
 """Normalised cross-correlation between two equally sampled signals, with sub-sample lag.
 
+Shared by the arm-swing analysis (motor vs arm angle, seed 002) and the CoR tracking stage
+(robot CoR vs P_GH, ``pipeline.stages.cor_tracking``).
+
 Convention: ``r(L)`` is the Pearson correlation of x[k] with y[k + L] over a fixed window of x.
+Multi-channel signals ``(n, c)`` are correlated as one vector signal: the sums of products and
+squares run over all channels (each channel centred on its own mean), so a channel weighs in
+proportion to its variance.
 The lag reported is the L (in s) of the extremum of largest |r|; **lag > 0 means y follows x**
 (y(t) ≈ ±x(t − lag)). The sign of r is kept: two angles measured in opposite senses give r < 0,
 as in seed 002 Table II. The extremum is refined with a parabola through the three samples
@@ -43,19 +49,19 @@ def cross_correlation(
 ) -> XcorrResult:
     """Correlate x[start:stop] with y[start+L : stop+L] for L in [−max_lag, max_lag].
 
-    x, y: (n,) on the same sample times (dt_s apart); the window plus the lags must fit inside
-    [0, n). Each lag uses its own means and standard deviations (Pearson r).
+    x, y: (n,) or (n, c) on the same sample times (dt_s apart); the window plus the lags must
+    fit inside [0, n). Each lag uses its own means and standard deviations (Pearson r).
     """
     n = x.shape[0]
     if start - max_lag < 0 or stop + max_lag > n or stop - start < 3:
         raise ValueError(f"window [{start}, {stop}) ± {max_lag} does not fit in {n} samples")
-    xw = x[start:stop] - x[start:stop].mean()
+    xw = x[start:stop] - x[start:stop].mean(axis=0)
     sx = np.sqrt(np.sum(xw * xw))
     lags = np.arange(-max_lag, max_lag + 1)
     r = np.empty(lags.shape[0])
     for i, lag in enumerate(lags):
         yw = y[start + lag : stop + lag]
-        yw = yw - yw.mean()
+        yw = yw - yw.mean(axis=0)
         r[i] = np.sum(xw * yw) / (sx * np.sqrt(np.sum(yw * yw)))
     i = int(np.argmax(np.abs(r)))
     if 0 < i < r.shape[0] - 1:

@@ -1,0 +1,27 @@
+"""CoR tracking statistics: unlocked vs locked, paired over subjects (seed 000 III-F rule).
+
+Input: ``cor_tracking.csv`` (``subject, task, condition, quantity, axis, value, unit``). Every
+task x quantity x axis measured in both robot conditions is compared with the kinematic metrics'
+rule (:func:`pipeline.stats.kinematic.compare_kinematics`: Shapiro-Wilk on the paired
+differences, then paired t or Wilcoxon signed-rank; medians and change of the tested subjects).
+``lag_s`` is not tested: the locked chain does not move, so it has no lag.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from pipeline.stats.kinematic import compare_kinematics
+from pipeline.tables import COLUMNS
+
+TESTED = ("static_offset", "dynamic_rms", "dynamic_max")
+
+
+def compare_cor_tracking(
+    table: pd.DataFrame, *, alpha: float
+) -> tuple[pd.DataFrame, list[dict[str, str]]]:
+    """stats_cor_tracking.csv rows (unlocked vs locked) and qc records for ``table``."""
+    t = table[table["quantity"].isin(TESTED)].rename(columns={"quantity": "metric"})
+    stats, qc = compare_kinematics(t, alpha=alpha)
+    stats = stats.rename(columns={"metric": "quantity"})
+    return stats.loc[:, list(COLUMNS["stats_cor_tracking.csv"])], qc
