@@ -293,8 +293,9 @@ def test_stats_follow_the_paired_rule_and_skip_the_lag():
     view = cor_tracking_view(table, stats, ("abd-frontal",), ("baseline", "unlocked", "locked"))
     assert view.columns[1] == "quantity" and "unlocked median [IQR]" in view.columns
     assert "baseline median [IQR]" not in view.columns
-    lag = [r for r in view.rows if r[1] == "lag_s"]
+    lag = [r for r in view.rows if r[1] == "lag"]
     assert lag and lag[0][view.columns.index("test (unlocked vs locked)")] == "no test"
+    assert lag[0][view.columns.index("unit")] == "ms" and lag[0][5].startswith("50.0")
 
 
 def test_figure_draws_both_conditions_and_skips_without_data():

@@ -102,8 +102,12 @@ def cor_tracking_view(
 ) -> TableView:
     """Group table: median [IQR] per robot condition, unlocked-vs-locked test per row."""
     robot = [c for c in conditions if c in ROBOT_CONDITIONS]
+    shown = cor.rename(columns={"quantity": "metric"})
+    lag = shown["metric"] == "lag_s"  # tens of ms: shown in ms, not as 0.1 s
+    shown.loc[lag, "value"] = pd.to_numeric(shown.loc[lag, "value"]) * 1000
+    shown.loc[lag, ["metric", "unit"]] = ["lag", "ms"]
     view = kinematics_view(
-        cor.rename(columns={"quantity": "metric"}),
+        shown,
         stats.rename(columns={"quantity": "metric"}),
         tasks,
         robot,
@@ -115,7 +119,7 @@ def cor_tracking_view(
         columns=(view.columns[0], "quantity", *view.columns[2:]),
         table_id="table-cor-tracking",
         note="static_offset: mean CoR − P_GH over the analysed cycles; dynamic_rms / "
-        "dynamic_max: the remaining error; lag_s: delay of the CoR behind P_GH (not tested: "
+        "dynamic_max: the remaining error; lag: delay of the CoR behind P_GH (not tested: "
         "a locked chain does not move). " + view.note,
     )
 
