@@ -93,6 +93,13 @@ def test_lag_min_sd_drops_axes_that_barely_move():
     assert np.isnan(res.lag_xyz[1]) and np.isfinite(res.lag_xyz[0])
 
 
+def test_max_lag_bounds_the_search():
+    t, gh, cor, cycles = _setup(delay_s=0.3)
+    assert _track(t, cor, gh, cycles).lag_3d == pytest.approx(0.3, abs=1e-3)
+    edge = _track(t, cor, gh, cycles, max_lag_s=0.2)  # the peak lies beyond the searched range
+    assert np.isnan(edge.lag_3d) and np.all(np.isnan(edge.lag_xyz))
+
+
 def test_noise_subtraction_recovers_the_noise_free_rms():
     t, gh, cor, cycles = _setup()
     clean = _track(t, cor, gh, cycles)
@@ -185,6 +192,17 @@ def test_spec_without_the_table_keeps_the_chain_on_gh():
     assert draw_tracking(bare, 1, 0) is None
     gh = np.random.default_rng(0).normal(size=(10, 3))
     assert chain_cor(None, np.arange(10.0), gh) is gh
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("deadband_mm", [2.0, 1.0]), ("time_constant_s", [-0.1, 0.1]), ("donning_offset_sd_mm", [1])],
+)
+def test_bad_spec_values_name_the_key(key, value):
+    spec = load_cohort_spec(PAPER)
+    data = {**spec.data, "cor_tracking": {**spec.data["cor_tracking"], key: value}}
+    with pytest.raises(ProtocolError, match=f"paper-cohort.toml:cor_tracking.{key}: must"):
+        draw_tracking(dataclasses.replace(spec, data=data), 1, 0)
 
 
 def test_tracking_model_draws_and_the_streams_it_leaves_alone():

@@ -15,7 +15,8 @@ self-aligning chain exists to remove (docs/method.md, "CoR tracking"):
 - lag: the delay of the robot CoR behind P_GH by normalised cross-correlation with parabolic
   sub-sample refinement (``pipeline.stages.xcorr``), per axis and for the 3-D vector signal, s
   (> 0: the CoR follows). An axis (or the whole CoR) that moves less than a threshold has no
-  lag: a frozen chain (the locked condition) has nothing to correlate.
+  lag: a frozen chain (the locked condition) has nothing to correlate; nor has a peak at the
+  edge of the searched range (the true lag lies beyond it).
 
 Pure arrays in and out; the encoder gap policy follows the tracker's (``pipeline.stages.gaps``):
 short gaps interpolated, cycles touching longer ones excluded.
@@ -142,13 +143,17 @@ def _lag(gh, cor, t_s, cycles, max_lag_s: float, min_sd_m: float, stream: str):
     win = slice(start - max_lag, stop + max_lag)
     if not (np.all(np.isfinite(gh[win])) and np.all(np.isfinite(cor[win]))):
         raise StageError("cor-lag-gap", f"{stream}: samples missing around the analysed cycles")
+
+    def lag(x, y) -> float:  # a peak at the edge of the searched range is no estimate
+        r = cross_correlation(x, y, start, stop, max_lag, dt)
+        return r.lag_s if abs(r.lag_s) < max_lag * dt - 1e-9 else np.nan
+
     moves = np.std(cor[start:stop], axis=0) >= min_sd_m
     lag_xyz = np.full(3, np.nan)
     for k in np.flatnonzero(moves):
-        lag_xyz[k] = cross_correlation(gh[:, k], cor[:, k], start, stop, max_lag, dt).lag_s
+        lag_xyz[k] = lag(gh[:, k], cor[:, k])
     total = np.sqrt(np.sum(np.var(cor[start:stop], axis=0))) >= min_sd_m
-    lag_3d = cross_correlation(gh, cor, start, stop, max_lag, dt).lag_s if total else np.nan
-    return lag_xyz, float(lag_3d)
+    return lag_xyz, float(lag(gh, cor) if total else np.nan)
 
 
 def track(

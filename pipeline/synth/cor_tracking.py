@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.errors import ProtocolError
 from pipeline.synth.seeds import rng
 from pipeline.synth.spec import CohortSpec
 
@@ -38,14 +39,22 @@ class TrackingModel:
     time_constant_s: float
 
 
+def _range(spec: CohortSpec, key: str) -> np.ndarray:
+    """[low, high] of a uniform draw, 0 <= low <= high; ProtocolError naming file:key."""
+    lo_hi = spec.vec(SECTION, key, n=2)
+    if not 0 <= lo_hi[0] <= lo_hi[1]:
+        raise ProtocolError(f"{spec.path}:{SECTION}.{key}: must be [low, high], 0 <= low <= high")
+    return lo_hi
+
+
 def draw_tracking(spec: CohortSpec, seed: int, subject_index: int) -> TrackingModel | None:
     """The subject's tracking model, or None when the spec has no ``[cor_tracking]`` table."""
     if spec.get(SECTION, default=None) is None:
         return None
     g = rng(seed, subject_index, "cor-tracking")
     sd = spec.vec(SECTION, "donning_offset_sd_mm", n=3) / 1000
-    band = spec.vec(SECTION, "deadband_mm", n=2) / 1000
-    tau = spec.vec(SECTION, "time_constant_s", n=2)
+    band = _range(spec, "deadband_mm") / 1000
+    tau = _range(spec, "time_constant_s")
     return TrackingModel(
         offset_m=g.normal(0.0, 1.0, 3) * sd,
         deadband_m=float(g.uniform(*band)),
