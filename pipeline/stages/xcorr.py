@@ -1,6 +1,6 @@
 """Normalised cross-correlation between two equally sampled signals, with sub-sample lag.
 
-Shared by the arm-swing analysis (motor vs arm angle, seed 002) and the CoR tracking stage
+Shared by the arm-swing analysis (motor vs arm angle) and the CoR tracking stage
 (robot CoR vs P_GH, ``pipeline.stages.cor_tracking``).
 
 Convention: ``r(L)`` is the Pearson correlation of x[k] with y[k + L] over a fixed window of x.

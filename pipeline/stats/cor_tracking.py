@@ -1,4 +1,4 @@
-"""CoR tracking statistics: unlocked vs locked, paired over subjects (seed 000 III-F rule).
+"""CoR tracking statistics: unlocked vs locked, paired over subjects (Pan et al., III-F rule).
 
 Input: ``cor_tracking.csv`` (``subject, task, condition, quantity, axis, value, unit``). Every
 task x quantity x axis measured in both robot conditions is compared with the kinematic metrics'
