@@ -429,6 +429,74 @@ def analyse_task(
     return Outcome(rows.tables, TaskSummary(trial, means, int(keep.sum())))
 
 
+@dataclass(frozen=True)
+class TaskSeries:
+    """A task trial's kinematics and EMG on its reference clock (s), for export.
+
+    clock: "robot" or "emg", the reference clock. tracker_t: (m,) tracker sample times.
+    origins_m: sensor name -> (m, 3) sensor origin in frame O (m), gap-filled, NaN in long gaps.
+    p_gh_m: (m, 3) GH centre in O (m). theta_t, theta_rad: (n,) limb-angle times and values.
+    joints: the robot joint stream (robot clock = reference clock) or None without the robot.
+    emg_t: (k,) EMG sample times; emg: the raw EMG stream (V).
+    bounds_s: (c + 1,) cycle boundaries; excluded: (c,) cycles left out of the analysis.
+    """
+
+    clock: str
+    tracker_t: np.ndarray
+    origins_m: dict[str, np.ndarray]
+    p_gh_m: np.ndarray
+    theta_t: np.ndarray
+    theta_rad: np.ndarray
+    joints: Stream | None
+    emg_t: np.ndarray
+    emg: Stream
+    bounds_s: np.ndarray
+    excluded: np.ndarray
+
+
+def task_series(
+    path: Path,
+    trial: TrialId,
+    protocol: Protocol,
+    calib: calibrate.TrackerCalibration,
+    gh: ghfit.SphereFit,
+) -> TaskSeries:
+    """The time series ``analyse_task`` computes on the way to its tables (same stages)."""
+    rec = _open(path, trial, protocol)
+    rows = _Rows(trial)
+    tracker = _tracker(rec, protocol, rows)
+    raw = rec.stream("/emg/raw")
+    clocks = _task_clocks(rec, trial, protocol, tracker, raw, rows)
+    _, bounds, keep = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
+    a = protocol.devices.aurora
+    origins = {
+        name: calibrate.poses_to_frame_o(
+            calib.T_S_O, tracker.position[name], tracker.quaternion[name]
+        )[0]
+        for name in a.sensors
+    }
+    p_gh = ghfit.gh_trajectory(
+        calib.T_S_O,
+        tracker.position[a.acromion_sensor],
+        tracker.quaternion[a.acromion_sensor],
+        gh.center_m,
+    )
+    robot = trial.condition in protocol.robot_conditions
+    return TaskSeries(
+        clock="robot" if robot else "emg",
+        tracker_t=clocks.trk_t,
+        origins_m=origins,
+        p_gh_m=p_gh,
+        theta_t=clocks.theta_t,
+        theta_rad=clocks.theta,
+        joints=rec.stream("/robot/joints") if robot else None,
+        emg_t=clocks.emg_t,
+        emg=raw,
+        bounds_s=bounds,
+        excluded=~keep,
+    )
+
+
 def _task_clocks(
     rec: Recording,
     trial: TrialId,

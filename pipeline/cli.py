@@ -25,6 +25,7 @@ COMMANDS = {
     "kinematics": "pipeline.commands.kinematics",
     "record": "pipeline.commands.record",
     "replay": "pipeline.commands.replay",
+    "export": "pipeline.commands.export",
 }
 
 

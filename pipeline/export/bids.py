@@ -28,9 +28,9 @@ import pandas as pd
 
 from pipeline import __version__
 from pipeline.atomic import atomic_path, write_bytes, write_text
-from pipeline.errors import UsageError
+from pipeline.errors import ExocompatError, UsageError
 from pipeline.export.edf import edf_bytes
-from pipeline.export.source import StudySource, check_outdir, open_study
+from pipeline.export.source import ExportResult, StudySource, check_outdir, open_study
 from pipeline.layout import TrialId
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
@@ -450,8 +450,10 @@ def _study_files(root: Path, source: StudySource) -> None:
         write_bytes(src / source.study.protocol_ref, ref.read_bytes())
 
 
-def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) -> int:
-    """Write the study at ``study_root`` as a BIDS dataset in ``out_dir``; return the trial count.
+def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) -> ExportResult:
+    """Write the study at ``study_root`` as a BIDS dataset in ``out_dir``.
+
+    A trial that cannot be read is left out and named in ``ExportResult.skipped``.
 
     results: the output folder of ``exocompat run`` on this study. Its tables go to
     ``derivatives/exocompat/tables/`` and its cycle boundaries into events.tsv; without it the
@@ -465,8 +467,13 @@ def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) ->
         path = Path(results) / "tables" / "cycles.csv"
         cycles = pd.read_csv(path, keep_default_na=False) if path.is_file() else None
     scans: dict[str, list[str]] = {}
+    skipped = []
     for trial, path in source.trials.items():
-        rec = load_recording(path)
+        try:
+            rec = load_recording(path)
+        except ExocompatError as exc:
+            skipped.append(f"{trial.label}: left out: {exc}")
+            continue
         names = trial_names(trial)
         manifest: dict[str, dict] = {}
         files = _write_motion(root, names, trial, rec, manifest)
@@ -490,7 +497,7 @@ def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) ->
     _study_files(root, source)
     if results is not None:
         _derivatives(root, Path(results), source)
-    return len(source.trials)
+    return ExportResult(len(source.trials) - len(skipped), tuple(skipped))
 
 
 def _write_recording_json(root: Path, names: TrialNames, rec: Recording, manifest: dict) -> None:
@@ -510,6 +517,7 @@ def _write_recording_json(root: Path, names: TrialNames, rec: Recording, manifes
         root / "sourcedata" / names.subject / f"{names.stem()}_recording.json",
         {
             "source": rec.path.name,
+            "recovered": rec.recovered,
             "metadata": {k: v for k, v in rec.metadata.items()},
             "streams": streams,
         },

@@ -11,6 +11,14 @@ from pipeline.protocol import Protocol, Study, load_protocol, load_study
 
 
 @dataclass(frozen=True)
+class ExportResult:
+    """What an export wrote: the trial count, and one line per trial it had to leave out."""
+
+    written: int
+    skipped: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class StudySource:
     """A study to export: its folder, protocol and the trial files found (in trial order)."""
 

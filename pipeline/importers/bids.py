@@ -109,7 +109,8 @@ def import_trial(root: Path, manifest_path: Path, study_dir: Path) -> Path:
             t, d, v, drop = _with_dropped_blocks(t, d, v, spec["gaps"], block_samples, 1 / rate)
         streams[topic] = {"time_s": t, "data": d, "valid": v, "drop_blocks": drop}
     t0 = min((s["time_s"][0] for s in streams.values() if s["time_s"].size), default=0.0)
-    with RecordingWriter(out, trial=trial, devices=devices) as w:
+    w = RecordingWriter(out, trial=trial, devices=devices)
+    try:
         for topic, spec in sorted(manifest["streams"].items()):
             w.add_stream(
                 topic,
@@ -121,6 +122,13 @@ def import_trial(root: Path, manifest_path: Path, study_dir: Path) -> Path:
             # Log times: device time from the earliest first sample (the writer needs >= 0).
             streams[topic]["host_time_s"] = np.maximum(streams[topic]["time_s"] - t0, 0.0)
         w.write_streams(streams)
+    except BaseException:
+        w.abort()
+        raise
+    if manifest.get("recovered"):
+        w.abort()  # recovered from an unfinished file: written unfinished again, reported alike
+    else:
+        w.close()
     return out
 
 
