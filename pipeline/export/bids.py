@@ -442,12 +442,16 @@ def _derivatives(root: Path, results: Path, source: StudySource) -> None:
 
 
 def _study_files(root: Path, source: StudySource) -> None:
-    """study.toml (and a protocol file kept in the study folder) for the way back."""
+    """study.toml, a protocol file kept in the study folder and ground truth, for the way back."""
     src = root / "sourcedata"
     write_bytes(src / "study.toml", (source.study.root / "study.toml").read_bytes())
     ref = source.study.root / source.study.protocol_ref
     if ref.is_file() and source.study.root in ref.resolve().parents:
         write_bytes(src / source.study.protocol_ref, ref.read_bytes())
+    truth = source.study.root / "ground_truth"  # a synthetic study's truth tables
+    for f in sorted(truth.rglob("*")) if truth.is_dir() else []:
+        if f.is_file():
+            write_bytes(src / "ground_truth" / f.relative_to(truth), f.read_bytes())
 
 
 def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) -> ExportResult:

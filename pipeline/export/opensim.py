@@ -2,7 +2,7 @@
 
 ``SUBJECT/<trial>.trc``: the tracker sensor origins and the GH centre P_GH as markers in the
 robot frame O (mm), resampled onto a regular grid at the tracker's nominal rate on the trial's
-reference clock (docs/method.md); frames inside a long tracker dropout are empty (missing).
+reference clock (docs/method.md); frames inside a long tracker dropout are ``NaN`` (missing).
 ``SUBJECT/<trial>.mot``: the limb angle and, with the robot, its joint angles (deg), at the
 limb angle's own sample times. Formats: OpenSim's TRC and Storage (.mot) files, as read by
 ``TimeSeriesTableVec3`` and ``Storage``.
@@ -21,8 +21,8 @@ from pipeline.export.source import ExportResult, check_outdir, open_study
 
 
 def _num(x: float) -> str:
-    """Shortest text that reads back to the same float64; empty for NaN (a missing marker)."""
-    return "" if x != x else repr(float(x))
+    """Shortest text that reads back to the same float64; ``NaN`` for a missing marker."""
+    return "NaN" if x != x else repr(float(x))
 
 
 def trc_text(name: str, time_s: np.ndarray, markers_mm: dict[str, np.ndarray], rate_hz: float):

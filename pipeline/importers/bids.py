@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pipeline.atomic import write_bytes
 from pipeline.errors import RecordingError, StudyError, UsageError
 from pipeline.layout import TrialId
 from pipeline.recording.writer import DEFAULT_BLOCK_S, RecordingWriter
@@ -33,7 +34,6 @@ def _read_table(path: Path, *, header: bool) -> np.ndarray:
             na_values=[MISSING],
             keep_default_na=False,
             dtype=np.float64,
-            float_precision="round_trip",
         )
     except (OSError, ValueError) as exc:
         raise RecordingError(path, f"not a readable TSV of numbers ({exc})") from None
@@ -72,7 +72,7 @@ def _stream_samples(
     """(time_s (n,), data (n, c), valid (n,)) of one stream from its BIDS file."""
     if "events" in spec:
         path = root / spec["events"]
-        events = pd.read_csv(path, sep="\t", keep_default_na=False, float_precision="round_trip")
+        events = pd.read_csv(path, sep="\t", keep_default_na=False)
         rows = events[events["trial_type"] == spec["trial_type"]]
         t = rows["time_s"].to_numpy(dtype=np.float64)
         return t, rows["value"].to_numpy(dtype=np.float64)[:, None], np.ones(t.size, dtype=bool)
@@ -152,5 +152,9 @@ def import_bids_dataset(bids_dir: str | Path, study_dir: str | Path) -> list[Pat
         raise StudyError(f"{src / 'study.toml'}: missing (the export keeps the study file there)")
     study.mkdir(parents=True, exist_ok=True)
     for extra in sorted(src.glob("*.toml")):
-        (study / extra.name).write_bytes(extra.read_bytes())
+        write_bytes(study / extra.name, extra.read_bytes())
+    truth = src / "ground_truth"  # a synthetic study's truth tables
+    for f in sorted(truth.rglob("*")) if truth.is_dir() else []:
+        if f.is_file():
+            write_bytes(study / "ground_truth" / f.relative_to(truth), f.read_bytes())
     return [import_trial(root, m, study) for m in manifests]
