@@ -17,11 +17,12 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
+from pipeline.errors import RecordingError, UsageError
 from pipeline.export.bids import bids_label, export_bids
 from pipeline.export.edf import edf_bytes, to_digital
 from pipeline.export.series import GH_MARKER, frame_grid, resample, study_series
 from pipeline.export.source import open_study
-from pipeline.importers.bids import import_bids_dataset
+from pipeline.importers.bids import import_bids_dataset, import_trial
 from pipeline.layout import TrialId
 from pipeline.recording.reader import load_recording
 from pipeline.study import run_study
@@ -102,6 +103,8 @@ def test_bids_layout_and_tables(bids, study):
     assert set(channels["type"]) == {"LATENCY", "POS", "ORNT", "MISC"}
     motion = pd.read_csv(sub / "motion" / f"{stem}_motion.tsv", sep="\t", header=None)
     assert motion.shape[1] == len(channels)  # one column per channel
+    emg = json.loads((sub / "emg" / "sub-02_task-abdfrontal_acq-locked_emg.json").read_text())
+    assert emg["PowerLineFrequency"] == open_study(study / "study").protocol.emg.notch_hz == 50.0
     sidecar = json.loads((sub / "motion" / f"{stem}_motion.json").read_text())
     assert sidecar["SamplingFrequency"] == 40.0 and sidecar["TrackingSystemName"] == "NDI Aurora"
     robot = pd.read_csv(
@@ -199,15 +202,17 @@ def test_bids_export_imported_again_gives_the_same_tables(bids, study):
     assert _tables(study / "again-out", again) == _tables(study / "out", study / "study")
 
 
-def test_import_refuses_a_non_export_and_a_full_folder(tmp_path, bids):
-    from pipeline.errors import UsageError
-
+def test_import_refuses_a_non_export_a_full_folder_and_a_bad_description(tmp_path, bids):
     with pytest.raises(UsageError, match="not a BIDS dataset exported by exocompat"):
         import_bids_dataset(tmp_path, tmp_path / "x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "a").write_text("")
     with pytest.raises(UsageError, match="must be new or empty"):
         import_bids_dataset(bids[0], tmp_path / "full")
+    bad = tmp_path / "bad_recording.json"
+    bad.write_text('{"metadata": {}}')
+    with pytest.raises(RecordingError, match="bad_recording.json: malformed recording description"):
+        import_trial(bids[0], bad, tmp_path / "study")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -369,3 +374,18 @@ def test_lossless_emg_copy_is_gzip(bids):
     path = root / "sourcedata/sub-03/sub-03_task-mvcPM_emg.tsv.gz"
     with gzip.open(path, "rt") as handle:
         assert handle.readline().startswith("time_s\traw_TD")
+
+
+def test_an_unreadable_trial_is_left_out_and_the_rest_exported(tmp_path, study, capsys):
+    part = tmp_path / "part"
+    (part / "sub-02").mkdir(parents=True)
+    (part / "study.toml").write_text(
+        '[study]\nname = "part"\nprotocol = "nesm-gamma"\nsubjects = ["sub-02"]\n'
+    )
+    shutil.copy(study / "study/sub-02/sub-02_task-calib.mcap", part / "sub-02")
+    (part / "sub-02/sub-02_task-cor.mcap").write_bytes(b"not an mcap file")
+    assert main(["export", str(part), "--to", "bids", str(tmp_path / "b")]) == 1
+    err = capsys.readouterr().err
+    assert "sub-02 cor: left out:" in err and "sub-02_task-cor.mcap" in err
+    assert (tmp_path / "b/sub-02/motion/sub-02_task-calib_tracksys-aurora_motion.tsv").is_file()
+    assert not list((tmp_path / "b").rglob("*task-cor*"))

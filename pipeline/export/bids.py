@@ -119,10 +119,6 @@ def _masked(stream: Stream) -> np.ndarray:
     return data
 
 
-def _rate(streams: list[Stream]) -> float:
-    return float(streams[0].nominal_rate_hz or 0.0)
-
-
 def _duration_s(stream: Stream) -> float:
     return float(stream.time_s[-1] - stream.time_s[0]) if stream.n_samples else 0.0
 
@@ -179,7 +175,7 @@ def _motion_sidecar(names: TrialNames, streams, desc: dict, channels: pd.DataFra
     sidecar = {
         "TaskName": names.task,
         "TaskDescription": f"exocompat task {task}",
-        "SamplingFrequency": _rate(streams),
+        "SamplingFrequency": float(streams[0].nominal_rate_hz),
         "Manufacturer": desc.get("model", "n/a"),
         "DeviceSerialNumber": str(desc.get("serial", "n/a")),
         "TrackingSystemName": desc.get("model", "n/a"),
@@ -245,65 +241,71 @@ def _edf_signals(raw: Stream, digital: Stream | None, limit_v: float) -> list[di
     return signals
 
 
-def _write_emg(root: Path, names: TrialNames, trial: TrialId, rec: Recording, manifest: dict):
+def _emg_sidecar(names: TrialNames, trial: TrialId, raw: Stream, desc: dict, mains_hz: float):
+    return {
+        "TaskName": names.task,
+        "TaskDescription": f"exocompat task {trial.task}",
+        "SamplingFrequency": raw.nominal_rate_hz,
+        "PowerLineFrequency": mains_hz,
+        "SoftwareFilters": "n/a",
+        "Manufacturer": desc.get("model", "n/a"),
+        "DeviceSerialNumber": str(desc.get("serial", "n/a")),
+        "EMGChannelCount": len(raw.channels),
+        "EMGReference": "bipolar",
+        "EMGGround": "n/a",
+        "EMGPlacementScheme": "Other",
+        "EMGPlacementSchemeDescription": "one bipolar wireless probe per muscle; channel "
+        "names are the muscles",
+        "RecordingDuration": _duration_s(raw),
+        "RecordingType": "continuous",
+    }
+
+
+def _write_lossless_emg(root: Path, names: TrialNames, streams: list[Stream], manifest: dict):
+    """The EMG device's streams at their recorded values and device times (``.tsv.gz``)."""
+    raw = streams[0]
+    rel = f"sourcedata/{names.subject}/{names.stem()}_emg.tsv.gz"
+    table = pd.DataFrame({"time_s": raw.time_s})
+    for s in streams:
+        if s.n_samples != raw.n_samples or not np.array_equal(s.time_s, raw.time_s):
+            raise UsageError(f"{s.topic}: samples not aligned with {raw.topic}")
+        first = table.shape[1]
+        values = _masked(s)
+        for j, ch in enumerate(s.channels):
+            table[f"{s.topic.rsplit('/', 1)[-1]}_{ch}"] = values[:, j]
+        manifest[s.topic] = {
+            "file": rel,
+            "time_column": 0,
+            "columns": list(range(first, table.shape[1])),
+        }
+    _write_tsv(root / rel, table, compression={"method": "gzip", "compresslevel": 1, "mtime": 0})
+
+
+def _write_emg(root: Path, names: TrialNames, trial: TrialId, rec: Recording, mains_hz, manifest):
+    """The EDF file, its channels and sidecar, and the lossless copy; the data files written."""
     raw = rec.streams.get("/emg/raw")
     if raw is None or not raw.n_samples:
         return []
     digital = rec.streams.get("/emg/digital")
+    streams = [raw] + ([digital] if digital is not None else [])
+    _write_lossless_emg(root, names, streams, manifest)
     desc = rec.devices.get("emg", {})
     limit = float(desc.get("adc_limit_v") or np.nanmax(np.abs(_masked(raw))) or 1.0)
-    stem = names.stem()
-    folder = root / names.subject / "emg"
+    stem, folder = names.stem(), root / names.subject / "emg"
     signals = _edf_signals(raw, digital, limit)
     write_bytes(folder / f"{stem}_emg.edf", edf_bytes(signals, raw.nominal_rate_hz, trial.label))
-    rows = [
-        {"name": s["label"], "type": "EMG", "units": s["unit"], "status": "good"}
-        for s in signals[: len(raw.channels)]
-    ]
-    rows += [{"name": "trigger", "type": "TRIG", "units": "n/a", "status": "good"}] * (
-        len(signals) - len(raw.channels)
-    )
-    _write_tsv(folder / f"{stem}_channels.tsv", pd.DataFrame(rows))
-    _write_json(
-        folder / f"{stem}_emg.json",
+    channels = pd.DataFrame(
         {
-            "TaskName": names.task,
-            "TaskDescription": f"exocompat task {trial.task}",
-            "SamplingFrequency": raw.nominal_rate_hz,
-            "PowerLineFrequency": 50,
-            "SoftwareFilters": "n/a",
-            "Manufacturer": desc.get("model", "n/a"),
-            "DeviceSerialNumber": str(desc.get("serial", "n/a")),
-            "EMGChannelCount": len(raw.channels),
-            "TRIGChannelCount": len(signals) - len(raw.channels),
-            "EMGReference": "bipolar",
-            "EMGGround": "n/a",
-            "EMGPlacementScheme": "Other",
-            "EMGPlacementSchemeDescription": "one bipolar wireless probe per muscle "
-            "(SENIAM); channel names are the muscles",
-            "RecordingDuration": _duration_s(raw),
-            "RecordingType": "continuous",
-        },
-    )
-    # The lossless copy: every stream of the EMG device at its recorded values and times.
-    src = pd.DataFrame({"time_s": raw.time_s})
-    streams = [raw] + ([digital] if digital is not None else [])
-    col = 1
-    for s in streams:
-        if s.n_samples != raw.n_samples or not np.array_equal(s.time_s, raw.time_s):
-            raise UsageError(f"{rec.path} [{s.topic}]: samples not aligned with {raw.topic}")
-        vals = _masked(s)
-        for j, ch in enumerate(s.channels):
-            src[f"{s.topic.rsplit('/', 1)[-1]}_{ch}"] = vals[:, j]
-        rel = f"sourcedata/{names.subject}/{stem}_emg.tsv.gz"
-        manifest[s.topic] = {
-            "file": rel,
-            "time_column": 0,
-            "columns": list(range(col, col + len(s.channels))),
+            "name": [s["label"] for s in signals],
+            "type": ["EMG"] * len(raw.channels) + ["TRIG"] * (len(signals) - len(raw.channels)),
+            "units": [s["unit"] or "n/a" for s in signals],
+            "status": "good",
         }
-        col += len(s.channels)
-    path = root / "sourcedata" / names.subject / f"{stem}_emg.tsv.gz"
-    _write_tsv(path, src, compression={"method": "gzip", "compresslevel": 1, "mtime": 0})
+    )
+    _write_tsv(folder / f"{stem}_channels.tsv", channels)
+    sidecar = _emg_sidecar(names, trial, raw, desc, mains_hz)
+    sidecar["TRIGChannelCount"] = len(signals) - len(raw.channels)
+    _write_json(folder / f"{stem}_emg.json", sidecar)
     return [f"emg/{stem}_emg.edf"]
 
 
@@ -481,7 +483,7 @@ def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) ->
         names = trial_names(trial)
         manifest: dict[str, dict] = {}
         files = _write_motion(root, names, trial, rec, manifest)
-        files += _write_emg(root, names, trial, rec, manifest)
+        files += _write_emg(root, names, trial, rec, source.protocol.emg.notch_hz, manifest)
         events = _events(rec, trial, cycles)
         if len(events) and files:
             # At the subject level the events apply to the trial's motion and EMG files alike.
@@ -522,7 +524,7 @@ def _write_recording_json(root: Path, names: TrialNames, rec: Recording, manifes
         {
             "source": rec.path.name,
             "recovered": rec.recovered,
-            "metadata": {k: v for k, v in rec.metadata.items()},
+            "metadata": dict(rec.metadata),
             "streams": streams,
         },
     )

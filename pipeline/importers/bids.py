@@ -86,13 +86,19 @@ def _stream_samples(
 
 
 def import_trial(root: Path, manifest_path: Path, study_dir: Path) -> Path:
-    """Write the MCAP file one ``*_recording.json`` describes into ``study_dir``; its path."""
+    """Write the MCAP file one ``*_recording.json`` describes into ``study_dir``; its path.
+
+    RecordingError naming the file when the description or a data file it names is unusable.
+    """
     try:
-        manifest = json.loads(manifest_path.read_text())
+        return _import_trial(root, json.loads(manifest_path.read_text()), study_dir)
     except (OSError, ValueError) as exc:
-        raise RecordingError(
-            manifest_path, f"not a readable recording description ({exc})"
-        ) from None
+        raise RecordingError(manifest_path, f"cannot rebuild the recording ({exc})") from None
+    except (KeyError, TypeError, IndexError) as exc:
+        raise RecordingError(manifest_path, f"malformed recording description ({exc!r})") from None
+
+
+def _import_trial(root: Path, manifest: dict, study_dir: Path) -> Path:
     meta = manifest["metadata"]
     trial = meta["trial"]
     out = TrialId(trial["subject"], trial["task"], trial["condition"]).path(study_dir)
