@@ -5,7 +5,7 @@ Layout per trial (``T`` the task label, ``C`` the condition as ``acq-``; docs/ex
     sub-01/motion/sub-01_task-T_tracksys-aurora_acq-C_motion.tsv   (+ _channels.tsv, _motion.json)
     sub-01/motion/sub-01_task-T_tracksys-robot_acq-C_motion.tsv    (trials with the robot)
     sub-01/emg/sub-01_task-T_acq-C_emg.edf                         (+ _channels.tsv, _emg.json)
-    sub-01/emg/sub-01_task-T_acq-C_events.tsv                      (sync events, cycle boundaries)
+    sub-01/sub-01_task-T_acq-C_events.tsv                          (sync events, cycle boundaries)
     sourcedata/sub-01/sub-01_task-T_acq-C_recording.json           (how to rebuild the MCAP file)
     sourcedata/sub-01/sub-01_task-T_acq-C_emg.tsv.gz               (EMG exactly as recorded)
 

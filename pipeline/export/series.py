@@ -38,13 +38,15 @@ def study_series(source: StudySource) -> Iterator[TrialSeries]:
         tasks = [t for t in trials if t.condition]
         if not tasks:
             continue
-        try:
-            calib = analysis.analyse_calib(trials[TrialId(subject, "calib")], protocol).payload
-            gh = analysis.analyse_cor(trials[TrialId(subject, "cor")], protocol).payload
-        except KeyError as exc:
+        calib_t, cor_t = TrialId(subject, "calib"), TrialId(subject, "cor")
+        missing = [t.task for t in (calib_t, cor_t) if t not in trials]
+        if missing:
             for t in tasks:
-                yield TrialSeries(t, None, f"{t.label}: left out: no {exc.args[0].task} trial")
+                yield TrialSeries(t, None, f"{t.label}: left out: no {missing[0]} trial")
             continue
+        try:
+            calib = analysis.analyse_calib(trials[calib_t], protocol).payload
+            gh = analysis.analyse_cor(trials[cor_t], protocol).payload
         except ExocompatError as exc:
             for t in tasks:
                 yield TrialSeries(t, None, f"{t.label}: left out: calibration failed: {exc}")
