@@ -251,13 +251,19 @@ def test_resample_and_grid():
 
 
 @pytest.fixture(scope="module")
+def osim():
+    osim = pytest.importorskip("opensim")
+    osim.Logger.removeFileSink()  # else OpenSim writes opensim.log into the working directory
+    return osim
+
+
+@pytest.fixture(scope="module")
 def opensim_out(study):
     assert main(["export", str(study / "study"), "--to", "opensim", str(study / "osim")]) == 1
     return study / "osim"
 
 
-def test_opensim_reads_every_trc_and_mot(opensim_out, series):
-    osim = pytest.importorskip("opensim")
+def test_opensim_reads_every_trc_and_mot(osim, opensim_out):
     trcs, mots = sorted(opensim_out.rglob("*.trc")), sorted(opensim_out.rglob("*.mot"))
     assert len(trcs) == len(mots) == 25
     for trc, mot in zip(trcs, mots, strict=True):
@@ -275,8 +281,7 @@ def _trc_values(osim, path: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     return labels, np.asarray(table.getIndependentColumn()), values
 
 
-def test_opensim_values_round_trip(opensim_out, series):
-    osim = pytest.importorskip("opensim")
+def test_opensim_values_round_trip(osim, opensim_out, series):
     trial = TrialId("sub-01", "abd-frontal", "baseline")  # with a long UA dropout
     s = series[trial].series
     labels, time, values = _trc_values(osim, opensim_out / "sub-01" / f"{_stem(trial)}.trc")
