@@ -48,7 +48,7 @@ def edf_bytes(signals: list[dict], rate_hz: float, recording_id: str) -> bytes:
             _field("0", 8),
             _field("X X X X", 80),
             _field(f"Startdate X X X {recording_id}"[:80], 80),
-            _field("01.01.85", 8),
+            _field("01.01.85", 8),  # no recording date kept: EDF+'s anonymised start date
             _field("00.00.00", 8),
             _field(256 * (1 + ns), 8),
             _field("", 44),
