@@ -26,6 +26,7 @@ COMMANDS = {
     "record": "pipeline.commands.record",
     "replay": "pipeline.commands.replay",
     "import": "pipeline.commands.import_",
+    "export": "pipeline.commands.export",
 }
 
 

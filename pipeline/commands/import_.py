@@ -10,6 +10,9 @@ or columns that map to nothing are listed. Source files are only read.
 Whole study: ``exocompat import --batch IMPORT.toml`` with one ``[[trial]]`` table per trial
 (docs/import.md). A trial that fails is reported and the others are still imported.
 
+A BIDS dataset written by ``exocompat export --to bids``: ``exocompat import --format bids DIR
+--out STUDY`` rebuilds the whole study (docs/export.md).
+
 Exit 0 when every trial was imported, 1 when a source could not be imported, 2 for usage errors.
 """
 
@@ -22,14 +25,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 from pipeline.errors import ExocompatError, UsageError
+from pipeline.importers.bids import import_bids_dataset
 from pipeline.importers.common import DEFAULT_MAPS, load_map, maps_by_format
 from pipeline.importers.trial import import_trial
 from pipeline.layout import TrialId
 
-HELP = "import XDF, NDI Track CSV, C3D or CSV recordings into a study folder"
+HELP = "import XDF, NDI Track CSV, C3D, CSV or exocompat BIDS recordings into a study folder"
 
 #: Formats imported a whole dataset folder at a time: name -> function(source_dir, study_dir).
-DATASET_FORMATS: dict[str, Callable[[Path, Path], object]] = {}
+DATASET_FORMATS: dict[str, Callable[[Path, Path], object]] = {"bids": import_bids_dataset}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
