@@ -31,6 +31,7 @@ from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial
 from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is_usable
 from pipeline.stats.emg import compare_emg
 from pipeline.stats.kinematic import compare_kinematics
+from pipeline.stats.spm import SpmSettings, spm_tables
 from pipeline.tables import qc_row
 
 __all__ = ["MvcResult", "Outcome", "TaskSummary"]
@@ -687,3 +688,15 @@ def cohort_statistics(
         tables["emg_peaks.csv"], alpha=st.alpha, adjust=st.adjust, normality=st.emg_normality
     )
     return {"stats_kinematics.csv": kin, "stats_emg.csv": emg}, [*qc_k, *qc_e]
+
+
+def cohort_spm(
+    tables: dict[str, pd.DataFrame], protocol: Protocol
+) -> tuple[dict[str, pd.DataFrame], list[dict]]:
+    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows."""
+    st = protocol.statistics
+    settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
+    clusters, curves, qc = spm_tables(
+        tables["trajectories.csv"], tables["emg_profiles.csv"], settings
+    )
+    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves}, qc

@@ -199,11 +199,24 @@ class Gaps:
 
 
 @dataclass(frozen=True)
+class SpmStatistics:
+    """Waveform statistics (``pipeline.stats.spm``): SPM1D of the mean cycles at ``alpha``."""
+
+    enabled: bool
+    correction: Literal["bonferroni", "sidak"]  # over the three pairwise comparisons of a family
+    # of a non-parametric test; spm1d refuses more than 10000 without a force flag
+    permutations: int = field(metadata=_rng(100, 10000))
+    seed: int = field(metadata=_rng(0, 2**32 - 1))  # of the permutation draws
+
+
+@dataclass(frozen=True)
 class Statistics:
     alpha: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
     kinematic_normality: Literal["differences"]
     emg_normality: Literal["conditions", "residuals"]
     adjust: Literal["bonf", "holm"]
+    # Optional table: a protocol without [statistics.spm] runs no SPM step.
+    spm: SpmStatistics | None = field(default=None, metadata={"optional": True})
 
 
 @dataclass(frozen=True)
@@ -358,6 +371,8 @@ def _build(file: Path, prefix: str, table: dict, cls: type) -> Any:
     for f in spec:
         where = f"{prefix}.{f.name}" if prefix else f.name
         if f.name not in table:
+            if f.metadata.get("optional"):
+                continue
             _fail(file, where, f"missing key ({_type_name(hints[f.name])} required)")
         kwargs[f.name] = _convert(
             file, where, table[f.name], hints[f.name], f.metadata.get("range")

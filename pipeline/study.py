@@ -306,6 +306,16 @@ def run_study(
         stats_inputs,
         lambda: analysis.cohort_statistics(tables, protocol),
     )
+    spm = protocol.statistics.spm
+    if spm is not None and spm.enabled:
+        spm_inputs = [
+            hashlib.sha256(texts[n].encode()).hexdigest()
+            for n in ("trajectories.csv", "emg_profiles.csv")
+        ]
+        spm_tables, spm_qc = stats_cache.get_or_compute(
+            "spm", "spm", spm_inputs, lambda: analysis.cohort_spm(tables, protocol)
+        )
+        stats_tables, stats_qc = {**stats_tables, **spm_tables}, [*stats_qc, *spm_qc]
     progress.advance("statistics")
     progress.finish()
     tables.update(stats_tables)

@@ -84,6 +84,32 @@ COLUMNS: dict[str, tuple[str, ...]] = {
         "effect_size",
         "effect_size_name",
     ),
+    "spm_clusters.csv": (
+        "task",
+        "quantity",
+        "axis",
+        "muscle",
+        "comparison",
+        "test",
+        "alpha",
+        "threshold",
+        "n_subjects",
+        "cluster",
+        "start_pct",
+        "end_pct",
+        "peak_stat",
+        "p",
+    ),
+    "spm_curves.csv": (
+        "task",
+        "quantity",
+        "axis",
+        "muscle",
+        "comparison",
+        "test",
+        "point",
+        "statistic",
+    ),
     "qc.csv": ("subject", "task", "condition", "stage", "severity", "code", "message"),
 }
 
@@ -99,6 +125,8 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "trajectories.csv": ("subject", "task", "condition", "quantity", "axis", "point"),
     "stats_kinematics.csv": ("task", "metric", "axis"),
     "stats_emg.csv": ("task", "muscle", "comparison"),
+    "spm_clusters.csv": ("task", "quantity", "axis", "muscle", "comparison", "cluster"),
+    "spm_curves.csv": ("task", "quantity", "axis", "muscle", "comparison", "point"),
     "qc.csv": ("subject", "task", "condition", "stage", "severity", "code", "message"),
 }
 

@@ -28,6 +28,7 @@ from pipeline.protocol import Protocol
 from pipeline.report import figures, qc, results
 from pipeline.report.methods import methods_paragraphs
 from pipeline.report.representative import choose_representative
+from pipeline.report.spm import spm_figure, spm_paragraph, spm_view
 from pipeline.report.views import flatten_provenance
 from pipeline.tables import COLUMNS
 
@@ -127,7 +128,38 @@ def _figures(
             "(stats_emg p_adj): * ≤ 0.05, ** ≤ 0.01, *** ≤ 0.001.",
             figures.emg_peak_boxes(t["emg_peaks.csv"], t["stats_emg.csv"], tasks, muscles, conds),
         ),
+        *_spm_figures(t, tasks, muscles, conds),
     ]
+
+
+def _spm_figures(t: Mapping[str, pd.DataFrame], tasks, muscles, conds) -> list[FigureView]:
+    """Figure 11a, b, ...: one SPM figure per task with SPM results (pipeline.report.spm)."""
+    out = []
+    for i, task in enumerate(tasks):
+        fig = spm_figure(
+            task,
+            t["trajectories.csv"],
+            t["emg_profiles.csv"],
+            t["spm_clusters.csv"],
+            t["spm_curves.csv"],
+            muscles,
+            conds,
+        )
+        if fig is not None:
+            out.append(
+                FigureView(
+                    f"fig-11{chr(97 + i)}",
+                    f"11{chr(97 + i)}",
+                    f"Waveform statistics (SPM), {task}",
+                    "Upper rows: mean ± SD over subjects of the mean cycles (kinematics: "
+                    "HIL-unlocked and HIL-locked; EMG: the three conditions). Lower rows: the "
+                    "unlocked-locked SPM{t} (kinematics) or the rm-ANOVA SPM{F} (EMG) with the "
+                    "critical threshold (dashed); supra-threshold clusters shaded and labelled "
+                    "with their p (spm_clusters.csv).",
+                    figures._png(fig),
+                )
+            )
+    return out
 
 
 def render_html(
@@ -153,7 +185,7 @@ def render_html(
         "representative": rep,
         "qc_counts": qc.qc_counts(qc_table),
         "exclusions": qc.exclusions_view(qc_table),
-        "methods": methods_paragraphs(protocol),
+        "methods": [*methods_paragraphs(protocol), *filter(None, [spm_paragraph(protocol)])],
         "figures": _figures(t, protocol, rep.subject, rep.reason),
         "kinematics": results.kinematics_view(
             t["kinematics.csv"], t["stats_kinematics.csv"], protocol.tasks, protocol.conditions
@@ -166,6 +198,7 @@ def render_html(
             protocol.conditions,
         ),
         "replication": results.replication_view(replication),
+        "spm": spm_view(t["spm_clusters.csv"]) if "spm_clusters.csv" in tables else None,
         "sync": qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions),
         "calibration": qc.calibration_view(t["calibration.csv"], list(subjects)),
         "qc": qc.qc_view(qc_table),

@@ -1,0 +1,407 @@
+"""Waveform statistics: one-dimensional statistical parametric mapping (SPM1D) of mean cycles.
+
+Pataky's ``spm1d`` (Pataky, J Biomech 2012; Pataky et al., J Biomech 2015 for the
+non-parametric tests) tests a whole time-normalised curve at once and controls the family-wise
+error over its points by random field theory (parametric) or by permutation (non-parametric).
+Inputs are the tidy ``trajectories.csv`` and ``emg_profiles.csv`` tables (columns ``mean`` /
+``mean_pct_mvc`` per ``point``); outputs are the rows of ``spm_clusters.csv`` and
+``spm_curves.csv`` (docs/results-tables.md).
+
+Families and tests:
+
+- Kinematics, per task and curve (θ_lb; ΔP_GH and ΔP_Trk x, y, z): paired SPM{t} for
+  ``unlocked-locked``, ``baseline-unlocked`` and ``baseline-locked`` (second minus first,
+  two-tailed). The three comparisons form a family: each is tested at the corrected α.
+- EMG, per task and muscle: one-way repeated-measures SPM{F} over baseline, unlocked, locked at
+  α, then the same three post hoc paired SPM{t} at the corrected α.
+
+Correction (protocol ``statistics.spm.correction``): ``bonferroni`` α/m or ``sidak``
+1 - (1 - α)^(1/m), m = 3 comparisons.
+
+Normality (the paper's rule, as in :mod:`pipeline.stats.decision`): spm1d's D'Agostino-Pearson K2
+normality SPM at α, on the paired differences (each kinematic comparison) or on the rm-ANOVA
+residuals (each EMG family). Normality rejected at any point, or not testable (fewer than
+:data:`MIN_NORMALITY_SUBJECTS` subjects), selects the non-parametric test: ``spm1d.stats.nonparam``
+with ``statistics.spm.permutations`` random permutations drawn with ``statistics.spm.seed``
+(every permutation when there are no more than that).
+
+Missing data: a subject lacking a compared condition (or with a NaN point) is dropped listwise
+from the family, with a qc warning (``stats-subject-dropped``); fewer than 3 subjects: no test,
+a qc warning.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pipeline.stats import _table
+from pipeline.tables import COLUMNS as TABLE_COLUMNS
+
+CONDITIONS = ("baseline", "unlocked", "locked")
+PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
+OMNIBUS = "omnibus"
+#: (quantity, axis) of the kinematic curves in trajectories.csv, in report order.
+KINEMATIC_CURVES = (
+    ("limb_angle", ""),
+    ("delta_gh", "x"),
+    ("delta_gh", "y"),
+    ("delta_gh", "z"),
+    ("delta_trunk", "x"),
+    ("delta_trunk", "y"),
+    ("delta_trunk", "z"),
+)
+EMG_QUANTITY = "emg"
+#: Fewest subjects for spm1d's K2 normality test (D'Agostino's skewness test needs 8).
+MIN_NORMALITY_SUBJECTS = 8
+MIN_SUBJECTS = 3
+CORRECTIONS = ("bonferroni", "sidak")
+#: Cluster metric of the permutation tests. spm1d 0.4.55's rm-ANOVA permuter computes its default
+#: (cluster integral) with ``np.trapz``, which numpy 2.4 removed; the extent metric is used for
+#: every non-parametric test so that a family's cluster p-values mean the same thing.
+CLUSTER_METRIC = "MaxClusterExtent"
+
+CLUSTER_COLUMNS = TABLE_COLUMNS["spm_clusters.csv"]  # the results contract, pipeline/tables.py
+CURVE_COLUMNS = TABLE_COLUMNS["spm_curves.csv"]
+
+
+@dataclass(frozen=True)
+class SpmSettings:
+    """What the SPM step needs from the protocol.
+
+    alpha: family-wise significance level of one comparison family (two-tailed for SPM{t}).
+    correction: ``bonferroni`` or ``sidak`` over the family's pairwise comparisons.
+    permutations: random permutations of a non-parametric test (all, if there are fewer).
+    seed: seed of the permutation draws.
+    """
+
+    alpha: float
+    correction: str
+    permutations: int
+    seed: int
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """One supra-threshold cluster: extent in % of the cycle, peak statistic and p."""
+
+    start_pct: float
+    end_pct: float
+    peak_stat: float
+    p: float
+
+
+@dataclass(frozen=True)
+class SpmResult:
+    """One SPM test: the statistic per point, the critical threshold and the clusters."""
+
+    test: str
+    alpha: float
+    threshold: float
+    statistic: np.ndarray  # (points,)
+    clusters: tuple[Cluster, ...]
+
+
+def corrected_alpha(alpha: float, m: int, correction: str) -> float:
+    """Per-comparison α of a family of ``m`` comparisons (``bonferroni`` or ``sidak``)."""
+    if correction == "bonferroni":
+        return alpha / m
+    if correction == "sidak":
+        return 1.0 - (1.0 - alpha) ** (1.0 / m)
+    raise ValueError(f"correction must be one of {CORRECTIONS}, not {correction!r}")
+
+
+def _spm1d():
+    import spm1d  # imported here: the package is only needed when SPM is enabled
+
+    return spm1d
+
+
+def _pct(node: float, points: int) -> float:
+    return 100.0 * float(node) / (points - 1)
+
+
+def _clusters(spmi, first: int, points: int) -> tuple[Cluster, ...]:
+    """Clusters of an spm1d inference result, as % of the cycle, in order along the cycle.
+
+    ``first``: cycle point of the tested curve's node 0; ``points``: points of the whole cycle.
+    """
+    z = np.asarray(spmi.z, float)
+    out = []
+    for c in spmi.clusters:
+        a, b = (float(e) for e in c.endpoints)
+        inside = z[int(np.ceil(a)) : int(np.floor(b)) + 1]
+        sign = getattr(c, "csign", 1)
+        peak = float(inside.min() if sign < 0 else inside.max()) if inside.size else float("nan")
+        out.append(Cluster(_pct(a + first, points), _pct(b + first, points), peak, float(c.P)))
+    return tuple(sorted(out, key=lambda c: c.start_pct))
+
+
+def _result(spmi, test: str, alpha: float, first: int) -> SpmResult:
+    z = np.asarray(spmi.z, float)
+    full = np.concatenate([np.full(first, np.nan), z])
+    return SpmResult(test, alpha, float(spmi.zstar), full, _clusters(spmi, first, full.size))
+
+
+def _unreachable(spm, test: str, alpha: float, first: int) -> SpmResult:
+    """A permutation test with fewer than 1/alpha permutations: it cannot reject at ``alpha``
+    (spm1d refuses to run it); the statistic is reported, the threshold is NaN, no clusters."""
+    z = np.concatenate([np.full(first, np.nan), np.asarray(spm.z, float)])
+    return SpmResult(test, alpha, float("nan"), z, ())
+
+
+def _seeded(seed: int, fn):
+    """``fn()`` with numpy's global generator seeded (spm1d draws permutations from it); the
+    caller's global state is restored afterwards."""
+    state = np.random.get_state()  # noqa: NPY002 (spm1d draws from the legacy global generator)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        return fn()
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def _z_critical(permuter):
+    """spm1d 0.4.55's rm-ANOVA permuter's critical value with numpy >= 2.4.
+
+    Its ``get_z_critical`` calls ``np.percentile(..., interpolation="midpoint")``, a keyword numpy
+    2.4 removed (TypeError); this is the same percentile with the keyword's replacement.
+    """
+
+    def z_critical(alpha: float = 0.05, two_tailed: bool = False):
+        perc = [50.0 * alpha, 100.0 * (1 - 0.5 * alpha)] if two_tailed else 100.0 * (1 - alpha)
+        return np.percentile(permuter.Z, perc, method="midpoint", axis=0)
+
+    return z_critical
+
+
+def _iterations(total: int, wanted: int) -> int:
+    """spm1d's ``iterations``: -1 (every permutation) when there are no more than ``wanted``."""
+    return -1 if total <= wanted else wanted
+
+
+def paired_normal(first: np.ndarray, second: np.ndarray, alpha: float, skip: int = 0) -> bool:
+    """True when spm1d's K2 normality SPM of the paired differences rejects nowhere at α."""
+    if first.shape[0] < MIN_NORMALITY_SUBJECTS:
+        return False
+    spm = _spm1d().stats.normality.ttest_paired(second[:, skip:], first[:, skip:])
+    return not bool(spm.inference(alpha).h0reject)
+
+
+def rm_normal(y: np.ndarray, alpha: float) -> bool:
+    """True when spm1d's K2 normality SPM of the rm-ANOVA residuals rejects nowhere at α.
+
+    ``y``: (n_subjects, k_conditions, points).
+    """
+    if y.shape[0] < MIN_NORMALITY_SUBJECTS:
+        return False
+    Y, A, S = _stack(y)
+    spm = _one_response_per_cell(lambda: _spm1d().stats.normality.anova1rm(Y, A, S))
+    return not bool(spm.inference(alpha).h0reject)
+
+
+def _one_response_per_cell(fn):
+    """``fn()`` without spm1d's warning that each subject x condition has one curve: that is
+    this design (one mean cycle per trial), for which its rm-ANOVA is documented."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Only one observation per subject")
+        return fn()
+
+
+def _stack(y: np.ndarray):
+    """(n, k, Q) -> spm1d's (n*k, Q) responses with condition and subject labels."""
+    n, k, q = y.shape
+    Y = y.reshape(n * k, q)
+    A = np.tile(np.arange(k), n)
+    S = np.repeat(np.arange(n), k)
+    return Y, A, S
+
+
+def paired_t(
+    first: np.ndarray,
+    second: np.ndarray,
+    alpha: float,
+    *,
+    parametric: bool,
+    s: SpmSettings,
+    skip: int = 0,
+) -> SpmResult:
+    """Two-tailed paired SPM{t} of ``second - first`` (both (n, points)) at ``alpha``.
+
+    ``skip``: leading points left out of the test (NaN statistic), e.g. the first point of a
+    curve offset by it, which is zero for every subject.
+    """
+    st = _spm1d().stats
+    first, second = first[:, skip:], second[:, skip:]
+    if parametric:
+        spmi = st.ttest_paired(second, first).inference(alpha, two_tailed=True, interp=True)
+        return _result(spmi, "spm-paired-t", alpha, skip)
+    spm = st.nonparam.ttest_paired(second, first)
+    total = spm.nPermUnique
+    if 1.0 / total > alpha:
+        return _unreachable(spm, "snpm-paired-t", alpha, skip)
+    it = _iterations(total, s.permutations)
+    spmi = _seeded(
+        s.seed,
+        lambda: spm.inference(alpha, two_tailed=True, iterations=it, cluster_metric=CLUSTER_METRIC),
+    )
+    return _result(spmi, "snpm-paired-t", alpha, skip)
+
+
+def anova1rm(y: np.ndarray, alpha: float, *, parametric: bool, s: SpmSettings) -> SpmResult:
+    """One-way repeated-measures SPM{F} of ``y`` (n_subjects, k_conditions, points) at ``alpha``."""
+    st = _spm1d().stats
+    Y, A, S = _stack(y)
+    if parametric:
+        spmi = _one_response_per_cell(lambda: st.anova1rm(Y, A, S)).inference(alpha, interp=True)
+        return _result(spmi, "spm-anova1rm", alpha, 0)
+    spm = st.nonparam.anova1rm(Y, A, S)
+    total = spm.nPermUnique
+    if 1.0 / total > alpha:
+        return _unreachable(spm, "snpm-anova1rm", alpha, 0)
+    it = _iterations(total, s.permutations)
+    spm.permuter.get_z_critical = _z_critical(spm.permuter)
+    spmi = _seeded(
+        s.seed, lambda: spm.inference(alpha, iterations=it, cluster_metric=CLUSTER_METRIC)
+    )
+    return _result(spmi, "snpm-anova1rm", alpha, 0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+
+
+def _curves(
+    group: pd.DataFrame, value: str, conditions: Sequence[str]
+) -> tuple[np.ndarray, list[str], dict[str, list[str]]]:
+    """(n_subjects, k, points) complete-case curves of one family, kept subjects, dropped ones.
+
+    A subject lacks a condition when it has no curve there or any point is NaN.
+    """
+    wide = group.pivot_table(
+        index=["subject", "condition"], columns="point", values=value, dropna=False
+    )
+    curves = {key: row.to_numpy(float) for key, row in wide.iterrows()}
+    ok = pd.DataFrame(
+        [
+            {"subject": s, "condition": c, "ok": 0.0 if np.all(np.isfinite(v)) else np.nan}
+            for (s, c), v in curves.items()
+        ],
+        columns=["subject", "condition", "ok"],
+    )
+    _, kept, dropped = _table.complete_cases(ok, "ok", conditions)
+    points = wide.shape[1]
+    y = np.array([[curves[(s, c)] for c in conditions] for s in kept], float)
+    return y.reshape(len(kept), len(conditions), points), kept, dropped
+
+
+def _rows(ident: dict, comparison: str, n: int, res: SpmResult) -> tuple[list, list]:
+    base = {**ident, "comparison": comparison, "test": res.test}
+    head = {**base, "alpha": res.alpha, "threshold": res.threshold, "n_subjects": n}
+    clusters = [{**head, "cluster": i + 1, **vars(c)} for i, c in enumerate(res.clusters)] or [
+        {**head, "cluster": "", "start_pct": np.nan, "end_pct": np.nan}
+    ]
+    curve = [{**base, "point": k, "statistic": float(v)} for k, v in enumerate(res.statistic)]
+    return clusters, curve
+
+
+def _family_pairs(y: np.ndarray, alpha: float, s: SpmSettings, parametric=None, skip: int = 0):
+    """The three post hoc / kinematic pairs of one family: [(comparison, result)].
+
+    ``parametric`` None: each pair's own normality test decides (kinematics); else the family's.
+    """
+    a = corrected_alpha(alpha, len(PAIRS), s.correction)
+    out = []
+    for first, second in PAIRS:
+        i, j = CONDITIONS.index(first), CONDITIONS.index(second)
+        yi, yj = y[:, i], y[:, j]
+        par = paired_normal(yi, yj, alpha, skip) if parametric is None else parametric
+        res = paired_t(yi, yj, a, parametric=par, s=s, skip=skip)
+        out.append((f"{first}-{second}", res))
+    return out
+
+
+def _too_few(task: str, label: str, n: int) -> dict[str, str]:
+    return _table.qc_record(
+        "",
+        task,
+        "",
+        "warning",
+        "stats-too-few-subjects",
+        f"{task} {label}: {n} subject(s) with all of {', '.join(CONDITIONS)}; at least "
+        f"{MIN_SUBJECTS} needed, no SPM test run",
+    )
+
+
+def spm_tables(
+    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame, settings: SpmSettings
+) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
+    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc records.
+
+    Args:
+        trajectories: tidy trajectories.csv (``mean`` per ``point``; deg or mm).
+        emg_profiles: tidy emg_profiles.csv (``mean_pct_mvc`` per ``point``; % MVC).
+        settings: α, correction, permutations and seed (protocol ``[statistics.spm]``).
+
+    Returns:
+        ``(clusters, curves, qc)`` with :data:`CLUSTER_COLUMNS` and :data:`CURVE_COLUMNS`.
+    """
+    clusters, curves, qc = [], [], []
+    drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
+
+    def family(task, label, group, value):
+        y, _, dropped = _curves(group, value, CONDITIONS)
+        for subject, lacking in dropped.items():
+            for condition in lacking:
+                drops[(subject, task, condition)].append(label)
+        if y.shape[0] < MIN_SUBJECTS:
+            qc.append(_too_few(task, label, y.shape[0]))
+            return None
+        return y
+
+    traj = _table.normalise_axis(trajectories)
+    for task in _present(traj["task"], _table.TASK_ORDER):
+        for quantity, axis in KINEMATIC_CURVES:
+            g = traj[
+                (traj["task"] == task) & (traj["quantity"] == quantity) & (traj["axis"] == axis)
+            ]
+            if g.empty or (y := family(task, f"{quantity} {axis}".strip(), g, "mean")) is None:
+                continue
+            ident = {"task": task, "quantity": quantity, "axis": axis, "muscle": ""}
+            # ΔP is offset by its first point: zero there for everyone, so not tested
+            skip = 1 if quantity.startswith("delta_") else 0
+            for comparison, res in _family_pairs(y, settings.alpha, settings, skip=skip):
+                _extend(clusters, curves, _rows(ident, comparison, y.shape[0], res))
+    emg = emg_profiles
+    for task in _present(emg["task"], _table.TASK_ORDER):
+        for muscle in _present(emg.loc[emg["task"] == task, "muscle"], _table.MUSCLE_ORDER):
+            g = emg[(emg["task"] == task) & (emg["muscle"] == muscle)]
+            if (y := family(task, f"{muscle} profile", g, "mean_pct_mvc")) is None:
+                continue
+            ident = {"task": task, "quantity": EMG_QUANTITY, "axis": "", "muscle": muscle}
+            par = rm_normal(y, settings.alpha)
+            omni = anova1rm(y, settings.alpha, parametric=par, s=settings)
+            _extend(clusters, curves, _rows(ident, OMNIBUS, y.shape[0], omni))
+            for comparison, res in _family_pairs(y, settings.alpha, settings, parametric=par):
+                _extend(clusters, curves, _rows(ident, comparison, y.shape[0], res))
+    return (
+        pd.DataFrame(clusters, columns=list(CLUSTER_COLUMNS)),
+        pd.DataFrame(curves, columns=list(CURVE_COLUMNS)),
+        _table.dropped_qc(drops, "SPM") + qc,
+    )
+
+
+def _extend(clusters: list, curves: list, rows: tuple[list, list]) -> None:
+    clusters.extend(rows[0])
+    curves.extend(rows[1])
+
+
+def _present(values: pd.Series, order: Sequence[str]) -> list[str]:
+    """The distinct ``values`` in vocabulary ``order`` (unknown ones after, alphabetically)."""
+    seen = {str(v) for v in values}
+    return [v for v in order if v in seen] + sorted(seen - set(order))
