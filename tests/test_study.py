@@ -280,3 +280,45 @@ def test_a_defect_on_one_trial_is_contained(paper, tmp_path, monkeypatch):
     assert "simulated defect" in (out / "tables" / "errors.log").read_text()
     kin = result.tables["kinematics.csv"]
     assert len(kin[kin["subject"] == "sub-03"]) == 3 * 3 + 3 * 2 * 7  # others unaffected
+
+
+def test_spm_tables_equal_direct_spm1d_calls_on_the_runs_curves(paper):
+    """The run's SPM tables against spm1d called on the run's own trajectories / EMG profiles."""
+    spm1d = pytest.importorskip("spm1d")
+    _, out, result = paper
+    read = lambda n: pd.read_csv(out / "tables" / n, keep_default_na=False, na_values=[""])  # noqa: E731
+    clusters, curves = read("spm_clusters.csv"), read("spm_curves.csv")
+    st = result.protocol.statistics
+    traj = read("trajectories.csv")
+    sel = traj[(traj.task == "abd-frontal") & (traj.quantity == "delta_gh") & (traj.axis == "z")]
+    y = {c: sel[sel.condition == c].pivot(index="subject", columns="point", values="mean").to_numpy()
+         for c in ("unlocked", "locked")}  # fmt: skip
+    ref = spm1d.stats.nonparam.ttest_paired(y["locked"][:, 1:], y["unlocked"][:, 1:])
+    mine = curves[(curves.task == "abd-frontal") & (curves.quantity == "delta_gh")
+                  & (curves.axis == "z") & (curves.comparison == "unlocked-locked")]  # fmt: skip
+    np.testing.assert_allclose(mine.statistic.to_numpy()[1:], ref.z, atol=1e-10)
+    assert np.isnan(mine.statistic.iloc[0])
+    # 3 subjects: 8 sign flips cannot reach the corrected alpha: no threshold, one empty row
+    row = clusters[(clusters.task == "abd-frontal") & (clusters.quantity == "delta_gh")
+                   & (clusters.axis == "z") & (clusters.comparison == "unlocked-locked")]  # fmt: skip
+    assert len(row) == 1 and np.isnan(row.threshold.iloc[0]) and np.isnan(row.cluster.iloc[0])
+    # EMG omnibus: permutation rm-ANOVA with the protocol's seed and count
+    emg = read("emg_profiles.csv")
+    e = emg[(emg.task == "abd-frontal") & (emg.muscle == "MD")]
+    Y = np.stack([e[e.condition == c].pivot(index="subject", columns="point",
+                  values="mean_pct_mvc").to_numpy() for c in ("baseline", "unlocked", "locked")],
+                 axis=1)  # fmt: skip
+    n = Y.shape[0]
+    ref = spm1d.stats.nonparam.anova1rm(
+        Y.reshape(n * 3, -1), np.tile(np.arange(3), n), np.repeat(np.arange(n), 3)
+    )
+    np.random.seed(st.spm.seed)  # noqa: NPY002
+    ref.permuter.build_pdf(st.spm.permutations)
+    zstar = np.percentile(ref.permuter.Z, 100 * (1 - st.alpha), method="midpoint")
+    mine = curves[(curves.task == "abd-frontal") & (curves.muscle == "MD")
+                  & (curves.comparison == "omnibus")]  # fmt: skip
+    np.testing.assert_allclose(mine.statistic.to_numpy(), ref.z, atol=1e-10)
+    omni = clusters[(clusters.task == "abd-frontal") & (clusters.muscle == "MD")
+                    & (clusters.comparison == "omnibus")]  # fmt: skip
+    assert omni.threshold.iloc[0] == pytest.approx(zstar, abs=1e-8)
+    assert (omni.test == "snpm-anova1rm").all() and (omni.n_subjects == 3).all()

@@ -153,6 +153,7 @@ def spm_view(clusters: pd.DataFrame) -> TableView:
         "Waveform statistics (SPM): comparisons with supra-threshold clusters",
         ("task", "curve", "comparison", "test", "n", "α", "threshold", "clusters (% of cycle)"),
         tuple(rows),
+        row_classes=("sig",) * len(rows),
         note=f"{len(rows)} of {n_tests} SPM tests have clusters; all are in spm_clusters.csv.",
         table_id="table-spm",
     )

@@ -209,7 +209,7 @@ def _one_response_per_cell(fn):
     """``fn()`` without spm1d's warning that each subject x condition has one curve: that is
     this design (one mean cycle per trial), for which its rm-ANOVA is documented."""
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*Only one observation per subject")
+        warnings.filterwarnings("ignore", message="(?s).*Only one observation per subject")
         return fn()
 
 
@@ -260,7 +260,7 @@ def anova1rm(y: np.ndarray, alpha: float, *, parametric: bool, s: SpmSettings) -
     if parametric:
         spmi = _one_response_per_cell(lambda: st.anova1rm(Y, A, S)).inference(alpha, interp=True)
         return _result(spmi, "spm-anova1rm", alpha, 0)
-    spm = st.nonparam.anova1rm(Y, A, S)
+    spm = _one_response_per_cell(lambda: st.nonparam.anova1rm(Y, A, S))
     total = spm.nPermUnique
     if 1.0 / total > alpha:
         return _unreachable(spm, "snpm-anova1rm", alpha, 0)

@@ -24,7 +24,7 @@ from pipeline.errors import UsageError
 from pipeline.protocol import load_protocol
 from pipeline.rotations import matrix_to_quat
 from pipeline.synth import io as synth_io
-from pipeline.synth import trials
+from pipeline.synth import trials, windows
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
 from pipeline.synth.subject import draw_subject
 from pipeline.tables import make_table
@@ -271,9 +271,20 @@ def generate_study(
     from pipeline.synth.readme import README
 
     write_text(gt / "README.md", README)
+    _write_windows(spec, gt)
     subjects = [f"sub-{i + 1:02d}" for i in range(n_subjects)]
     write_study_toml(out, spec, subjects, seed, GENERATOR)
     return frames
+
+
+def _write_windows(spec: CohortSpec, gt: Path) -> None:
+    """ground_truth/spm_windows.csv when the spec has ``[[spm_windows]]`` (else nothing)."""
+    p = load_protocol(spec.get("cohort", "protocol"))
+    wins = windows.load_windows(spec, p.tasks, p.conditions, p.devices.emg.muscles)
+    if wins:
+        write_csv(
+            gt / "spm_windows.csv", pd.DataFrame(windows.truth_rows(wins), columns=windows.COLUMNS)
+        )
 
 
 def group_medians(frames: dict[str, pd.DataFrame]) -> pd.DataFrame:

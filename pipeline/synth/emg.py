@@ -15,6 +15,7 @@ from functools import cache
 import numpy as np
 from scipy.signal import butter, sosfilt
 
+from pipeline.synth import windows
 from pipeline.synth.spec import CohortSpec
 
 
@@ -69,6 +70,8 @@ def task_activation(spec: CohortSpec, motion, muscles, peaks, t_true: np.ndarray
         shape = (1 - kappa) * load + kappa * dyn
         shape = shape / max(float(np.max(shape[reps])), 1e-9)
         out[i] = rest + peaks[i] * shape
+    if motion.windows:
+        out += windows.activation(motion.windows, muscles, t_true, motion.turn_t[::2])
     if np.isfinite(motion.t_event):
         burst = spec.num("emg", "sync_burst")
         out += burst * np.exp(-0.5 * ((t_true - (motion.t_event - emd_s)) / 0.04) ** 2)

@@ -20,6 +20,8 @@ protraction: y grows as the arm comes forward in horizontal flexion); the trunk 
 by ``trunk * x`` and yaws by ``yaw * x``. Conditions change gain, trunk and range (subject.py).
 In HIL trials both also deviate from the pattern on the axes the task does not drive: a far-end
 term (in ``gh_disp`` / ``trunk_disp``) and a mid-range ``bulge * 4 x (1 - x)`` (x clipped at 0).
+A cohort spec's ``[[spm_windows]]`` add displacements confined to a window of the cycle
+(``pipeline.synth.windows``).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.protocol import Protocol
+from pipeline.synth import windows
 from pipeline.synth.geometry import rot
 from pipeline.synth.spec import CohortSpec
 from pipeline.synth.subject import Subject, TaskEffects
@@ -58,6 +61,7 @@ class TaskMotion:
     scapula_ratio: float
     gh_bulge: np.ndarray  # (3,) mid-range deviation of the GH centre, m
     trunk_bulge: np.ndarray  # (3,) mid-range deviation of the trunk, m
+    windows: tuple = ()  # windowed condition differences (pipeline.synth.windows.Window)
 
     @property
     def cycles(self) -> np.ndarray:
@@ -91,6 +95,10 @@ class TaskMotion:
         bulge = (4.0 * xc * (1.0 - xc))[:, None]
         gh = self.gh_zero + self.gh_disp * xc[:, None] ** self.gh_exponent + self.gh_bulge * bulge
         trunk = self.trunk_zero + self.trunk_disp * x[:, None] + self.trunk_bulge * bulge
+        if self.windows:
+            starts = self.turn_t[::2]
+            gh = gh + windows.displacement(self.windows, "delta_gh", t, starts)
+            trunk = trunk + windows.displacement(self.windows, "delta_trunk", t, starts)
         yaw = self.yaw_rad * x
         delta = np.radians(theta - self.zero_deg)
         axis = TASK_AXIS[self.task]
@@ -116,6 +124,7 @@ def make_task_motion(
 ) -> TaskMotion:
     """Draw one trial's movement (repetition jitter, event time) from ``g``."""
     m = protocol.movement
+    m_muscles = protocol.devices.emg.muscles
     tk = ("tasks", task)
     fx: TaskEffects = subject.effects[(task, condition)]
     zero = spec.num(*tk, "zero_deg")
@@ -156,6 +165,11 @@ def make_task_motion(
         scapula_ratio=spec.num(*tk, "scapula_ratio"),
         gh_bulge=fx.gh_bulge_m,
         trunk_bulge=fx.trunk_bulge_m,
+        windows=tuple(
+            w
+            for w in windows.load_windows(spec, protocol.tasks, protocol.conditions, m_muscles)
+            if w.task == task and w.condition == condition
+        ),
     )
 
 
