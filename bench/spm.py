@@ -38,10 +38,10 @@ REPO = Path(__file__).resolve().parents[1]
 SPM_COHORT = REPO / "data/synthetic/spm-cohort.toml"
 NULL_COHORT = REPO / "data/synthetic/spm-null.toml"
 SUBJECTS = 8
-#: Families of the false-positive run (task, quantity, axis, muscle): three kinematic curves
-#: (three comparisons each) and one EMG muscle (omnibus + three post hoc), of one task.
+#: Families of the false-positive run (task, quantity, axis, muscle): two kinematic curves
+#: (three comparisons each) and one EMG muscle (omnibus + three post hoc), of one task; each
+#: costs about 1 s per seed, so 100 seeds of these three fit in about 5 minutes here.
 NULL_FAMILIES = (
-    ("abd-frontal", "delta_gh", "x", ""),
     ("abd-frontal", "delta_gh", "y", ""),
     ("abd-frontal", "delta_gh", "z", ""),
     ("abd-frontal", "emg", "", "MD"),
@@ -192,7 +192,8 @@ def main() -> None:
     bench_recovery(args.seeds, s)
     if not args.no_pipeline:
         bench_pipeline(s)
-    bench_null(args.null_seeds, s)
+    if args.null_seeds:
+        bench_null(args.null_seeds, s)
 
 
 if __name__ == "__main__":

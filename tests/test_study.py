@@ -322,3 +322,27 @@ def test_spm_tables_equal_direct_spm1d_calls_on_the_runs_curves(paper):
                     & (clusters.comparison == "omnibus")]  # fmt: skip
     assert omni.threshold.iloc[0] == pytest.approx(zstar, abs=1e-8)
     assert (omni.test == "snpm-anova1rm").all() and (omni.n_subjects == 3).all()
+
+
+def test_spm_disabled_writes_no_spm_tables_and_the_same_other_tables(paper, tmp_path):
+    """``statistics.spm.enabled = false``: no SPM step; every other table byte-identical."""
+    from pipeline.protocol import PROTOCOLS_DIR
+
+    study, out, _ = paper
+    protocols = tmp_path / "protocols"
+    shutil.copytree(PROTOCOLS_DIR, protocols)
+    toml = protocols / "nesm-gamma.toml"
+    toml.write_text(toml.read_text().replace("enabled = true", "enabled = false", 1))
+    copy = tmp_path / "study"
+    shutil.copytree(study, copy)
+    st = copy / "study.toml"
+    st.write_text(st.read_text().replace('protocol = "nesm-gamma"', f'protocol = "{toml}"'))
+    off = tmp_path / "out"
+    run_study(copy, off, jobs=2, report=False)
+    names = sorted(p.name for p in (out / "tables").glob("*.csv"))
+    assert {"spm_clusters.csv", "spm_curves.csv"} <= set(names)
+    for name in names:
+        if name.startswith("spm_"):
+            assert not (off / "tables" / name).exists()
+        else:
+            assert (off / "tables" / name).read_bytes() == (out / "tables" / name).read_bytes()
