@@ -189,7 +189,8 @@ def main() -> None:
     ap.add_argument("--no-pipeline", action="store_true", help="skip the full-pipeline run")
     args = ap.parse_args()
     s = settings()
-    bench_recovery(args.seeds, s)
+    if args.seeds:
+        bench_recovery(args.seeds, s)
     if not args.no_pipeline:
         bench_pipeline(s)
     if args.null_seeds:

@@ -12,6 +12,7 @@ used unchanged for tracker and EMG data mapped onto it.
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -693,7 +694,13 @@ def cohort_statistics(
 def cohort_spm(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows."""
+    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows.
+
+    Without the ``spm`` extra installed (spm1d) the step is skipped with a qc warning.
+    """
+    if importlib.util.find_spec("spm1d") is None:
+        why = "spm1d is not installed (pip install 'exocompat[spm]'); SPM step skipped"
+        return {}, [qc_row("", "", "", "stats", "warning", "spm-unavailable", why)]
     st = protocol.statistics
     settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
     clusters, curves, qc = spm_tables(

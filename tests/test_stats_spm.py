@@ -188,3 +188,20 @@ def test_too_few_subjects_gives_no_test_and_a_qc_warning(curves):
     clusters, curves_rows, qc = spm.spm_tables(traj, emg, SETTINGS)
     assert clusters.empty and curves_rows.empty
     assert {q["code"] for q in qc} == {"stats-too-few-subjects"}
+
+
+def test_without_spm1d_the_step_is_skipped_with_a_qc_warning(monkeypatch, curves):
+    import importlib.util
+
+    from pipeline import analysis
+    from pipeline.protocol import load_protocol
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "spm1d" else real(name, *a)
+    )
+    traj, emg = _tables(curves)
+    tables, qc = analysis.cohort_spm(
+        {"trajectories.csv": traj, "emg_profiles.csv": emg}, load_protocol("nesm-gamma")
+    )
+    assert tables == {} and [q["code"] for q in qc] == ["spm-unavailable"]
