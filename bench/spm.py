@@ -8,7 +8,8 @@ cost.
 2. Measurement path: seed 1 of the SPM cohort generated and run through `exocompat run`; the
    same figures on the pipeline's own spm_clusters.csv, and the cost of the SPM step against the
    rest of the run.
-3. Family-wise false-positive rate: over 100 seeds of data/synthetic/spm-null.toml (no condition
+3. Family-wise false-positive rate: seed 1 of the null cohort through `exocompat run` (every
+   family), and over 100 seeds of data/synthetic/spm-null.toml (no condition
    effect), the SPM step on the noise-free curves of a subset of families (NULL_FAMILIES); a
    family is a false positive when any of its comparisons has a cluster.
 
@@ -157,6 +158,22 @@ def bench_pipeline(s: SpmSettings) -> None:
     )
 
 
+def bench_null_pipeline() -> None:
+    """Seed 1 of the null cohort through `exocompat run`: families with any cluster."""
+    with tempfile.TemporaryDirectory() as tmp:
+        study, out = Path(tmp) / "study", Path(tmp) / "out"
+        generate_study(NULL_COHORT, SUBJECTS, 1, study, jobs=2)
+        result = run_study(study, out, jobs=2, use_cache=False, report=False)
+    c = result.tables["spm_clusters.csv"].fillna({"axis": "", "muscle": ""})
+    fams = c.groupby(KEYS)["start_pct"].apply(lambda v: v.notna().any())
+    hit = fams[fams]
+    print(
+        f"null, pipeline seed 1: {int(fams.sum())} of {fams.size} families with a cluster "
+        f"(expected about {result.protocol.statistics.alpha * fams.size:.1f} at alpha): "
+        + ", ".join(" ".join(v for v in k if v) for k in hit.index)
+    )
+
+
 def bench_null(n_seeds: int, s: SpmSettings) -> None:
     tasks = sorted({f[0] for f in NULL_FAMILIES})
     hits = {f: 0 for f in NULL_FAMILIES}
@@ -193,6 +210,7 @@ def main() -> None:
         bench_recovery(args.seeds, s)
     if not args.no_pipeline:
         bench_pipeline(s)
+        bench_null_pipeline()
     if args.null_seeds:
         bench_null(args.null_seeds, s)
 
