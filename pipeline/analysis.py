@@ -34,6 +34,7 @@ from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is
 from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.emg import compare_emg
 from pipeline.stats.kinematic import compare_kinematics
+from pipeline.stats.spm import SpmSettings, spm_tables
 from pipeline.tables import qc_row
 
 __all__ = ["MvcResult", "Outcome", "TaskSummary"]
@@ -837,3 +838,15 @@ def cohort_statistics(
     cor, qc_c = compare_cor_tracking(tables["cor_tracking.csv"], alpha=st.alpha)
     out = {"stats_kinematics.csv": kin, "stats_emg.csv": emg, "stats_cor_tracking.csv": cor}
     return out, [*qc_k, *qc_e, *qc_c]
+
+
+def cohort_spm(
+    tables: dict[str, pd.DataFrame], protocol: Protocol
+) -> tuple[dict[str, pd.DataFrame], list[dict]]:
+    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows."""
+    st = protocol.statistics
+    settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
+    clusters, curves, qc = spm_tables(
+        tables["trajectories.csv"], tables["emg_profiles.csv"], settings
+    )
+    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves}, qc
