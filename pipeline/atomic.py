@@ -49,10 +49,16 @@ def write_text(target: str | os.PathLike, text: str) -> None:
 def csv_text(table: pd.DataFrame) -> str:
     """A tidy table as CSV text: comma-separated, header row, ``.`` decimal, no index.
 
-    Floats are written with 17 significant digits so that the same inputs give the same bytes
-    and no precision is lost between a result and its ground truth.
+    Floats are written with Python's ``repr``: the shortest text that parses back to the same
+    double, so the same inputs give the same bytes, no precision is lost between a result and its
+    ground truth, and 1.1 reads ``1.1`` (not ``1.1000000000000001`` as with ``%.17g``).
     """
-    return table.to_csv(index=False, lineterminator="\n", float_format="%.17g")
+    return table.to_csv(index=False, lineterminator="\n", float_format=_shortest)
+
+
+def _shortest(value: float) -> str:
+    """The shortest decimal text that round-trips to ``value`` (``repr`` of the Python float)."""
+    return repr(float(value))
 
 
 def write_csv(target: str | os.PathLike, table: pd.DataFrame) -> str:

@@ -30,6 +30,7 @@ from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
 from pipeline.stats.replication import build_replication, load_reference
 from pipeline.tables import make_table, qc_row
+from pipeline.wide import wide_tables
 
 # Study kinds with a runner of their own: kind -> module with ``run_study(study, protocol,
 # out_dir, *, jobs, use_cache, progress) -> RunResult``.
@@ -201,10 +202,12 @@ def run_study(
     report: bool = True,
     representative: str | None = None,
     command: list[str] | None = None,
+    formats: tuple[str, ...] = ("csv",),
 ) -> RunResult:
     """Run the study in ``study_root``; write ``out_dir/tables/*.csv`` and the report.
 
-    ``report=False`` writes the tables only. ``command`` is the command line recorded in the
+    ``report=False`` writes the tables only. ``formats`` containing ``parquet`` also writes
+    ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the command line recorded in the
     report's provenance (default: this process's ``sys.argv``).
 
     Raises ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
@@ -256,7 +259,8 @@ def run_study(
     cache_root = out_dir / "cache" if use_cache else None
     file_hashes = {str(p): file_sha256(p) for _, p in sorted(disc.found.items())}
     run_key = _run_key(study, protocol, file_hashes, qc, report, representative)
-    if use_cache and (previous := _previous_run(out_dir, run_key, report)) is not None:
+    parquet = "parquet" in formats
+    if use_cache and (previous := _previous_run(out_dir, run_key, report, parquet)) is not None:
         return RunResult(
             study,
             protocol,
@@ -317,6 +321,8 @@ def run_study(
     replication = _replication(study, protocol, tables)
     if replication is not None:
         tables["replication.csv"] = replication
+    wide = wide_tables(tables)
+    tables.update({name: table for name, (table, _) in wide.items()})
 
     tracebacks = [tb for o in outputs for tb in o.tracebacks]
     log = out_dir / "tables" / "errors.log"
@@ -328,6 +334,13 @@ def run_study(
         if name == "qc.csv" or name not in texts:  # qc gained the stats rows; new tables
             texts[name] = csv_text(table)
         write_text(out_dir / "tables" / name, texts[name])
+    if parquet:
+        from pipeline.parquet import write_parquet_tables
+
+        write_parquet_tables(out_dir / "tables", tables, {n: u for n, (_, u) in wide.items()})
+    else:  # no stale Parquet from an earlier run beside these CSVs
+        for name in tables:
+            (out_dir / "tables" / name.replace(".csv", ".parquet")).unlink(missing_ok=True)
     result = RunResult(
         study=study,
         protocol=protocol,
@@ -365,7 +378,9 @@ def _run_key(study, protocol, file_hashes, study_qc, report, representative) -> 
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def _previous_run(out_dir: Path, run_key: str, report: bool) -> dict[str, pd.DataFrame] | None:
+def _previous_run(
+    out_dir: Path, run_key: str, report: bool, parquet: bool = False
+) -> dict[str, pd.DataFrame] | None:
     """The tables of the last run into ``out_dir`` if it had exactly these inputs, else None."""
     manifest = out_dir / "cache" / "run.json"
     try:
@@ -376,6 +391,8 @@ def _previous_run(out_dir: Path, run_key: str, report: bool) -> dict[str, pd.Dat
     files = [out_dir / "tables" / n for n in names]
     if report:
         files += [out_dir / "report.html", out_dir / "report.pdf"]
+    if parquet:
+        files += [out_dir / "tables" / n.replace(".csv", ".parquet") for n in names]
     if previous.get("key") != run_key or not all(f.is_file() for f in files):
         return None
     return {

@@ -1,7 +1,8 @@
 """Run a whole study: every stage on every trial, then the statistics, tables and report.
 
 Reads STUDY/study.toml and its protocol, processes the subjects in parallel worker processes,
-and writes OUT/tables/*.csv (DESIGN section 7) and OUT/report.html + OUT/report.pdf. Per-trial
+and writes OUT/tables/*.csv (docs/results-tables.md; with --format csv,parquet also
+OUT/tables/*.parquet) and OUT/report.html + OUT/report.pdf. Per-trial
 results are cached in OUT/cache/ by the hashes of their input files, the protocol and the package
 version, so a rerun recomputes only what changed. Exit 0 when every trial was processed, 1 when
 some trials or cycles were excluded (listed in tables/qc.csv and first in the report), 2 for a
@@ -33,6 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quiet", action="store_true", help="no progress output, only the final summary"
     )
     parser.add_argument(
+        "--format",
+        default="csv",
+        metavar="csv[,parquet]",
+        help="table formats: csv (always written) and parquet beside it, with each column's "
+        "unit in the Parquet schema (needs the parquet extra); see docs/results-tables.md",
+    )
+    parser.add_argument(
         "--representative",
         metavar="SUBJECT",
         default=None,
@@ -48,10 +56,16 @@ def run(args: argparse.Namespace) -> int:
         from pipeline.errors import UsageError
 
         raise UsageError("--jobs must be at least 1")
+    formats = table_formats(args.format)
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)
     result = run_study(
-        args.study, args.out, jobs=args.jobs, use_cache=not args.force, progress=progress
+        args.study,
+        args.out,
+        jobs=args.jobs,
+        use_cache=not args.force,
+        progress=progress,
+        formats=formats,
     )
     elapsed = time.monotonic() - t0
     for line in summary_lines(result, args.out, elapsed):
@@ -62,6 +76,21 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if result.n_errors else 0
+
+
+def table_formats(text: str) -> tuple[str, ...]:
+    """The ``--format`` list (``csv,parquet``) as a tuple; UsageError for an unknown format."""
+    from pipeline.errors import UsageError
+
+    formats = tuple(f.strip() for f in text.split(",") if f.strip())
+    unknown = sorted(set(formats) - {"csv", "parquet"})
+    if unknown or not formats:
+        raise UsageError(f"--format {text!r}: choose from csv, parquet (e.g. csv,parquet)")
+    if "parquet" in formats:
+        from pipeline.parquet import require_pyarrow
+
+        require_pyarrow()  # before the run, not after it
+    return formats
 
 
 def summary_lines(result, out: Path, elapsed_s: float) -> list[str]:
