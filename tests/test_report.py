@@ -5,11 +5,13 @@ Tables are a small hand-made fixture (3 subjects, 21-point cycles); the pipeline
 
 from __future__ import annotations
 
+import base64
 import math
 import re
 import shutil
 import subprocess
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +21,8 @@ import pytest
 from pipeline.protocol import load_protocol
 from pipeline.report import figures
 from pipeline.report.build import ReportPaths, build_report, render_html, render_pdf
+from pipeline.report.figure_output import render
+from pipeline.report.figure_registry import ReportFigure
 from pipeline.report.methods import bandpass_orders, methods_paragraphs
 from pipeline.report.representative import choose_representative
 from pipeline.report.results import emg_view, kinematics_view
@@ -199,7 +203,7 @@ def _kin(subject, task, condition, metric, axis, value, unit) -> dict:
 PROVENANCE = {
     "versions": {"exocompat": "0.1.0", "numpy": "2.4.6"},
     "protocol_sha256": "f" * 64,
-    "inputs": {"/study/sub-01/sub-01_task-cor.mcap": "a" * 64},
+    "inputs_sha256": {"/study/sub-01/sub-01_task-cor.mcap": "a" * 64},
     "command": "exocompat run study --out out",
     "synthetic_seed": 7,
 }
@@ -242,11 +246,15 @@ def test_html_has_every_section_in_order(html):
     assert positions == sorted(positions)
 
 
-def test_html_embeds_every_figure_as_png(html):
+def test_html_embeds_every_figure_as_svg(html):
     for fig_id in FIGURE_IDS:
         block = re.search(rf'<figure id="{fig_id}">(.*?)</figure>', html, re.S)
         assert block, fig_id
-        assert re.search(r'<img src="data:image/png;base64,[A-Za-z0-9+/=]{100,}"', block.group(1))
+        svg = re.search(
+            r'<img class="figure-svg" src="data:image/svg\+xml;base64,([A-Za-z0-9+/=]{100,})"',
+            block.group(1),
+        )
+        assert svg and base64.b64decode(svg.group(1)).lstrip().startswith(b"<?xml"), fig_id
     assert html.count("<img ") == len(FIGURE_IDS)
     # Self-contained: no external resource is referenced.
     assert not re.search(r'(src|href)="(https?:|file:|/)', html)
@@ -273,12 +281,14 @@ def test_tables_qc_and_provenance_rendered(html):
         "table-qc",
         "table-provenance",
     ):
-        assert f'<table id="{table_id}">' in html, table_id
+        assert f'<table id="{table_id}"' in html, table_id
     # sync offset 0.0125 s shown in ms, calibration residual of sub-03 = 1.5 + 2
     assert "<td>12.50</td>" in html
     assert "<td>3.50</td>" in html
-    assert "inputs / /study/sub-01/sub-01_task-cor.mcap" in html
-    assert "a" * 64 in html
+    # inputs: one compact table of (file, short hash, size); the full hash is in manifest.json
+    inputs = html[html.find('<table id="table-inputs"') :]
+    assert "<td>/study/sub-01/sub-01_task-cor.mcap</td><td>aaaaaaaaaaaa</td><td>–</td>" in inputs
+    assert "a" * 13 not in inputs and '<a href="manifest.json">' in html
     assert "<td>synthetic_seed</td>" in html
     assert "replication" not in html.lower().split('<section id="tables"')[1].split("</section>")[0]
 
@@ -306,7 +316,7 @@ def test_replication_table_when_given(protocol, tables, no_figures):
         provenance={},
     )
     section = html[html.find('<section id="tables"') : html.find('<section id="qc"')]
-    assert '<table id="table-replication">' in section
+    assert '<table id="table-replication"' in section
     assert "abd-gh-z" in section and "<td>193.3</td>" in section
     assert '<tr class="warning"><td>abd-td</td>' in section
 
@@ -577,10 +587,12 @@ def test_figures_none_without_data():
 
 
 def test_same_tables_same_figure_bytes(tables):
-    # the strip-plot jitter is seeded per panel, and the PNG carries no date or version
+    # the strip-plot jitter is seeded per panel, and no file carries a date or version
     args = (tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS[:1])
-    first = figures.rmse_boxes(*args)
-    assert first.startswith(b"\x89PNG") and first == figures.rmse_boxes(*args)
+    figure = ReportFigure("fig-9", "9", "t", "c", partial(figures.rmse_boxes, *args))
+    first, second = render(figure), render(figure)
+    assert first.png.startswith(b"\x89PNG") and first.pdf.startswith(b"%PDF-")
+    assert (first.svg, first.pdf, first.png) == (second.svg, second.pdf, second.png)
 
 
 # -- headless browser --------------------------------------------------------------------------
@@ -608,14 +620,22 @@ def test_chromium_loads_the_report(built):
     dom = out.stdout.decode("utf-8")
     for s in SECTIONS:
         assert f'<section id="{s}"' in dom, s
-    assert len(re.findall(r'<img src="data:image/png;base64,', dom)) == len(FIGURE_IDS)
+    assert len(re.findall(r'<img class="figure-svg" src="data:image/svg\+xml;base64,', dom)) == len(
+        FIGURE_IDS
+    )
     assert "<script" not in dom.lower()
-    assert '<table id="table-kinematics">' in dom
+    assert '<table id="table-kinematics"' in dom
 
 
 def test_dollar_in_a_label_is_not_mathtext(tables):
     # between two "$" matplotlib would parse mathtext and fail on the unknown command
     label = r"sub-$\nosuchcommand$"
     t = tables["trajectories.csv"].replace({"subject": {"sub-01": label}})
-    png = figures.representative_kinematics(t, label, TASKS[:1], CONDITIONS)
-    assert png is not None and png.startswith(b"\x89PNG")
+    figure = ReportFigure(
+        "f",
+        "1",
+        "t",
+        "c",
+        partial(figures.representative_kinematics, t, label, TASKS[:1], CONDITIONS),
+    )
+    assert render(figure).png.startswith(b"\x89PNG")

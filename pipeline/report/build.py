@@ -1,9 +1,10 @@
 """The study report: one self-contained HTML file and a PDF made from the same HTML.
 
 ``build_report`` renders ``templates/report.html.j2`` with Jinja2 (autoescape on: subject labels
-and qc messages are data, not markup), embeds the figures as base64 PNG and the stylesheet inline,
+and qc messages are data, not markup), embeds the figures (every source registered in
+``figure_registry``, drawn once by ``figure_output``) as SVG and the stylesheet inline,
 prints the same HTML to PDF with WeasyPrint, and writes both atomically. Sections: summary (what
-was excluded first), methods generated from the protocol, Figs. 8-10 of seed 000, group results
+was excluded first), methods generated from the protocol, figures (Figs. 8-10 of Pan et al. first), group results
 tables, QC, provenance.
 
 Robust to missing pieces: a table absent from ``tables`` (or lacking columns) is taken as empty
@@ -12,8 +13,7 @@ with the contract's columns, so an empty study still gives a report that says so
 
 from __future__ import annotations
 
-import base64
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -25,10 +25,14 @@ from markupsafe import Markup
 from pipeline import __version__ as _pkg_version
 from pipeline.atomic import write_bytes, write_text
 from pipeline.protocol import Protocol
-from pipeline.report import figures, qc, results
+from pipeline.report import qc, results
+from pipeline.report.figure_output import RenderedFigure, render_all, write_figure_files
+from pipeline.report.figure_registry import FigureContext, ReportFigure, report_figures
 from pipeline.report.methods import methods_paragraphs
+from pipeline.report.pdf_figures import render_pdf
+from pipeline.report.provenance_view import facts as provenance_facts
+from pipeline.report.provenance_view import inputs_view
 from pipeline.report.representative import choose_representative
-from pipeline.report.views import flatten_provenance
 from pipeline.tables import COLUMNS
 
 TEMPLATE = "report.html.j2"
@@ -41,21 +45,6 @@ class ReportPaths:
 
     html: Path
     pdf: Path
-
-
-@dataclass(frozen=True)
-class FigureView:
-    """One figure of the report: its number, caption and PNG (None: nothing to draw)."""
-
-    fig_id: str
-    number: str
-    title: str
-    caption: str
-    png: bytes | None
-
-    @property
-    def data_uri(self) -> str:
-        return "data:image/png;base64," + base64.b64encode(self.png or b"").decode("ascii")
 
 
 def _table(tables: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
@@ -87,47 +76,32 @@ def _stylesheet() -> Markup:
 
 
 def _figures(
-    t: Mapping[str, pd.DataFrame], protocol: Protocol, subject: str | None, reason: str
-) -> list[FigureView]:
-    tasks, conds, muscles = protocol.tasks, protocol.conditions, protocol.devices.emg.muscles
-    who = f"subject {subject}" if subject else "no subject"
-    return [
-        FigureView(
-            "fig-8",
-            "8",
-            "Kinematics of a representative subject",
-            f"Mean (line) ± SD (band) over the analysed cycles of θ_lb, ΔP_GH and ΔP_Trk (offset "
-            f"by their first point) for each condition; one row per task. Shown: {who} ({reason}).",
-            figures.representative_kinematics(t["trajectories.csv"], subject, tasks, conds),
-        ),
-        FigureView(
-            "fig-9",
-            "9",
-            "RMSE against baseline across subjects",
-            "RMSE of each HIL condition's mean trajectory against the baseline's, for θ_lb and "
-            "each axis of ΔP_GH and ΔP_Trk: box (median, IQR, whiskers to 1.5 IQR) and one dot "
-            "per subject. Unlocked vs locked test (stats_kinematics): * p ≤ 0.05, ** p ≤ 0.01, "
-            "*** p ≤ 0.001.",
-            figures.rmse_boxes(t["kinematics.csv"], t["stats_kinematics.csv"], tasks),
-        ),
-        FigureView(
-            "fig-10a",
-            "10a",
-            "EMG envelopes of the representative subject",
-            f"Mean ± SD over the analysed cycles of the MVC-normalised envelope of each muscle "
-            f"and condition; one row per task. Shown: {who}.",
-            figures.representative_emg(t["emg_profiles.csv"], subject, tasks, muscles, conds),
-        ),
-        FigureView(
-            "fig-10b",
-            "10b",
-            "EMG peaks across subjects",
-            "Peak % MVC (mean over the analysed cycles of the top-fraction mean) per muscle, task "
-            "and condition, one dot per subject. Brackets: post hoc pairs with adjusted p "
-            "(stats_emg p_adj): * ≤ 0.05, ** ≤ 0.01, *** ≤ 0.001.",
-            figures.emg_peak_boxes(t["emg_peaks.csv"], t["stats_emg.csv"], tasks, muscles, conds),
-        ),
-    ]
+    t: Mapping[str, pd.DataFrame], protocol: Protocol, subjects: list[str], rep
+) -> list[ReportFigure]:
+    context = FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason)
+    return report_figures(context)
+
+
+def _prepare(tables: Mapping[str, pd.DataFrame], subjects: list[str], representative):
+    """(tables with every contract column, the representative subject's choice)."""
+    t = {name: _table(tables, name) for name in COLUMNS}
+    rep = choose_representative(
+        list(subjects), t["kinematics.csv"], t["trajectories.csv"], representative
+    )
+    return t, rep
+
+
+def draw_figures(
+    tables: Mapping[str, pd.DataFrame],
+    protocol: Protocol,
+    *,
+    subjects: list[str],
+    representative: str | None = None,
+    jobs: int = 1,
+) -> list[RenderedFigure]:
+    """Every registered report figure, drawn once (SVG, PDF, PNG), in ``jobs`` processes."""
+    t, rep = _prepare(tables, subjects, representative)
+    return render_all(_figures(t, protocol, subjects, rep), jobs)
 
 
 def render_html(
@@ -138,13 +112,17 @@ def render_html(
     subjects: list[str],
     provenance: Mapping,
     representative: str | None = None,
+    figures: Sequence[RenderedFigure] | None = None,
 ) -> str:
-    """The report as one self-contained HTML document (figures and CSS inline)."""
-    t = {name: _table(tables, name) for name in COLUMNS}
+    """The report as one self-contained HTML document (figures as SVG and CSS inline).
+
+    ``figures``: the drawn figures (``draw_figures``) when they are also written to files;
+    None draws them here.
+    """
+    t, rep = _prepare(tables, subjects, representative)
+    if figures is None:
+        figures = render_all(_figures(t, protocol, subjects, rep))
     replication = tables.get("replication.csv")
-    rep = choose_representative(
-        list(subjects), t["kinematics.csv"], t["trajectories.csv"], representative
-    )
     qc_table = t["qc.csv"]
     context = {
         "study_name": study_name,
@@ -154,7 +132,7 @@ def render_html(
         "qc_counts": qc.qc_counts(qc_table),
         "exclusions": qc.exclusions_view(qc_table),
         "methods": methods_paragraphs(protocol),
-        "figures": _figures(t, protocol, rep.subject, rep.reason),
+        "figures": figures,
         "kinematics": results.kinematics_view(
             t["kinematics.csv"], t["stats_kinematics.csv"], protocol.tasks, protocol.conditions
         ),
@@ -169,18 +147,12 @@ def render_html(
         "sync": qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions),
         "calibration": qc.calibration_view(t["calibration.csv"], list(subjects)),
         "qc": qc.qc_view(qc_table),
-        "provenance": flatten_provenance(provenance),
+        "provenance": provenance_facts(provenance),
+        "inputs": inputs_view(provenance),
         "generator": f"exocompat {_pkg_version}",
         "css": _stylesheet(),
     }
     return _environment().get_template(TEMPLATE).render(**context)
-
-
-def render_pdf(html: str) -> bytes:
-    """The same HTML printed to PDF by WeasyPrint (no network: everything is inline)."""
-    from weasyprint import HTML  # imported here: loading its fonts is slow
-
-    return HTML(string=html, base_url=None).write_pdf()
 
 
 def build_report(
@@ -192,8 +164,13 @@ def build_report(
     out_dir: Path,
     provenance: Mapping,
     representative: str | None = None,
+    jobs: int = 1,
 ) -> ReportPaths:
-    """Render and write ``out_dir/report.html`` and ``out_dir/report.pdf`` (atomically)."""
+    """Render and write ``out_dir/report.html``, ``out_dir/report.pdf`` and every figure as
+    ``out_dir/figures/<id>.svg|.pdf|.png|.txt`` (atomically), each figure drawn once."""
+    drawn = draw_figures(
+        tables, protocol, subjects=subjects, representative=representative, jobs=jobs
+    )
     html = render_html(
         tables,
         protocol,
@@ -201,10 +178,12 @@ def build_report(
         subjects=subjects,
         provenance=provenance,
         representative=representative,
+        figures=drawn,
     )
-    pdf = render_pdf(html)
+    pdf = render_pdf(html, drawn)
     out_dir = Path(out_dir)
     paths = ReportPaths(html=out_dir / "report.html", pdf=out_dir / "report.pdf")
+    write_figure_files(out_dir / "figures", drawn)
     write_text(paths.html, html)
     write_bytes(paths.pdf, pdf)
     return paths

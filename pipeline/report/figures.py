@@ -1,17 +1,20 @@
-"""The report's figures, modelled on seed 000 Figs. 8-10, as PNG bytes.
+"""The report's figures, modelled on Figs. 8-10 of Pan et al. (IEEE TNSRE 2023).
 
-Drawn with matplotlib's object API (``matplotlib.figure.Figure`` on the Agg canvas, no pyplot),
-so no global backend or figure state is touched and figures can be made in any process. Each
-function takes the tidy tables (DESIGN section 7) and returns PNG bytes, or None when there is
-nothing to draw. Missing conditions, subjects or NaN values leave a panel partly or wholly empty
+Drawn with matplotlib's object API (``matplotlib.figure.Figure``, no pyplot), so no global
+backend or figure state is touched and figures can be made in any process. Each function takes
+the tidy tables (docs/results-tables.md) and returns a ``Figure``, or None when there is nothing
+to draw; ``pipeline.report.figure_output`` saves it as SVG, PDF and PNG.
+
+Sized for a journal page: every figure is the double-column width of IEEE Transactions
+(``JOURNAL_WIDTH_IN``, 7.16 in = 182 mm), panels share it; text is 6 pt (ticks) to 8 pt
+(titles) at that size, the smallest size journals accept. Missing conditions, subjects or NaN values leave a panel partly or wholly empty
 ("no data") instead of failing.
 
-Significance marks follow seed 000: ``*`` p <= 0.05, ``**`` p <= 0.01, ``***`` p <= 0.001.
+Significance marks follow the paper: ``*`` p <= 0.05, ``**`` p <= 0.01, ``***`` p <= 0.001.
 """
 
 from __future__ import annotations
 
-import io
 import zlib
 from collections.abc import Sequence
 
@@ -33,20 +36,20 @@ TRAJECTORY_PANELS = (
 )
 #: Fig. 9 panels: (metric, axis, title) in kinematics.csv / stats_kinematics.csv.
 RMSE_PANELS = (
-    ("limb_angle_rmse", "", "RMSE θ_lb (deg)"),
-    ("gh_rmse", "x", "RMSE ΔP_GH x (mm)"),
-    ("gh_rmse", "y", "RMSE ΔP_GH y (mm)"),
-    ("gh_rmse", "z", "RMSE ΔP_GH z (mm)"),
-    ("trunk_rmse", "x", "RMSE ΔP_Trk x (mm)"),
-    ("trunk_rmse", "y", "RMSE ΔP_Trk y (mm)"),
-    ("trunk_rmse", "z", "RMSE ΔP_Trk z (mm)"),
+    ("limb_angle_rmse", "", "RMSE θ_lb\n(deg)"),
+    ("gh_rmse", "x", "RMSE ΔP_GH x\n(mm)"),
+    ("gh_rmse", "y", "RMSE ΔP_GH y\n(mm)"),
+    ("gh_rmse", "z", "RMSE ΔP_GH z\n(mm)"),
+    ("trunk_rmse", "x", "RMSE ΔP_Trk x\n(mm)"),
+    ("trunk_rmse", "y", "RMSE ΔP_Trk y\n(mm)"),
+    ("trunk_rmse", "z", "RMSE ΔP_Trk z\n(mm)"),
 )
-DPI = 90
-_PANEL_W, _PANEL_H = 1.75, 1.6  # inches per panel
+JOURNAL_WIDTH_IN = 7.16  # IEEE Transactions double column (182 mm); single column is 3.5 in
+_PANEL_H = 1.3  # inches per panel row
 
 
 def stars(p: float) -> str:
-    """Significance mark of seed 000 Fig. 10: ``***`` <= 0.001, ``**`` <= 0.01, ``*`` <= 0.05."""
+    """Significance mark of the paper's Fig. 10: ``***`` <= 0.001, ``**`` <= 0.01, ``*`` <= 0.05."""
     if p is None or not np.isfinite(p):
         return ""
     if p <= 0.001:
@@ -63,20 +66,14 @@ def _text(s: str) -> str:
     return str(s).replace("$", r"\$")
 
 
-def _png(fig: Figure) -> bytes:
-    buf = io.BytesIO()
-    # No software/date metadata, so the same tables give the same bytes.
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
-    return buf.getvalue()
-
-
 def _grid(rows: int, cols: int, *, title: bool = False) -> tuple[Figure, np.ndarray]:
-    """A rows x cols panel grid with fixed margins (inches) for row labels, titles and legend.
+    """A rows x cols panel grid, ``JOURNAL_WIDTH_IN`` wide, with fixed margins (inches) for row
+    labels, titles and legend.
 
     Fixed margins instead of constrained layout: the layout engine costs as much as drawing.
     """
-    left, right, bottom, top = 0.75, 0.1, 0.6, 0.45 + (0.25 if title else 0.0)
-    width = _PANEL_W * cols + left + right
+    left, right, bottom, top = 0.6, 0.08, 0.55, 0.4 + (0.2 if title else 0.0)
+    width = JOURNAL_WIDTH_IN
     height = _PANEL_H * rows + bottom + top
     fig = Figure(figsize=(width, height))
     fig.subplots_adjust(
@@ -84,12 +81,12 @@ def _grid(rows: int, cols: int, *, title: bool = False) -> tuple[Figure, np.ndar
         right=1 - right / width,
         bottom=bottom / height,
         top=1 - top / height,
-        wspace=0.38,
-        hspace=0.42,
+        wspace=0.45,
+        hspace=0.45,
     )
     axes = np.atleast_2d(fig.subplots(rows, cols, squeeze=False))
     for ax in axes.flat:
-        ax.tick_params(labelsize=6)
+        ax.tick_params(labelsize=6, length=2, pad=1.5)
     return fig, axes
 
 
@@ -119,7 +116,7 @@ def _row_label(ax, task: str) -> None:
         task,
         xy=(0, 0.5),
         xycoords="axes fraction",
-        xytext=(-28, 0),
+        xytext=(-22, 0),
         textcoords="offset points",
         rotation=90,
         ha="right",
@@ -152,7 +149,7 @@ def _profiles(ax, sub: pd.DataFrame, conditions, mean_col: str, sd_col: str) -> 
 
 def representative_kinematics(
     trajectories: pd.DataFrame, subject: str | None, tasks: Sequence[str], conditions
-) -> bytes | None:
+) -> Figure | None:
     """Fig. 8: mean ± SD over cycles of θ_lb, ΔP_GH, ΔP_Trk per condition, one row per task."""
     if subject is None or trajectories.empty or not tasks:
         return None
@@ -170,9 +167,9 @@ def representative_kinematics(
             if i == len(tasks) - 1:
                 ax.set_xlabel("cycle (%)", fontsize=7)
         _row_label(axes[i, 0], task)
-    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=9, y=0.995, va="top")
+    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=8, y=0.995, va="top")
     _legend(fig, conditions)
-    return _png(fig)
+    return fig
 
 
 def _stat_lookup(stats: pd.DataFrame, keys: Sequence[str], p_col: str) -> dict[tuple, float]:
@@ -211,7 +208,12 @@ def _boxes(ax, groups: list[np.ndarray], conditions, seed_key: str) -> list[floa
         ax.scatter(pos + jitter, v, s=6, color=colour, zorder=3, linewidths=0)
         tops.append(float(v.max()))
     ax.set_xticks(range(len(conditions)))
-    ax.set_xticklabels([CONDITION_LABELS.get(c, c).replace("HIL-", "") for c in conditions])
+    ax.set_xticklabels(
+        [CONDITION_LABELS.get(c, c).replace("HIL-", "") for c in conditions],
+        rotation=35,
+        ha="right",
+        rotation_mode="anchor",
+    )
     ax.set_xlim(-0.6, len(conditions) - 0.4)
     if all(not np.isfinite(x) for x in tops):
         _no_data(ax)
@@ -240,7 +242,7 @@ def _marks(ax, tops: list[float], pairs: list[tuple[int, int, float]]) -> None:
 
 def rmse_boxes(
     kinematics: pd.DataFrame, stats_kinematics: pd.DataFrame, tasks: Sequence[str]
-) -> bytes | None:
+) -> Figure | None:
     """Fig. 9: RMSE vs baseline per task and axis across subjects, unlocked vs locked."""
     if kinematics.empty or not tasks:
         return None
@@ -260,12 +262,12 @@ def rmse_boxes(
                 ax.set_title(title, fontsize=7)
         _row_label(axes[i, 0], task)
     _legend(fig, conds)
-    return _png(fig)
+    return fig
 
 
 def representative_emg(
     profiles: pd.DataFrame, subject: str | None, tasks: Sequence[str], muscles, conditions
-) -> bytes | None:
+) -> Figure | None:
     """Fig. 10a: EMG envelope (% MVC, mean ± SD over cycles) of one subject, task x muscle."""
     if subject is None or profiles.empty or not tasks or not muscles:
         return None
@@ -283,14 +285,14 @@ def representative_emg(
             if i == len(tasks) - 1:
                 ax.set_xlabel("cycle (%)", fontsize=7)
         _row_label(axes[i, 0], task)
-    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=9, y=0.995, va="top")
+    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=8, y=0.995, va="top")
     _legend(fig, conditions)
-    return _png(fig)
+    return fig
 
 
 def emg_peak_boxes(
     peaks: pd.DataFrame, stats_emg: pd.DataFrame, tasks: Sequence[str], muscles, conditions
-) -> bytes | None:
+) -> Figure | None:
     """Fig. 10b: peak % MVC across subjects per task x muscle x condition, post hoc marks."""
     if peaks.empty or not tasks or not muscles:
         return None
@@ -314,7 +316,7 @@ def emg_peak_boxes(
                     pairs.append((a, b, p_of.get(key, float("nan"))))
             _marks(ax, tops, pairs)
             if i == 0:
-                ax.set_title(f"{muscle} peak (% MVC)", fontsize=7)
+                ax.set_title(f"{muscle} peak\n(% MVC)", fontsize=7)
         _row_label(axes[i, 0], task)
     _legend(fig, conditions)
-    return _png(fig)
+    return fig

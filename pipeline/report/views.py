@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.report.figures import stars
+from pipeline.report.table_layout import TablePart, split_table
 
 MISSING = "–"
 
@@ -32,10 +33,21 @@ class TableView:
     note: str = ""
     table_id: str = ""
     numeric: tuple[bool, ...] = field(default=())
+    keys: int = 1
 
     @property
     def empty(self) -> bool:
         return not self.rows
+
+    def parts(self) -> list[tuple[TablePart, tuple[str, ...], list[tuple[str, ...]]]]:
+        """(part, its headers, its rows) for printing without a cut (``table_layout``); the
+        first ``keys`` columns are repeated in every part."""
+        out = []
+        for part in split_table(self.columns, self.rows, self.keys):
+            headers = tuple(self.columns[j] for j in part.index)
+            rows = [tuple(r[j] for j in part.index) for r in self.rows]
+            out.append((part, headers, rows))
+        return out
 
 
 def make_view(
@@ -47,6 +59,7 @@ def make_view(
     note: str = "",
     table_id: str = "",
     numeric: Sequence[bool] | None = None,
+    keys: int = 1,
 ) -> TableView:
     rows_t = tuple(tuple(str(c) for c in r) for r in rows)
     return TableView(
@@ -57,6 +70,7 @@ def make_view(
         note=note,
         table_id=table_id,
         numeric=tuple(numeric) if numeric is not None else (False,) * len(columns),
+        keys=keys,
     )
 
 
