@@ -3,7 +3,10 @@ the publication outputs: Parquet beside every CSV, wide tables, figure files, th
 
 from __future__ import annotations
 
+import re
 import shutil
+import subprocess
+from html import unescape
 from pathlib import Path
 
 import numpy as np
@@ -85,3 +88,77 @@ def test_a_csv_only_rerun_removes_stale_parquet(run, tmp_path):
     study = run.parent / "study"
     assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
     assert not list((out / "tables").glob("*.parquet"))
+
+
+# -- figures and the PDF ---------------------------------------------------------------------
+
+FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b")
+
+
+def test_every_figure_is_written_as_svg_pdf_png_and_caption(run):
+    from PIL import Image
+    from pypdf import PdfReader
+
+    from pipeline.report.figures import JOURNAL_WIDTH_IN
+
+    folder = run / "figures"
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        f"{f}.{ext}" for f in FIGURE_IDS for ext in ("svg", "pdf", "png", "txt")
+    )
+    for fig_id in FIGURE_IDS:
+        svg = (folder / f"{fig_id}.svg").read_text("utf-8")
+        root = re.search(r"<svg [^>]*>", svg).group(0)
+        assert f'width="{JOURNAL_WIDTH_IN * 72:g}pt"' in root
+        page = PdfReader(folder / f"{fig_id}.pdf").pages[0]
+        assert float(page.mediabox.width) == pytest.approx(JOURNAL_WIDTH_IN * 72)
+        with Image.open(folder / f"{fig_id}.png") as png:
+            assert png.size[0] == round(JOURNAL_WIDTH_IN * 300)
+            assert png.info["dpi"] == pytest.approx((300, 300), abs=0.01)
+        caption = (folder / f"{fig_id}.txt").read_text("utf-8")
+        assert caption.startswith(f"Figure {fig_id.removeprefix('fig-')}. ")
+        html = (run / "report.html").read_text("utf-8")
+        assert caption.split(". ", 2)[1] in html  # the title, as in the report
+
+
+def test_report_pdf_figures_are_vectors(run):
+    from pypdf import PdfReader
+
+    reader = PdfReader(run / "report.pdf")
+    assert all(not page.images for page in reader.pages)  # no raster image anywhere
+    text = "\n".join(page.extract_text() for page in reader.pages)
+    assert text.count("cycle (%)") >= 2 * 5  # axis labels of Figs. 8 and 10a are PDF text
+
+
+def _pdftotext(path: Path) -> str:
+    exe = shutil.which("pdftotext")
+    if exe is None:
+        pytest.skip("pdftotext (poppler-utils) is not installed: apt-get install poppler-utils")
+    # pdftotext keeps only what is on the page: a column run off the edge is lost
+    return subprocess.run([exe, str(path), "-"], capture_output=True, check=True).stdout.decode()
+
+
+def test_pdf_has_every_column_header_of_every_table(run):
+    html = (run / "report.html").read_text("utf-8")
+    text = " ".join(_pdftotext(run / "report.pdf").split())
+    headers = {
+        table_id: [unescape(h) for h in re.findall(r"<th>(.*?)</th>", body)]
+        for table_id, body in re.findall(r'<table id="([^"]+)"[^>]*>(.*?)</table>', html, re.S)
+    }
+    assert {"table-replication", "table-kinematics", "table-emg", "table-inputs"} <= set(headers)
+    missing = [
+        (table_id, h)
+        for table_id, hs in headers.items()
+        for h in hs
+        if " ".join(h.split()) not in text and not all(w in text for w in h.split())
+    ]
+    assert missing == []
+    for column in ("pipeline_direction", "pipeline_significant", "truth_value", "agree"):
+        assert column in text  # the four the issue found cut off
+
+
+def test_pdf_provenance_is_compact_and_links_the_manifest(run):
+    html = (run / "report.html").read_text("utf-8")
+    inputs = re.search(r'<table id="table-inputs".*?</table>', html, re.S).group(0)
+    assert inputs.count("<tr") == 1 + -(-len(list((run.parent / "study").rglob("*.mcap"))) // 3)
+    assert not re.search(r"[0-9a-f]{13}", inputs)  # short hashes only
+    assert '<a href="manifest.json">manifest.json</a>' in html
