@@ -1,0 +1,109 @@
+"""The general figure path: any registered figure source reaches the HTML, the PDF and OUT/figures;
+table widths and splits so that no printed table is cut."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import pytest
+from matplotlib.figure import Figure
+
+from pipeline.protocol import load_protocol
+from pipeline.report import figure_registry
+from pipeline.report.build import build_report
+from pipeline.report.figure_output import render, render_all
+from pipeline.report.figure_registry import FigureContext, ReportFigure
+from pipeline.report.table_layout import PAGE_WIDTH_PT, column_widths, split_table
+
+LABEL = "zqxcustomlabel"
+
+
+def _custom_figure(n_points: int) -> Figure:
+    fig = Figure(figsize=(3.5, 2.0))  # single journal column
+    ax = fig.subplots()
+    ax.plot(range(n_points), range(n_points))
+    ax.set_xlabel(LABEL)
+    return fig
+
+
+def custom_source(context: FigureContext) -> list[ReportFigure]:
+    """A figure source as another module would register it."""
+    return [
+        ReportFigure("fig-custom", "S1", "A custom figure", f"n = {len(context.subjects)}.",
+                     partial(_custom_figure, 5)),
+        ReportFigure("fig-empty", "S2", "Nothing to draw", "none.", partial(lambda: None)),
+    ]  # fmt: skip
+
+
+def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch):
+    from pypdf import PdfReader
+
+    monkeypatch.setattr(figure_registry, "FIGURE_SOURCES", (f"{__name__}:custom_source",))
+    paths = build_report(
+        {}, load_protocol("nesm-gamma"), study_name="s", subjects=["a", "b"], out_dir=tmp_path,
+        provenance={},
+    )  # fmt: skip
+    files = sorted(p.name for p in (tmp_path / "figures").iterdir())
+    assert files == ["fig-custom.pdf", "fig-custom.png", "fig-custom.svg", "fig-custom.txt"]
+    assert (tmp_path / "figures" / "fig-custom.txt").read_text() == (
+        "Figure S1. A custom figure. n = 2.\n"
+    )
+    html = paths.html.read_text("utf-8")
+    assert '<div class="pdf-slot" id="slot-fig-custom" style="width: 3.5in; height: 2.0in">' in html
+    assert "Figure S2. Nothing to draw." in html and "No data to draw." in html
+    reader = PdfReader(paths.pdf)
+    text = "\n".join(p.extract_text() for p in reader.pages)
+    assert LABEL in text  # the figure's own text, stamped as vectors
+    assert all(not p.images for p in reader.pages)
+
+
+def test_unique_figure_ids(monkeypatch):
+    monkeypatch.setattr(
+        figure_registry,
+        "FIGURE_SOURCES",
+        (f"{__name__}:custom_source", f"{__name__}:custom_source"),
+    )
+    with pytest.raises(ValueError, match="not unique"):
+        figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""))
+
+
+def test_parallel_rendering_gives_the_same_bytes():
+    figs = [ReportFigure(f"f{n}", str(n), "t", "c", partial(_custom_figure, n)) for n in (3, 4, 5)]
+    one = render_all(figs, jobs=1)
+    two = render_all(figs, jobs=2)
+    assert [(f.svg, f.pdf, f.png) for f in one] == [(f.svg, f.pdf, f.png) for f in two]
+    assert [f.fig_id for f in two] == ["f3", "f4", "f5"]
+
+
+def test_rendering_an_empty_figure():
+    empty = render(ReportFigure("e", "1", "t", "c", partial(lambda: None)))
+    assert (empty.svg, empty.pdf, empty.png, empty.width_in) == (None, None, None, 0.0)
+
+
+# -- table widths ------------------------------------------------------------------------------
+
+
+def test_narrow_table_is_one_part_with_widths_summing_to_100():
+    (part,) = split_table(["a", "b"], [["1", "2"], ["3", "4"]])
+    assert part.index == (0, 1) and part.label == "" and part.id_suffix == ""
+    assert sum(part.widths_pct) == pytest.approx(100, abs=0.05)
+
+
+def test_wide_table_splits_with_the_key_column_repeated():
+    columns = ["comparison_id"] + [f"pipeline_significant_{i}" for i in range(12)]
+    rows = [["K1"] + ["True"] * 12]
+    parts = split_table(columns, rows, keys=1)
+    assert len(parts) > 1
+    assert all(p.index[0] == 0 for p in parts)  # the key column in every part
+    assert sorted({j for p in parts for j in p.index}) == list(range(13))  # every column shown
+    assert [p.label for p in parts][-1] == f" (part {len(parts)} of {len(parts)})"
+    widths = column_widths(columns, rows)
+    for p in parts:  # each part's minimum widths fit the page
+        assert sum(widths[j][0] for j in p.index) <= PAGE_WIDTH_PT
+
+
+def test_minimum_width_is_the_longest_unbreakable_word():
+    (lo, _), (lo_h, _) = column_widths(["x", "y"], [["sub-01_cond-locked_task-a", "a b"]])
+    # "cond-" may break after the hyphen, "sub-01" may not: longest piece "sub-01_cond-" (12)
+    assert lo == column_widths(["x"], [["sub-01_cond-"]])[0][0]
+    assert lo_h == column_widths(["y"], [["a"]])[0][0]
