@@ -216,11 +216,11 @@ def test_report_end_to_end(paper, tmp_path):
     html = (out / "report.html").read_text()
     for section in ("Summary", "Methods", "Figures", "Tables", "Quality control", "Provenance"):
         assert section in html, section
-    assert html.count("data:image/png;base64,") >= 4
+    assert html.count("data:image/svg+xml;base64,") >= 4
     text = " ".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
     assert "Butterworth" in text and "Wilcoxon" in text
     for digest in list(_hashes(study))[:3]:
-        assert digest in html  # provenance: sha256 of the inputs
+        assert digest[:12] in html  # provenance: sha256 prefix of the inputs (full: manifest)
 
 
 def _hashes(study: Path):

@@ -200,3 +200,13 @@ def _column_units(block: str) -> list[tuple[str, str]]:
             cells = [c.strip() for c in line.strip("|").split("|")]
             rows.append((cells[0], cells[1]))
     return rows
+
+
+def test_parquet_without_pyarrow_is_a_one_line_usage_error(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import now raises ModuleNotFoundError
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    with pytest.raises(UsageError, match=r"needs pyarrow: pip install 'exocompat\[parquet\]'"):
+        table_formats("csv,parquet")
+    assert table_formats("csv") == ("csv",)  # CSV alone never needs it
