@@ -15,22 +15,19 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.dictionary import units
-from pipeline.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
 pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow (the parquet extra) is not installed")
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("publication")
-    generate_study(PAPER, 3, 7, root / "study", jobs=2)
-    args = ["run", str(root / "study"), "--out", str(root / "out"), "--quiet", "--jobs", "2"]
-    assert main([*args, "--format", "csv,parquet"]) == 0
-    return root / "out"
+def run(paper_run) -> Path:
+    """OUT of the session's 3-subject paper cohort, run with csv,parquet (conftest.py)."""
+    study, out, result = paper_run
+    assert result.n_errors == 0
+    return out
 
 
 def _csv(path: Path) -> pd.DataFrame:
@@ -85,7 +82,7 @@ def test_a_csv_only_rerun_removes_stale_parquet(run, tmp_path):
     shutil.copytree(run, out)  # with its cache: only the tables are written again
     assert (out / "tables" / "qc.parquet").is_file()
     (out / "cache" / "run.json").unlink()
-    study = run.parent / "study"
+    study = run.parent / "study"  # beside OUT in the session fixture
     assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
     assert not list((out / "tables").glob("*.parquet"))
 

@@ -21,17 +21,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
 
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
 FAULTS = REPO / "data/synthetic/test-cohort.toml"
 
 
 @pytest.fixture(scope="module")
-def paper(tmp_path_factory):
-    root = tmp_path_factory.mktemp("paper")
-    study = root / "study"
-    generate_study(PAPER, 3, 7, study, jobs=2)
-    result = run_study(study, root / "out", jobs=2)
-    return study, root / "out", result
+def paper(paper_run):
+    return paper_run  # the session's 3-subject paper cohort (conftest.py)
 
 
 @pytest.fixture(scope="module")
