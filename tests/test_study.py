@@ -23,17 +23,12 @@ sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
 from cor_tracking import compare as compare_cor_tracking  # noqa: E402
 
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
 FAULTS = REPO / "data/synthetic/test-cohort.toml"
 
 
 @pytest.fixture(scope="module")
-def paper(tmp_path_factory):
-    root = tmp_path_factory.mktemp("paper")
-    study = root / "study"
-    generate_study(PAPER, 3, 7, study, jobs=2)
-    result = run_study(study, root / "out", jobs=2)
-    return study, root / "out", result
+def paper(paper_run):
+    return paper_run  # the session's 3-subject paper cohort (conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -240,11 +235,11 @@ def test_report_end_to_end(paper, tmp_path):
     html = (out / "report.html").read_text()
     for section in ("Summary", "Methods", "Figures", "Tables", "Quality control", "Provenance"):
         assert section in html, section
-    assert html.count("data:image/png;base64,") >= 4
+    assert html.count("data:image/svg+xml;base64,") >= 4
     text = " ".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
     assert "Butterworth" in text and "Wilcoxon" in text
     for digest in list(_hashes(study))[:3]:
-        assert digest in html  # provenance: sha256 of the inputs
+        assert digest[:12] in html  # provenance: sha256 prefix of the inputs (full: manifest)
 
 
 def _hashes(study: Path):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -19,6 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from pipeline.protocol import Protocol
+from pipeline.report.figure_registry import FigureContext, ReportFigure
 from pipeline.report.figures import (
     CONDITION_COLOURS,
     CONDITION_LABELS,
@@ -147,3 +149,25 @@ def methods_paragraph(protocol: Protocol) -> str:
         "offset and dynamic error were compared between HIL-unlocked and HIL-locked with the "
         "rule used for the kinematic metrics."
     )
+
+
+def cor_tracking_figures(context: FigureContext) -> list[ReportFigure]:
+    """Figure source of Fig. 11: CoR tracking of the representative subject."""
+    subject = context.representative
+    who = f"subject {subject}" if subject else "no subject"
+    return [
+        ReportFigure(
+            "fig-cor-tracking",
+            "11",
+            "CoR tracking of a representative subject",
+            "Robot CoR (solid; passive encoders) and GH centre (dashed; tracker) over the mean "
+            "cycle in the vertical and horizontal planes, both from the GH path's first point, "
+            f"unlocked against locked (a frozen chain is a point); one row per task. Shown: {who}.",
+            partial(
+                cor_tracking_figure,
+                context.tables["trajectories.csv"],
+                subject,
+                context.protocol.tasks,
+            ),
+        )
+    ]

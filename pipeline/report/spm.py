@@ -11,12 +11,14 @@ pairs are in the summary table and spm_clusters.csv).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
 from pipeline.protocol import Protocol
+from pipeline.report.figure_registry import FigureContext, ReportFigure
 from pipeline.report.figures import CONDITION_COLOURS, TRAJECTORY_PANELS, _grid, _legend, _no_data
 from pipeline.report.views import MISSING, TableView
 from pipeline.stats.spm import OMNIBUS, PAIRS, corrected_alpha
@@ -184,3 +186,32 @@ def spm_paragraph(protocol: Protocol) -> str | None:
         "excluded from that curve's tests. Clusters are reported as % of the cycle with their "
         "cluster-level p."
     )
+
+
+def spm_figures(context: FigureContext) -> list[ReportFigure]:
+    """Figure source of Figs. 12a, b, ...: one SPM figure per task that has SPM results."""
+    t, protocol = context.tables, context.protocol
+    muscles, conds = protocol.devices.emg.muscles, protocol.conditions
+    tasks = [task for task in protocol.tasks if not _select(t["spm_clusters.csv"], task=task).empty]
+    return [
+        ReportFigure(
+            f"fig-12{chr(97 + i)}",
+            f"12{chr(97 + i)}",
+            f"Waveform statistics (SPM), {task}",
+            "Upper rows: mean ± SD over subjects of the mean cycles (kinematics: HIL-unlocked and "
+            "HIL-locked; EMG: the three conditions). Lower rows: the unlocked-locked SPM{t} "
+            "(kinematics) or the rm-ANOVA SPM{F} (EMG) with the critical threshold (dashed); "
+            "supra-threshold clusters shaded and labelled with their p (spm_clusters.csv).",
+            partial(
+                spm_figure,
+                task,
+                t["trajectories.csv"],
+                t["emg_profiles.csv"],
+                t["spm_clusters.csv"],
+                t["spm_curves.csv"],
+                muscles,
+                conds,
+            ),
+        )
+        for i, task in enumerate(tasks)
+    ]
