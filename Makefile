@@ -9,7 +9,7 @@ DEMO_OUT   := reports/demo
 SWING_STUDY := data/synthetic/armswing-bench
 SWING_OUT   := reports/demo-armswing
 
-.PHONY: install demo test test-browser lint bench clean
+.PHONY: install demo test test-fast test-browser lint bench clean
 
 install: $(STAMP)
 
@@ -31,6 +31,10 @@ demo: install
 
 test: install
 	$(PY) -m pytest -q
+
+# Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
+test-fast: install
+	$(PY) -m pytest -q -m "not slow"
 
 # The report's headless-browser test: installs Debian's chromium (needs root), then runs it.
 test-browser: install

@@ -17,3 +17,26 @@ def real_data() -> Path:
     if not REAL_DATA.is_dir():
         pytest.skip(f"real-data folder not found at {REAL_DATA}")
     return REAL_DATA
+
+
+PAPER_COHORT = REPO / "data/synthetic/paper-cohort.toml"
+
+
+@pytest.fixture(scope="session")
+def paper_study(tmp_path_factory) -> Path:
+    """The paper cohort's model with 3 subjects (seed 7), generated once per test session."""
+    from pipeline.synth.cohort import generate_study
+
+    study = tmp_path_factory.mktemp("paper") / "study"
+    generate_study(PAPER_COHORT, 3, 7, study, jobs=2)
+    return study
+
+
+@pytest.fixture(scope="session")
+def paper_run(paper_study, tmp_path_factory):
+    """``(out_dir, RunResult)`` of ``run_study`` on ``paper_study`` with its report (HTML and
+    PDF), run once per test session; tests that need only tables reuse it."""
+    from pipeline.study import run_study
+
+    out = tmp_path_factory.mktemp("paper-out") / "out"
+    return out, run_study(paper_study, out, jobs=2)

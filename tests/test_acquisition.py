@@ -133,6 +133,7 @@ def test_recorder_refuses_to_replace_a_recording(tmp_path):
 # -- sim: the generator's streams, live ------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_record_sim_gives_the_generator_streams(tmp_path, capsys):
     trial = TrialId("sub-02", "abd-frontal", "locked")
     args = ["record", "--protocol", "nesm-gamma", "--subject", "sub-02", "--condition", "locked"]
@@ -162,6 +163,7 @@ def test_record_sim_gives_the_generator_streams(tmp_path, capsys):
     assert (tmp_path / "study.toml").read_text().count('"sub-02"') == 1
 
 
+@pytest.mark.slow
 def test_record_sim_calib_and_mvc_trials(tmp_path):
     for task in ("calib", "mvc-TD"):
         args = ["record", "--protocol", "nesm-gamma", "--subject", "sub-01", "--task", task]
@@ -215,6 +217,7 @@ def _write_sample(path: Path, duration_s: float, drop_emg=()) -> None:
         )
 
 
+@pytest.mark.slow
 def test_rerecording_a_replay_gives_the_same_samples_and_times(tmp_path):
     src = tmp_path / "orig.mcap"
     _write_sample(src, 4.0, drop_emg=[5, 6])  # a gap the replay must reproduce
@@ -235,6 +238,7 @@ def test_rerecording_a_replay_gives_the_same_samples_and_times(tmp_path):
     assert b.devices["emg"]["serial"] == a.devices["emg"]["serial"]
 
 
+@pytest.mark.slow
 def test_replay_command_prints_progress(tmp_path):
     src = tmp_path / "orig.mcap"
     _write_sample(src, 2.0)
@@ -250,6 +254,7 @@ def test_replay_command_prints_progress(tmp_path):
     assert done and "/emg/raw 2000/2000 (100 %)" in done[0]
 
 
+@pytest.mark.slow
 def test_replay_to_a_foxglove_server(tmp_path):
     pytest.importorskip("foxglove", reason="foxglove-sdk not installed")
     src = tmp_path / "orig.mcap"
@@ -278,6 +283,7 @@ def _wait_for_samples(proc: subprocess.Popen, device: str, at_least: int) -> int
     raise AssertionError(f"recorder ended before {at_least} {device} samples")
 
 
+@pytest.mark.slow
 def test_sigkill_loses_at_most_about_one_second(tmp_path):
     proc = _start_recorder(tmp_path, "5")
     try:
@@ -301,6 +307,7 @@ def test_sigkill_loses_at_most_about_one_second(tmp_path):
     assert rec.stream("/aurora/UA").n_samples >= (seen / rate - 1.5) * 40
 
 
+@pytest.mark.slow
 def test_ctrl_c_finishes_the_file(tmp_path):
     proc = _start_recorder(tmp_path, "5")
     try:

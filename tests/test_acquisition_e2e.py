@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from pipeline.cli import main
 from pipeline.layout import expected_trials
 from pipeline.protocol import load_protocol
@@ -21,6 +23,7 @@ COHORT = REPO / "data/synthetic/paper-cohort.toml"
 SEED = 5
 
 
+@pytest.mark.slow
 def test_recorded_sim_subject_equals_generated_subject(tmp_path):
     recorded = tmp_path / "recorded"
     protocol = load_protocol("nesm-gamma")

@@ -90,6 +90,7 @@ def test_bad_protocol_value_names_file_and_key(tmp_path, old, new, key):
 # -- bench and analysis -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_bench_layout_and_truth(bench):
     files = sorted(p.name for p in (bench / "sub-01").glob("*.mcap"))
     assert len(files) == 6 and all(parse_filename(f) for f in files)
@@ -105,6 +106,7 @@ def test_bench_layout_and_truth(bench):
     assert lag.between(0.01, 0.1).all()
 
 
+@pytest.mark.slow
 def test_run_recovers_the_truth(bench, run_out):
     assert (run_out / "report.html").stat().st_size > 10_000
     assert (run_out / "report.pdf").read_bytes()[:5] == b"%PDF-"
@@ -125,6 +127,7 @@ def test_run_recovers_the_truth(bench, run_out):
     assert "69.6" in html  # the paper's value beside ours
 
 
+@pytest.mark.slow
 def test_savgol_derivative_also_within_tolerance(bench):
     p = load_protocol("armswing-induction")
     p = replace(p, analysis=replace(p.analysis, derivative="savgol"))
@@ -138,6 +141,7 @@ def test_savgol_derivative_also_within_tolerance(bench):
         assert res.peak_torque_nm == pytest.approx(row["peak_torque_nm"], rel=0.05)
 
 
+@pytest.mark.slow
 def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
     copy = tmp_path / "study"
     shutil.copytree(bench, copy)
@@ -152,6 +156,7 @@ def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
     assert len(pd.read_csv(tmp_path / "out" / "tables" / "xcorr.csv")) == 5
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes(bench, run_out, tmp_path):
     again = tmp_path / "again"
     assert main(["synth", "--cohort", str(BENCH), "--seed", "7", "--out", str(again)]) == 0

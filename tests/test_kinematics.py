@@ -414,6 +414,7 @@ def test_cli_pose_prints_transform(capsys):
     assert main(["kinematics", str(DEVICES / "nesm-gamma.toml"), "--pose", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_analysis_writes_tables(tmp_path):
     import pandas as pd
 

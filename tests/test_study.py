@@ -21,17 +21,26 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
 
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
 FAULTS = REPO / "data/synthetic/test-cohort.toml"
 
 
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
-def paper(tmp_path_factory):
-    root = tmp_path_factory.mktemp("paper")
-    study = root / "study"
-    generate_study(PAPER, 3, 7, study, jobs=2)
-    result = run_study(study, root / "out", jobs=2)
-    return study, root / "out", result
+def paper(paper_study, paper_run):
+    """The session's 3-subject paper cohort and its run (tests/conftest.py)."""
+    out, result = paper_run
+    return paper_study, out, result
+
+
+@pytest.fixture
+def no_pdf(monkeypatch):
+    """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
+    report test checks it on the shared run)."""
+    from pipeline.report import build
+
+    monkeypatch.setattr(build, "render_pdf", lambda html: b"%PDF-")
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +96,7 @@ def test_emg_against_truth(paper):
 def test_tables_written_and_deterministic(paper, tmp_path):
     study, out, _ = paper
     again = tmp_path / "again"
-    run_study(study, again, jobs=1, use_cache=False)
+    run_study(study, again, jobs=1, use_cache=False, report=False)
     for table in sorted((out / "tables").glob("*.csv")):
         assert table.read_bytes() == (again / "tables" / table.name).read_bytes(), table.name
     stats = pd.read_csv(out / "tables" / "stats_emg.csv")
@@ -103,21 +112,21 @@ def test_cache_hit_and_partial_recompute(paper, tmp_path):
     study, _, _ = paper
     copy = tmp_path / "study"
     shutil.copytree(study, copy)
-    first = run_study(copy, tmp_path / "out", jobs=1)
+    first = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert first.cache_hits == 0
-    second = run_study(copy, tmp_path / "out", jobs=1)
+    second = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert second.cache_misses == 0 and second.cache_hits == first.cache_misses
     # Replace one task recording by another valid file: only that trial is recomputed.
     target = copy / "sub-02" / "sub-02_cond-locked_task-abd-frontal.mcap"
     target.write_bytes(target.read_bytes())
     target.touch()
-    third = run_study(copy, tmp_path / "out", jobs=1)
+    third = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert third.cache_misses == 0  # same bytes: same hash, nothing recomputed
     calib = copy / "sub-02" / "sub-02_task-calib.mcap"
     other = study / "sub-03" / "sub-03_task-calib.mcap"
     calib.unlink()
     shutil.copy(other, calib)
-    fourth = run_study(copy, tmp_path / "out", jobs=1)
+    fourth = run_study(copy, tmp_path / "out", jobs=1, report=False)
     # sub-02's calib changed: it and its 9 task trials are recomputed (the calib trial then
     # fails its metadata check, so its dependants are excluded rather than computed).
     assert fourth.cache_misses == 1
@@ -126,7 +135,7 @@ def test_cache_hit_and_partial_recompute(paper, tmp_path):
     assert "metadata-mismatch" in set(qc["code"])
 
 
-def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys):
+def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys, no_pdf):
     out = faulty / "out"
     code = main(["run", str(faulty / "study"), "--out", str(out), "--jobs", "2", "--quiet"])
     assert code == 1  # some trials or cycles were excluded
@@ -177,7 +186,7 @@ def _rewrite_with_protocol(src: Path, dst: Path, protocol_name: str) -> None:
             w.write_stream(topic, s.time_s, s.data, s.valid)
 
 
-def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path):
+def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path, no_pdf):
     study, _, _ = paper
     copy = tmp_path / "study"
     shutil.copytree(study, copy)
@@ -207,12 +216,10 @@ def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path):
     assert len(pd.read_csv(out / "tables" / "kinematics.csv")) > 0
 
 
-def test_report_end_to_end(paper, tmp_path):
+def test_report_end_to_end(paper):
     from pypdf import PdfReader
 
-    study, _, _ = paper
-    out = tmp_path / "out"
-    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
+    study, out, _ = paper
     html = (out / "report.html").read_text()
     for section in ("Summary", "Methods", "Figures", "Tables", "Quality control", "Provenance"):
         assert section in html, section

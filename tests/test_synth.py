@@ -161,6 +161,7 @@ def test_sync_jerk_inside_protocol_window_of_every_stream():
         assert lo + 0.3 < t_event - t_first_true < hi - 0.3
 
 
+@pytest.mark.slow
 def test_paper_cohort_true_group_medians_match_seed_000():
     frames = paper_truth()
     med = group_medians(frames).set_index(["task", "metric", "axis", "condition"])["value"]
@@ -261,6 +262,7 @@ def _files(root: Path) -> dict[str, bytes]:
     }
 
 
+@pytest.mark.slow
 def test_generation_is_deterministic_and_faults_are_injected(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     generate_study(TEST, 1, 3, a, jobs=1)

@@ -20,11 +20,13 @@ def one_subject(tmp_path_factory) -> Path:
     return study
 
 
+@pytest.mark.slow
 def test_complete_study_passes(one_subject, capsys):
     assert main(["validate", str(one_subject)]) == 0
     assert "0 error(s)" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_each_problem_is_listed(one_subject, tmp_path, capsys):
     study = tmp_path / "study"
     shutil.copytree(one_subject, study)
@@ -53,6 +55,7 @@ def test_unusable_study_is_exit_2(tmp_path, capsys):
     assert "no such protocol file" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_armswing_study_validates(tmp_path, capsys):
     from pipeline.armswing.synth import generate_bench
 
