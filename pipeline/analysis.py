@@ -12,6 +12,7 @@ used unchanged for tracker and EMG data mapped onto it.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,8 @@ from pipeline.stats.kinematic import compare_kinematics
 from pipeline.tables import qc_row
 
 __all__ = ["MvcResult", "Outcome", "TaskSummary"]
+
+log = logging.getLogger("exocompat.analysis")  # debug: each stage's parameters and results
 
 POSITION = slice(0, 3)
 QUATERNION = slice(3, 7)
@@ -81,9 +84,16 @@ class _Rows:
             self.qc(r.get("stage", stage), r["severity"], r["code"], prefix + r["message"])
 
 
-def _open(path: Path, trial: TrialId, protocol: Protocol) -> Recording:
-    """Load a recording and check that its metadata belongs to this trial and protocol."""
-    rec = load_recording(path)
+def _source_path(source: Path | Recording) -> Path:
+    """The file of a recording given by path or already loaded."""
+    return source.path if isinstance(source, Recording) else Path(source)
+
+
+def _open(source: Path | Recording, trial: TrialId, protocol: Protocol) -> Recording:
+    """Load a recording (unless given loaded) and check that its metadata belongs to this trial
+    and protocol."""
+    rec = source if isinstance(source, Recording) else load_recording(source)
+    path = rec.path
     meta = rec.trial
     if meta.get("protocol", "") != protocol.name:
         raise StageError(
@@ -120,10 +130,11 @@ def _trial_id(rec: Recording) -> TrialId:
 # Subject-level trials
 
 
-def analyse_calib(path: Path, protocol: Protocol) -> Outcome:
+def analyse_calib(source: Path | Recording, protocol: Protocol) -> Outcome:
     """T_B^S from the CAL sensor's static window (eq. 6-7); calibration.csv rows."""
-    trial = TrialId(Path(path).name.split("_")[0], "calib")
-    rec = _open(path, trial, protocol)
+    path = _source_path(source)
+    trial = TrialId(path.name.split("_")[0], "calib")
+    rec = _open(source, trial, protocol)
     cal = _sensor(rec, protocol.devices.aurora.calibration_sensor)
     c = protocol.calibration
     mask = _window(cal, c.static_window_s)
@@ -137,6 +148,7 @@ def analyse_calib(path: Path, protocol: Protocol) -> Outcome:
         stream=f"{path} [{cal.topic}]",
     )
     result = calibrate.calibrate_tracker(static, c.T_B_O)
+    log.debug("calibrate %s: %s -> %s", path, c, static)
     rows = _Rows(trial)
     for quantity, (value, unit) in result.quantities().items():
         rows.add(
@@ -152,10 +164,11 @@ def analyse_calib(path: Path, protocol: Protocol) -> Outcome:
     return Outcome(rows.tables, result)
 
 
-def analyse_cor(path: Path, protocol: Protocol) -> Outcome:
+def analyse_cor(source: Path | Recording, protocol: Protocol) -> Outcome:
     """P_GH in the AM frame by a sphere fit of the UA positions (eq. 8-9); calibration rows."""
-    trial = TrialId(Path(path).name.split("_")[0], "cor")
-    rec = _open(path, trial, protocol)
+    path = _source_path(source)
+    trial = TrialId(path.name.split("_")[0], "cor")
+    rec = _open(source, trial, protocol)
     a = protocol.devices.aurora
     am, ua = _sensor(rec, a.acromion_sensor), _sensor(rec, a.arm_sensor)
     n = min(am.n_samples, ua.n_samples)
@@ -168,6 +181,7 @@ def analyse_cor(path: Path, protocol: Protocol) -> Outcome:
         min_minor_span_deg=g.min_minor_span_deg,
         refine=g.refine,
     )
+    log.debug("ghfit %s: %s -> %s", path, g, fit)
     rows = _Rows(trial)
     values = {
         "gh_center_x": fit.center_m[0] * 1e3,
@@ -223,11 +237,12 @@ def _channel_qc(rows: _Rows, emg: Stream, env, muscles: tuple[str, ...], protoco
     return usable if is_usable(gap_records) else []  # too much lost: no muscle of this trial
 
 
-def analyse_mvc(path: Path, protocol: Protocol, muscle: str) -> Outcome:
+def analyse_mvc(source: Path | Recording, protocol: Protocol, muscle: str) -> Outcome:
     """MVC of one muscle: global envelope maximum over its detected contractions (V)."""
-    subject = Path(path).name.split("_")[0]
+    path = _source_path(source)
+    subject = path.name.split("_")[0]
     trial = TrialId(subject, f"mvc-{muscle}")
-    rec = _open(path, trial, protocol)
+    rec = _open(source, trial, protocol)
     emg = rec.stream("/emg/raw")
     col = emg.channels.index(muscle) if muscle in emg.channels else None
     if col is None:
@@ -255,6 +270,7 @@ def analyse_mvc(path: Path, protocol: Protocol, muscle: str) -> Outcome:
         muscle,
         protocol.mvc.contraction_settings(),
     )
+    log.debug("mvc %s: %s; %s MVC %.6g V", path, protocol.mvc, muscle, result.mvc_v)
     rows.qc_records(result.qc, "emg")
     rows.add("emg_mvc.csv", subject=subject, muscle=muscle, mvc_v=float(result.mvc_v))
     return Outcome(rows.tables, result)
@@ -315,6 +331,7 @@ def _tracker(rec: Recording, protocol: Protocol, rows: _Rows) -> _Tracker:
 
 def _sync_row(rows: _Rows, reference: str, target: str, res: sync.SyncResult) -> None:
     t = rows.trial
+    log.debug("sync %s %s->%s: %s", t.label, reference, target, res)
     rows.add(
         "sync.csv",
         subject=t.subject,
@@ -412,7 +429,7 @@ class _Clocks:
 
 
 def analyse_task(
-    path: Path,
+    source: Path | Recording,
     trial: TrialId,
     protocol: Protocol,
     calib: calibrate.TrackerCalibration,
@@ -426,7 +443,8 @@ def analyse_task(
     ``emg=False`` runs the kinematic stages only (where the tracker is synchronised on the EMG
     burst, i.e. without the robot, the envelope is computed over the sync window only).
     """
-    rec = _open(path, trial, protocol)
+    path = _source_path(source)
+    rec = _open(source, trial, protocol)
     rows = _Rows(trial)
     if rec.recovered:
         rows.qc(
@@ -457,6 +475,7 @@ def _task_clocks(
     a, m = protocol.devices.aurora, protocol.movement
     ua_speed = sync.angular_speed(tracker.time_s, tracker.quaternion[a.arm_sensor])
     links = {link.target: link for link in protocol.sync.links_for(trial.condition)}
+    log.debug("sync %s: %s", trial.label, protocol.sync)
     if trial.condition in protocol.robot_conditions:
         joints = rec.stream("/robot/joints")
         if links["emg"].method == "common-clock":
@@ -548,6 +567,7 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
         stream=f"{path} limb angle",
     )
     bounds = seg.boundaries_s
+    log.debug("segment %s: %s -> %d of %d cycles", path, m, seg.n_cycles, len(seg.peak_times_s))
     long_gaps = (
         sync.to_reference_time(clocks.trk_sync, tracker.long_gaps_s)
         if len(tracker.long_gaps_s)

@@ -79,6 +79,11 @@ class RunResult:
         qc = self.tables["qc.csv"]
         return int((qc["severity"] == "error").sum())
 
+    def _repr_html_(self) -> str:
+        from pipeline.notebook import run_html
+
+        return run_html(self)
+
 
 def _guard(
     out: SubjectOutput, trial: TrialId, path: Path, stage: str, fn: Callable[[], analysis.Outcome]

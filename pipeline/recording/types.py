@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.errors import RecordingError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Stream kinds and the MCAP topics they normally use.
 KINDS = ("joints", "trigger", "pose", "emg", "digital", "marker")
@@ -67,6 +71,51 @@ class Stream:
                 f"{self.topic}: no channel {channel!r} (channels: {', '.join(self.channels)})"
             ) from None
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """The samples as a DataFrame: index ``time_s`` (s), one column per channel, ``valid``."""
+        import pandas as pd
+
+        frame = pd.DataFrame(self.data, columns=list(self.channels))
+        frame.index = pd.Index(self.time_s, name="time_s")
+        frame["valid"] = self.valid
+        return frame
+
+    def crop(self, t0_s: float, t1_s: float) -> Stream:
+        """The samples with ``t0_s <= time_s <= t1_s`` (s, this stream's clock), and the gaps
+        that overlap that interval."""
+        if t1_s < t0_s:
+            raise ValueError(f"{self.topic}: crop end {t1_s} s is before its start {t0_s} s")
+        keep = (self.time_s >= t0_s) & (self.time_s <= t1_s)
+        gaps = tuple(g for g in self.gaps if g.t_end_s >= t0_s and g.t_start_s <= t1_s)
+        return replace(
+            self, time_s=self.time_s[keep], data=self.data[keep], valid=self.valid[keep], gaps=gaps
+        )
+
+    def to_reference_clock(
+        self, offset_s: float, drift_ppm: float = 0.0, target_start_s: float | None = None
+    ) -> Stream:
+        """This stream with its times (and gap times) mapped onto a reference clock.
+
+        Uses the sync.csv convention (``pipeline.stages.sync``): ``t_reference = t_target +
+        offset_s + drift_ppm * 1e-6 * (t_target - target_start_s)``, where ``target_start_s``
+        (s, this stream's clock) defaults to its first sample, as in sync.csv.
+        """
+        from pipeline.stages.sync import SyncResult, to_reference_time
+
+        start = float(self.time_s[0]) if target_start_s is None else target_start_s
+        mapping = SyncResult(offset_s, drift_ppm, 1.0, "given", target_start_s=start)
+        ends = to_reference_time(mapping, [[g.t_start_s, g.t_end_s] for g in self.gaps])
+        gaps = tuple(
+            replace(g, t_start_s=float(a), t_end_s=float(b))
+            for g, (a, b) in zip(self.gaps, ends.reshape(-1, 2), strict=True)
+        )
+        return replace(self, time_s=to_reference_time(mapping, self.time_s), gaps=gaps)
+
+    def _repr_html_(self) -> str:
+        from pipeline.notebook import stream_html
+
+        return stream_html(self)
+
 
 @dataclass(frozen=True)
 class Recording:
@@ -105,3 +154,8 @@ class Recording:
     def devices(self) -> dict[str, dict]:
         """The ``devices`` metadata with each device's JSON value parsed."""
         return {name: json.loads(value) for name, value in self.metadata.get("devices", {}).items()}
+
+    def _repr_html_(self) -> str:
+        from pipeline.notebook import recording_html
+
+        return recording_html(self)

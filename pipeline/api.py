@@ -1,0 +1,107 @@
+"""Per-trial analysis for notebooks: one call on a loaded recording or a file.
+
+``analyse_trial`` picks the analysis from the trial's task (calib, cor, mvc-<muscle> or a
+movement task) and runs the same functions ``run_study`` runs (``pipeline.analysis``), so its
+rows equal the study tables' rows of that trial. A movement task needs its subject's tracker
+calibration, GH fit and MVCs: pass the earlier trials' results (or their payloads).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from pipeline import analysis
+from pipeline.errors import UsageError
+from pipeline.layout import TrialId, parse_trial_filename
+from pipeline.protocol import Protocol, load_protocol
+from pipeline.recording.reader import load_recording
+from pipeline.recording.types import Recording
+from pipeline.tables import make_table
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One analysed trial.
+
+    tables: table name (e.g. ``sync.csv``) -> this trial's rows, columns as in the study tables.
+    payload: what dependent trials need: a ``TrackerCalibration`` (calib), a ``SphereFit``
+        (cor), an ``MvcResult`` (mvc) or a ``TaskSummary`` (tasks: mean cycle trajectories).
+    """
+
+    trial: TrialId
+    tables: dict[str, pd.DataFrame]
+    payload: Any
+
+    @property
+    def boundaries_s(self) -> np.ndarray:
+        """``(n_cycles + 1,)`` cycle boundaries (s, the trial's reference clock; tasks only)."""
+        c = self.tables.get("cycles.csv")
+        if c is None or c.empty:
+            raise UsageError(f"{self.trial.label}: no cycles (not a movement task)")
+        return np.append(c["t_start_s"].to_numpy(), c["t_end_s"].iloc[-1])
+
+    @property
+    def keep(self) -> np.ndarray:
+        """``(n_cycles,)`` bool: cycles used (not excluded for a tracker dropout)."""
+        return ~self.tables["cycles.csv"]["excluded"].to_numpy(bool)
+
+
+def _payload(value):
+    return value.payload if isinstance(value, TrialResult) else value
+
+
+def _trial(rec: Recording) -> TrialId:
+    """The trial named by the file name; the recording's metadata where the name is not one."""
+    named = parse_trial_filename(rec.path.name)
+    if named is not None:
+        return named
+    m = rec.trial
+    return TrialId(m.get("subject", ""), m.get("task", ""), m.get("condition", ""))
+
+
+def analyse_trial(
+    recording: Recording | str | os.PathLike,
+    protocol: Protocol | str | os.PathLike,
+    *,
+    calibration=None,
+    gh=None,
+    mvc: dict | None = None,
+    emg: bool = True,
+) -> TrialResult:
+    """Analyse one trial of the NESM-gamma protocol (Pan et al., IEEE TNSRE 2023).
+
+    recording: a ``Recording`` (e.g. from ``load_recording``) or the path of its MCAP file.
+    protocol: a ``Protocol`` or a protocol name / TOML path (``load_protocol``).
+    calibration, gh: the subject's calib and cor results (``TrialResult`` or payload); needed
+        by movement tasks. mvc: muscle -> mvc result; muscles without one are left out of the
+        EMG tables with a qc row. emg=False runs the kinematic stages only.
+
+    Raises ``UsageError`` when a movement task lacks its calibration or GH fit, and the
+    pipeline's ``StageError``/``RecordingError`` for a trial that cannot be analysed.
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+    trial = _trial(rec)
+    if trial.task == "calib":
+        outcome = analysis.analyse_calib(rec, proto)
+    elif trial.task == "cor":
+        outcome = analysis.analyse_cor(rec, proto)
+    elif trial.task.startswith("mvc-"):
+        outcome = analysis.analyse_mvc(rec, proto, trial.task.removeprefix("mvc-"))
+    else:
+        if calibration is None or gh is None:
+            raise UsageError(
+                f"{rec.path}: task trial {trial.label} needs calibration= and gh= (the "
+                "subject's calib and cor results)"
+            )
+        muscles = {m: _payload(r) for m, r in (mvc or {}).items()}
+        outcome = analysis.analyse_task(
+            rec, trial, proto, _payload(calibration), _payload(gh), muscles, emg=emg
+        )
+    tables = {name: make_table(name, rows) for name, rows in outcome.rows.items()}
+    return TrialResult(trial, tables, outcome.payload)
