@@ -314,6 +314,7 @@ def test_replication_table_when_given(protocol, tables, no_figures):
 # -- escaping --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_subject_label_and_messages_are_escaped(protocol):
     subjects = ["sub-01", EVIL, "sub-03"]
     t = hand_tables(subjects)
@@ -553,6 +554,7 @@ def test_empty_tables_still_give_a_report(tmp_path, protocol):
     assert paths.pdf.read_bytes().startswith(b"%PDF-")
 
 
+@pytest.mark.slow
 def test_missing_conditions_nan_values_and_no_stats(protocol, tables):
     t = {k: v.copy() for k, v in tables.items()}
     for name in ("trajectories.csv", "emg_profiles.csv", "emg_peaks.csv", "kinematics.csv"):

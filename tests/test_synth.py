@@ -210,6 +210,7 @@ def _wide(table: pd.DataFrame, keys: dict, value: str) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("name", ["flex-sagittal", "flex-horizontal"])
+@pytest.mark.slow
 def test_paper_cohort_flexion_xz_rmse_small_and_similar_in_hil_conditions(name):
     # Seed 000 IV-A: the x and z components of the ΔP_GH and ΔP_Trk RMSE are "similar and below
     # 10 mm" in both HIL conditions; only y differs (K4-K7).
@@ -231,6 +232,7 @@ def test_paper_cohort_flexion_xz_rmse_small_and_similar_in_hil_conditions(name):
         assert np.all(np.abs(fx.gh_bulge_m[[0, 2]]) > 0.0)
 
 
+@pytest.mark.slow
 def test_paper_cohort_emg_effects_vary_within_subjects_as_iv_b_reports():
     e = paper_truth()["emg_peaks"]
     muscles = ctx().protocol.devices.emg.muscles
