@@ -84,8 +84,13 @@ def analyse_trial(
     Raises ``UsageError`` when a movement task lacks its calibration or GH fit, and the
     pipeline's ``StageError``/``RecordingError`` for a trial that cannot be analysed.
     """
-    rec = recording if isinstance(recording, Recording) else load_recording(recording)
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+    if not isinstance(proto, Protocol):
+        raise UsageError(
+            f"{proto.path}: analyse_trial runs the nesm-gamma study kind; protocol kind "
+            f"{proto.protocol.kind!r} runs through run_study"
+        )
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
     trial = _trial(rec)
     if trial.task == "calib":
         outcome = analysis.analyse_calib(rec, proto)

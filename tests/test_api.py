@@ -139,6 +139,11 @@ def test_html_reprs_escape_labels():
         assert "<script>" not in html and "&lt;script&gt;" in html and must in html
 
 
+def test_analyse_trial_refuses_another_study_kind(tmp_path):
+    with pytest.raises(UsageError, match="armswing-induction.toml: analyse_trial runs the nesm"):
+        pipeline.analyse_trial(tmp_path / "absent.mcap", "armswing-induction")
+
+
 def test_logger_is_silent_by_default():
     assert any(isinstance(h, logging.NullHandler) for h in logging.getLogger("exocompat").handlers)
     code = "import logging, pipeline; logging.getLogger('exocompat.analysis').debug('x')"
