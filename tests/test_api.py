@@ -86,6 +86,7 @@ def test_to_reference_clock_is_the_sync_convention():
     assert r.gaps[1].t_start_s == pytest.approx(104.0 + 3.5e-4)
     assert r.gaps[1].t_end_s == pytest.approx(104.5 + 4e-4)
     np.testing.assert_array_equal(r.data, s.data)
+    assert s.crop(0.0, 1.0).to_reference_clock(0.5, 100.0).n_samples == 0
     other = s.to_reference_clock(-2.0, 50.0, target_start_s=0.0)
     assert other.time_s[0] == pytest.approx(98.0 + 50e-6 * 100.0)
 

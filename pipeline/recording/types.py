@@ -102,7 +102,10 @@ class Stream:
         """
         from pipeline.stages.sync import SyncResult, to_reference_time
 
-        start = float(self.time_s[0]) if target_start_s is None else target_start_s
+        if target_start_s is not None:
+            start = target_start_s
+        else:  # an empty stream has no times to map: any start will do
+            start = float(self.time_s[0]) if self.n_samples else 0.0
         mapping = SyncResult(offset_s, drift_ppm, 1.0, "given", target_start_s=start)
         ends = to_reference_time(mapping, [[g.t_start_s, g.t_end_s] for g in self.gaps])
         gaps = tuple(
