@@ -37,6 +37,12 @@ def run_out(bench, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture
+def no_pdf(monkeypatch):
+    """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
+    monkeypatch.setattr("pipeline.armswing.study.pdf_report", lambda html: b"%PDF-")
+
+
 def _joined(run_out: Path, bench: Path, name: str) -> pd.DataFrame:
     got = pd.read_csv(run_out / "tables" / name)
     truth = pd.read_csv(bench / "ground_truth" / name)
@@ -142,7 +148,7 @@ def test_savgol_derivative_also_within_tolerance(bench):
 
 
 @pytest.mark.slow
-def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
+def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path, no_pdf):
     copy = tmp_path / "study"
     shutil.copytree(bench, copy)
     (copy / "sub-01" / "sub-01_cond-outofplane_task-swing-0p80hz.mcap").unlink()
@@ -157,7 +163,7 @@ def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
 
 
 @pytest.mark.slow
-def test_same_seed_same_bytes(bench, run_out, tmp_path):
+def test_same_seed_same_bytes(bench, run_out, tmp_path, no_pdf):
     again = tmp_path / "again"
     assert main(["synth", "--cohort", str(BENCH), "--seed", "7", "--out", str(again)]) == 0
     for p in sorted(bench.rglob("*")):
