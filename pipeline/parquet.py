@@ -65,6 +65,22 @@ def read_units(path: str | os.PathLike) -> dict[str, str]:
     return json.loads(pq.read_schema(path).metadata[UNITS_KEY])
 
 
+def typed(table: pd.DataFrame, types: Mapping[str, str]) -> pd.DataFrame:
+    """``table`` with its ``number`` / ``integer`` columns (Table Schema ``types``) numeric.
+
+    A column that mixes numbers with empty cells (e.g. spm_clusters.csv's ``cluster`` where a
+    test has no cluster) is an object column in pandas; Parquet needs one type, so empty cells
+    become nulls (nullable Int64 for integers). Any other non-number is an error, not a null.
+    """
+    out = table.copy()
+    for column, kind in types.items():
+        if kind not in ("number", "integer") or column not in out or out[column].dtype != object:
+            continue
+        values = pd.to_numeric(out[column].replace("", pd.NA))
+        out[column] = values.astype("Int64" if kind == "integer" else "float64")
+    return out
+
+
 def write_parquet_tables(
     folder: str | os.PathLike,
     tables: Mapping[str, pd.DataFrame],
@@ -82,6 +98,7 @@ def write_parquet_tables(
             fields = dictionary.fields(name)
             units = {c: f.unit for c, f in fields.items()}
             descriptions = {c: f.description for c, f in fields.items()}
+            table = typed(table, {c: f.type for c, f in fields.items()})
         else:
             units, descriptions = dict(extra_units.get(name, {})), {}
         target = os.path.join(folder, name.removesuffix(".csv") + ".parquet")

@@ -19,15 +19,25 @@ def real_data() -> Path:
     return REAL_DATA
 
 
+PAPER_COHORT = REPO / "data/synthetic/paper-cohort.toml"
+
+
 @pytest.fixture(scope="session")
-def paper_run(tmp_path_factory):
-    """(study, out, RunResult) of the 3-subject paper cohort (seed 7), generated and run once per
-    session with the report and ``formats=("csv", "parquet")``. Read it, never write to it."""
-    from pipeline.study import run_study
+def paper_study(tmp_path_factory) -> Path:
+    """The paper cohort's model with 3 subjects (seed 7), generated once per test session."""
     from pipeline.synth.cohort import generate_study
 
-    root = tmp_path_factory.mktemp("paper")
-    study = root / "study"
-    generate_study(REPO / "data/synthetic/paper-cohort.toml", 3, 7, study, jobs=2)
-    result = run_study(study, root / "out", jobs=2, formats=("csv", "parquet"))
-    return study, root / "out", result
+    study = tmp_path_factory.mktemp("paper") / "study"
+    generate_study(PAPER_COHORT, 3, 7, study, jobs=2)
+    return study
+
+
+@pytest.fixture(scope="session")
+def paper_run(paper_study):
+    """``(out_dir, RunResult)`` of ``run_study`` on ``paper_study`` with its report (HTML and
+    PDF) and ``formats=("csv", "parquet")``, run once per test session; tests that need only
+    tables reuse it. Read it, never write to it."""
+    from pipeline.study import run_study
+
+    out = paper_study.parent / "out"  # beside the study: tests find one from the other
+    return out, run_study(paper_study, out, jobs=2, formats=("csv", "parquet"))

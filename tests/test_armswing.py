@@ -37,6 +37,12 @@ def run_out(bench, tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture
+def no_pdf(monkeypatch):
+    """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
+    monkeypatch.setattr("pipeline.armswing.study.pdf_report", lambda html: b"%PDF-")
+
+
 def _joined(run_out: Path, bench: Path, name: str) -> pd.DataFrame:
     got = pd.read_csv(run_out / "tables" / name)
     truth = pd.read_csv(bench / "ground_truth" / name)
@@ -90,6 +96,7 @@ def test_bad_protocol_value_names_file_and_key(tmp_path, old, new, key):
 # -- bench and analysis -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_bench_layout_and_truth(bench):
     files = sorted(p.name for p in (bench / "sub-01").glob("*.mcap"))
     assert len(files) == 6 and all(parse_filename(f) for f in files)
@@ -105,6 +112,7 @@ def test_bench_layout_and_truth(bench):
     assert lag.between(0.01, 0.1).all()
 
 
+@pytest.mark.slow
 def test_run_recovers_the_truth(bench, run_out):
     assert (run_out / "report.html").stat().st_size > 10_000
     assert (run_out / "report.pdf").read_bytes()[:5] == b"%PDF-"
@@ -125,6 +133,7 @@ def test_run_recovers_the_truth(bench, run_out):
     assert "69.6" in html  # the paper's value beside ours
 
 
+@pytest.mark.slow
 def test_savgol_derivative_also_within_tolerance(bench):
     p = load_protocol("armswing-induction")
     p = replace(p, analysis=replace(p.analysis, derivative="savgol"))
@@ -138,7 +147,8 @@ def test_savgol_derivative_also_within_tolerance(bench):
         assert res.peak_torque_nm == pytest.approx(row["peak_torque_nm"], rel=0.05)
 
 
-def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
+@pytest.mark.slow
+def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path, no_pdf):
     copy = tmp_path / "study"
     shutil.copytree(bench, copy)
     (copy / "sub-01" / "sub-01_cond-outofplane_task-swing-0p80hz.mcap").unlink()
@@ -152,7 +162,8 @@ def test_missing_trial_is_a_qc_error_and_exit_1(bench, tmp_path):
     assert len(pd.read_csv(tmp_path / "out" / "tables" / "xcorr.csv")) == 5
 
 
-def test_same_seed_same_bytes(bench, run_out, tmp_path):
+@pytest.mark.slow
+def test_same_seed_same_bytes(bench, run_out, tmp_path, no_pdf):
     again = tmp_path / "again"
     assert main(["synth", "--cohort", str(BENCH), "--seed", "7", "--out", str(again)]) == 0
     for p in sorted(bench.rglob("*")):

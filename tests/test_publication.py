@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def run(paper_run) -> Path:
     """OUT of the session's 3-subject paper cohort, run with csv,parquet (conftest.py)."""
-    study, out, result = paper_run
+    out, result = paper_run
     assert result.n_errors == 0
     return out
 
@@ -89,7 +89,7 @@ def test_a_csv_only_rerun_removes_stale_parquet(run, tmp_path):
 
 # -- figures and the PDF ---------------------------------------------------------------------
 
-FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b")
+FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b", "fig-11", "fig-12a", "fig-12b", "fig-12c")
 
 
 def test_every_figure_is_written_as_svg_pdf_png_and_caption(run):

@@ -36,7 +36,7 @@ MUSCLES = ("TD", "MD", "AD", "PD", "PM")
 SUBJECTS = ["sub-01", "sub-02", "sub-03"]
 POINTS = 21
 SECTIONS = ("summary", "methods", "figures", "tables", "qc", "provenance")
-FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b", "fig-cor-tracking")
+FIGURE_IDS = ("fig-8", "fig-9", "fig-10a", "fig-10b", "fig-11")
 EVIL = "<script>alert(1)</script>"
 
 
@@ -325,6 +325,7 @@ def test_replication_table_when_given(protocol, tables, no_figures):
 # -- escaping --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_subject_label_and_messages_are_escaped(protocol):
     subjects = ["sub-01", EVIL, "sub-03"]
     t = hand_tables(subjects)
@@ -564,6 +565,7 @@ def test_empty_tables_still_give_a_report(tmp_path, protocol):
     assert paths.pdf.read_bytes().startswith(b"%PDF-")
 
 
+@pytest.mark.slow
 def test_missing_conditions_nan_values_and_no_stats(protocol, tables):
     t = {k: v.copy() for k, v in tables.items()}
     for name in ("trajectories.csv", "emg_profiles.csv", "emg_peaks.csv", "kinematics.csv"):

@@ -26,9 +26,23 @@ from cor_tracking import compare as compare_cor_tracking  # noqa: E402
 FAULTS = REPO / "data/synthetic/test-cohort.toml"
 
 
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
-def paper(paper_run):
-    return paper_run  # the session's 3-subject paper cohort (conftest.py)
+def paper(paper_study, paper_run):
+    """The session's 3-subject paper cohort and its run (tests/conftest.py)."""
+    out, result = paper_run
+    return paper_study, out, result
+
+
+@pytest.fixture
+def no_pdf(monkeypatch):
+    """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
+    report test checks it on the shared run)."""
+    from pipeline.report import build
+
+    monkeypatch.setattr(build, "render_pdf", lambda html, figures=(): b"%PDF-")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +81,7 @@ def test_cor_tracking_against_truth_stats_and_report(paper):
     rms = stats[(stats["quantity"] == "dynamic_rms") & (stats["axis"] == "3d")]
     assert (rms["median_locked"] > 2 * rms["median_unlocked"]).all()
     html = (out / "report.html").read_text("utf-8")
-    figure = re.search(r'<figure id="fig-cor-tracking">(.*?)</figure>', html, re.S).group(1)
+    figure = re.search(r'<figure id="fig-11">(.*?)</figure>', html, re.S).group(1)
     assert "data:image/png;base64," in figure
     table = html[html.find('id="table-cor-tracking"') :]
     assert "dynamic_rms" in table[: table.find("</table>")]
@@ -106,7 +120,7 @@ def test_emg_against_truth(paper):
 def test_tables_written_and_deterministic(paper, tmp_path):
     study, out, _ = paper
     again = tmp_path / "again"
-    run_study(study, again, jobs=1, use_cache=False)
+    run_study(study, again, jobs=1, use_cache=False, report=False)
     for table in sorted((out / "tables").glob("*.csv")):
         assert table.read_bytes() == (again / "tables" / table.name).read_bytes(), table.name
     stats = pd.read_csv(out / "tables" / "stats_emg.csv")
@@ -122,21 +136,21 @@ def test_cache_hit_and_partial_recompute(paper, tmp_path):
     study, _, _ = paper
     copy = tmp_path / "study"
     shutil.copytree(study, copy)
-    first = run_study(copy, tmp_path / "out", jobs=1)
+    first = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert first.cache_hits == 0
-    second = run_study(copy, tmp_path / "out", jobs=1)
+    second = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert second.cache_misses == 0 and second.cache_hits == first.cache_misses
     # Replace one task recording by another valid file: only that trial is recomputed.
     target = copy / "sub-02" / "sub-02_cond-locked_task-abd-frontal.mcap"
     target.write_bytes(target.read_bytes())
     target.touch()
-    third = run_study(copy, tmp_path / "out", jobs=1)
+    third = run_study(copy, tmp_path / "out", jobs=1, report=False)
     assert third.cache_misses == 0  # same bytes: same hash, nothing recomputed
     calib = copy / "sub-02" / "sub-02_task-calib.mcap"
     other = study / "sub-03" / "sub-03_task-calib.mcap"
     calib.unlink()
     shutil.copy(other, calib)
-    fourth = run_study(copy, tmp_path / "out", jobs=1)
+    fourth = run_study(copy, tmp_path / "out", jobs=1, report=False)
     # sub-02's calib changed: it and its 9 task trials are recomputed (the calib trial then
     # fails its metadata check, so its dependants are excluded rather than computed).
     assert fourth.cache_misses == 1
@@ -145,7 +159,7 @@ def test_cache_hit_and_partial_recompute(paper, tmp_path):
     assert "metadata-mismatch" in set(qc["code"])
 
 
-def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys):
+def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys, no_pdf):
     out = faulty / "out"
     code = main(["run", str(faulty / "study"), "--out", str(out), "--jobs", "2", "--quiet"])
     assert code == 1  # some trials or cycles were excluded
@@ -196,7 +210,7 @@ def _rewrite_with_protocol(src: Path, dst: Path, protocol_name: str) -> None:
             w.write_stream(topic, s.time_s, s.data, s.valid)
 
 
-def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path):
+def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path, no_pdf):
     study, _, _ = paper
     copy = tmp_path / "study"
     shutil.copytree(study, copy)
@@ -226,12 +240,10 @@ def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path):
     assert len(pd.read_csv(out / "tables" / "kinematics.csv")) > 0
 
 
-def test_report_end_to_end(paper, tmp_path):
+def test_report_end_to_end(paper):
     from pypdf import PdfReader
 
-    study, _, _ = paper
-    out = tmp_path / "out"
-    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
+    study, out, _ = paper
     html = (out / "report.html").read_text()
     for section in ("Summary", "Methods", "Figures", "Tables", "Quality control", "Provenance"):
         assert section in html, section

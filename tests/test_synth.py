@@ -164,6 +164,7 @@ def test_sync_jerk_inside_protocol_window_of_every_stream():
         assert lo + 0.3 < t_event - t_first_true < hi - 0.3
 
 
+@pytest.mark.slow
 def test_paper_cohort_true_group_medians_match_seed_000():
     frames = paper_truth()
     med = group_medians(frames).set_index(["task", "metric", "axis", "condition"])["value"]
@@ -212,6 +213,7 @@ def _wide(table: pd.DataFrame, keys: dict, value: str) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("name", ["flex-sagittal", "flex-horizontal"])
+@pytest.mark.slow
 def test_paper_cohort_flexion_xz_rmse_small_and_similar_in_hil_conditions(name):
     # Seed 000 IV-A: the x and z components of the ΔP_GH and ΔP_Trk RMSE are "similar and below
     # 10 mm" in both HIL conditions; only y differs (K4-K7).
@@ -233,6 +235,7 @@ def test_paper_cohort_flexion_xz_rmse_small_and_similar_in_hil_conditions(name):
         assert np.all(np.abs(fx.gh_bulge_m[[0, 2]]) > 0.0)
 
 
+@pytest.mark.slow
 def test_paper_cohort_emg_effects_vary_within_subjects_as_iv_b_reports():
     e = paper_truth()["emg_peaks"]
     muscles = ctx().protocol.devices.emg.muscles
@@ -264,6 +267,7 @@ def _files(root: Path) -> dict[str, bytes]:
     }
 
 
+@pytest.mark.slow
 def test_generation_is_deterministic_and_faults_are_injected(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     generate_study(TEST, 1, 3, a, jobs=1)

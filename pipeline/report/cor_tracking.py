@@ -157,7 +157,7 @@ def cor_tracking_figures(context: FigureContext) -> list[ReportFigure]:
     who = f"subject {subject}" if subject else "no subject"
     return [
         ReportFigure(
-            "fig-cor-tracking",
+            "fig-11",
             "11",
             "CoR tracking of a representative subject",
             "Robot CoR (solid; passive encoders) and GH centre (dashed; tracker) over the mean "
