@@ -1,27 +1,35 @@
-"""Per-trial result cache under ``OUT/cache/``.
+"""Content-addressed result store under ``OUT/cache/store/``.
 
 A result is stored under a key made of everything it depends on: the sha256 of each input
 recording, the protocol's sha256, the package version and a fingerprint of the package's own
 source (so an edited or patched installation never reuses results of other code). Touching one
 recording changes the keys of exactly the results computed from it; a new protocol, version or
 code invalidates all.
+
+Each entry is JSON (``pipeline.codec``: it cannot execute code when read) with the sha256 of its
+bytes in a file beside it. An entry whose bytes do not match that hash, or that does not decode,
+is recomputed and reported (``Cache.corrupt``). Entries are written to a temporary name and
+renamed into place, and no write ever removes another key, so several runs, studies or
+machines may share one cache folder.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
-import pickle
+import os
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-from pipeline import __version__
-from pipeline.atomic import write_bytes
+from pipeline import __version__, codec
+from pipeline.atomic import write_bytes, write_text
 
 T = TypeVar("T")
 
 _CHUNK = 1 << 20
+NOT_REGULAR = "not-a-regular-file"
 _PACKAGE = Path(__file__).resolve().parent
 
 
@@ -37,7 +45,14 @@ def code_fingerprint() -> str:
 
 
 def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes, read in 1 MiB chunks (the file is opened read-only)."""
+    """Hex sha256 of a file's bytes, read in 1 MiB chunks (the file is opened read-only).
+
+    A path that is not a regular file (a device, FIFO or socket, which would block or never
+    end) is not opened: its "hash" is ``not-a-regular-file``, and reading it fails later with
+    a clear error.
+    """
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        return NOT_REGULAR
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         while chunk := fh.read(_CHUNK):
@@ -45,38 +60,78 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+class Store:
+    """JSON entries by key under ``root``: ``get(key)`` and ``put(key, value)``."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    def _paths(self, key: str) -> tuple[Path, Path]:
+        entry = self.root / key[:2] / f"{key}.json"
+        return entry, entry.with_suffix(".sha256")
+
+    def get(self, key: str) -> object:
+        """The value stored under ``key``; ``KeyError`` if absent, ``CorruptEntry`` if damaged."""
+        entry, digest = self._paths(key)
+        try:
+            data = entry.read_bytes()
+            recorded = digest.read_text(encoding="ascii").strip()
+        except FileNotFoundError:
+            raise KeyError(key) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CorruptEntry(f"{entry}: unreadable ({exc})") from None
+        if hashlib.sha256(data).hexdigest() != recorded:
+            raise CorruptEntry(f"{entry}: content does not match its recorded sha256")
+        try:
+            return codec.loads(data)
+        except codec.DecodeError as exc:
+            raise CorruptEntry(f"{entry}: {exc}") from None
+
+    def put(self, key: str, value: object) -> None:
+        """Store ``value`` under ``key`` (entry first, then its hash: a reader never sees a
+        hash without its entry; a torn pair fails verification and is recomputed)."""
+        entry, digest = self._paths(key)
+        data = codec.dumps(value).encode("utf-8")
+        write_bytes(entry, data)
+        write_text(digest, hashlib.sha256(data).hexdigest() + "\n")
+
+
+class CorruptEntry(Exception):
+    """A store entry that fails its sha256 or does not decode; the message names the file."""
+
+
 class Cache:
-    """Pickled results keyed by their inputs; ``root=None`` disables caching."""
+    """Results keyed by their inputs in a ``Store``; ``root=None`` disables caching.
+
+    ``corrupt`` lists a message for each damaged entry met (each was recomputed).
+    """
 
     def __init__(self, root: Path | None, protocol_sha256: str):
-        self.root = root
+        self.store = Store(root / "store") if root is not None else None
         self.protocol_sha256 = protocol_sha256
         self.hits = 0
         self.misses = 0
+        self.corrupt: list[str] = []
 
     def key(self, kind: str, input_hashes: list[str]) -> str:
         parts = [kind, self.protocol_sha256, code_fingerprint(), *input_hashes]
         return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
-    def get_or_compute(
-        self, name: str, kind: str, input_hashes: list[str], fn: Callable[[], T]
-    ) -> T:
+    def get_or_compute(self, kind: str, input_hashes: list[str], fn: Callable[[], T]) -> T:
         """The cached result for these inputs, or ``fn()`` (stored for next time)."""
-        if self.root is None:
+        if self.store is None:
             self.misses += 1
             return fn()
-        path = self.root / f"{name}.{self.key(kind, input_hashes)[:24]}.pkl"
-        if path.is_file():
-            try:
-                with open(path, "rb") as fh:
-                    value = pickle.load(fh)
-                self.hits += 1
-                return value
-            except (pickle.UnpicklingError, EOFError, AttributeError, ImportError):
-                pass  # a stale or damaged entry is recomputed and overwritten
+        key = self.key(kind, input_hashes)
+        try:
+            value = self.store.get(key)
+            self.hits += 1
+            return value
+        except KeyError:
+            pass
+        except CorruptEntry as exc:
+            self.corrupt.append(f"{exc}; recomputed")
         self.misses += 1  # counted before fn() runs: a failing computation is a miss too
         value = fn()
-        for old in self.root.glob(f"{name}.*.pkl"):
-            old.unlink(missing_ok=True)
-        write_bytes(path, pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+        self.store.put(key, value)
         return value

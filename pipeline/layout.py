@@ -6,10 +6,13 @@
 
 from __future__ import annotations
 
+import os
 import re
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.errors import StudyError
 from pipeline.protocol import Protocol
 
 _NAME_RE = re.compile(
@@ -110,3 +113,31 @@ def discover_trials(study_root: Path, protocol: Protocol, subjects: tuple[str, .
                 unexpected.append(path)
         missing += [t for t in expected if t not in found]
     return Discovery(found=found, missing=tuple(missing), unexpected=tuple(unexpected))
+
+
+def check_out_dir(study_root: Path, out_dir: Path) -> Path:
+    """The resolved output folder, created; ``StudyError`` (one line) when it cannot be used.
+
+    Refused: the study folder itself, a folder that contains it or lies anywhere inside it (raw
+    recordings are never written beside), a path that is a file, and a folder that cannot be
+    created or written (``/dev/null/x``, ``/proc/x``, read-only or immutable).
+    """
+    study_root = Path(study_root).resolve()
+    out = Path(out_dir).resolve()
+    if out == study_root or out in study_root.parents:
+        raise StudyError(f"{out}: the output folder must not be or contain the study folder")
+    if study_root in out.parents:
+        raise StudyError(
+            f"{out}: the output folder is inside the study folder {study_root}; "
+            "choose a folder outside it (raw recordings are never written beside)"
+        )
+    if out.exists() and not out.is_dir():
+        raise StudyError(f"{out}: the output path exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".exocompat-write-test.", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise StudyError(f"{out}: cannot write the output folder ({exc.strerror or exc})") from None
+    return out

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import analysis
+from pipeline import analysis, manifest
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import ExocompatError, StudyError
-from pipeline.layout import TrialId, discover_trials
+from pipeline.errors import ExocompatError
+from pipeline.layout import TrialId, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
 from pipeline.stats.replication import build_replication, load_reference
@@ -132,7 +132,7 @@ def process_subject(
 
     def cached(trial: TrialId, kind: str, deps: list[TrialId], fn) -> analysis.Outcome:
         keys = [hashes[trial]] + [hashes.get(d, "absent") for d in deps]
-        return cache.get_or_compute(Path(trials[trial]).stem, kind, keys, fn)
+        return cache.get_or_compute(kind, keys, fn)
 
     def one(trial: TrialId, kind: str, deps: list[TrialId], fn):
         if trial not in trials:
@@ -183,8 +183,25 @@ def process_subject(
                 summaries[(task, condition)] = summary
     metrics = analysis.subject_metrics(subject, summaries, protocol)
     out.add(metrics.rows)
+    out.rows["qc.csv"] += _corrupt_rows(cache, subject)
     out.cache_hits, out.cache_misses = cache.hits, cache.misses
     return out
+
+
+def _trial_sha256(path: Path) -> str:
+    """A trial file's sha256; a file that cannot be opened gets a marker and fails when read."""
+    try:
+        return file_sha256(path)
+    except OSError as exc:
+        return f"unreadable: {exc.strerror or exc}"
+
+
+def _corrupt_rows(cache: Cache, subject: str) -> list[dict]:
+    """One qc ``info`` row per damaged cache entry the run met (each was recomputed)."""
+    return [
+        qc_row(subject, "", "", "cache", "info", "cache-entry-corrupt", message)
+        for message in cache.corrupt
+    ]
 
 
 def _default_jobs() -> int:
@@ -212,15 +229,13 @@ def run_study(
     """
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
-    out_dir = Path(out_dir).resolve()
+    out_dir = check_out_dir(study.root, out_dir)
     kind = protocol.protocol.kind
     if kind in OTHER_STUDY_KINDS:
         module = importlib.import_module(OTHER_STUDY_KINDS[kind])
         return module.run_study(
             study, protocol, out_dir, jobs=jobs, use_cache=use_cache, progress=progress
         )
-    if study.root == out_dir or out_dir in study.root.parents:
-        raise StudyError(f"{out_dir}: the output folder must not contain or be the study folder")
     progress = progress or Progress(quiet=True)
     disc = discover_trials(study.root, protocol, study.subjects)
 
@@ -254,9 +269,9 @@ def run_study(
     ]
 
     cache_root = out_dir / "cache" if use_cache else None
-    file_hashes = {str(p): file_sha256(p) for _, p in sorted(disc.found.items())}
-    run_key = _run_key(study, protocol, file_hashes, qc, report, representative)
-    if use_cache and (previous := _previous_run(out_dir, run_key, report)) is not None:
+    file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
+    inputs, options = _manifest_key(study, protocol, file_hashes, qc, report, representative)
+    if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
         return RunResult(
             study,
             protocol,
@@ -265,13 +280,14 @@ def run_study(
             cache_hits=len(file_hashes),
             cache_misses=0,
         )
+    manifest.remove(out_dir)
     by_subject = {
         s: {t: p for t, p in disc.found.items() if t.subject == s} for s in study.subjects
     }
     jobs = max(1, jobs or _default_jobs())
     outputs: list[SubjectOutput] = []
     progress.start("subjects", len(study.subjects))
-    if jobs == 1 or len(study.subjects) == 1:
+    if jobs == 1 or len(study.subjects) <= 1:
         for s in study.subjects:
             outputs.append(process_subject(s, by_subject[s], protocol, cache_root, file_hashes))
             progress.advance(s)
@@ -302,13 +318,13 @@ def run_study(
     ]
     stats_tables, stats_qc = stats_cache.get_or_compute(
         "statistics",
-        "statistics",
         stats_inputs,
         lambda: analysis.cohort_statistics(tables, protocol),
     )
     progress.advance("statistics")
     progress.finish()
     tables.update(stats_tables)
+    stats_qc = [*stats_qc, *_corrupt_rows(stats_cache, "")]
     if stats_qc:
         tables["qc.csv"] = make_table(
             "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(stats_qc)])
@@ -343,47 +359,52 @@ def run_study(
         )
         progress.advance("report.html + report.pdf")
         progress.finish()
-    if use_cache:
-        write_text(
-            out_dir / "cache" / "run.json",
-            json.dumps({"key": run_key, "tables": sorted(tables)}, indent=1) + "\n",
-        )
+    outputs = [f"tables/{name}" for name in sorted(tables)]
+    if report:
+        outputs += ["report.html", "report.pdf"]
+    manifest.write(out_dir, inputs, options, outputs)
     return result
 
 
-def _run_key(study, protocol, file_hashes, study_qc, report, representative) -> str:
-    """Everything a run's outputs depend on: code, protocol, study file, inputs, options."""
-    parts = [
-        code_fingerprint(),
-        protocol.sha256,
-        file_sha256(study.root / "study.toml"),
-        str(report),
-        representative or "",
-    ]
-    parts += [f"{p} {h}" for p, h in sorted(file_hashes.items())]
-    parts += [json.dumps(row, sort_keys=True) for row in study_qc]
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
-
-
-def _previous_run(out_dir: Path, run_key: str, report: bool) -> dict[str, pd.DataFrame] | None:
-    """The tables of the last run into ``out_dir`` if it had exactly these inputs, else None."""
-    manifest = out_dir / "cache" / "run.json"
-    try:
-        previous = json.loads(manifest.read_text())
-    except (OSError, ValueError):
-        return None
-    names = previous.get("tables", [])
-    files = [out_dir / "tables" / n for n in names]
-    if report:
-        files += [out_dir / "report.html", out_dir / "report.pdf"]
-    if previous.get("key") != run_key or not all(f.is_file() for f in files):
-        return None
-    return {
-        n: pd.read_csv(out_dir / "tables" / n, keep_default_na=False, na_values=[""]).fillna(
-            {c: "" for c in ("subject", "task", "condition", "axis", "muscle")}
-        )
-        for n in names
+def _manifest_key(study, protocol, file_hashes, study_qc, report, representative):
+    """(inputs, options) of a run for its manifest: every file read, by sha256, and the
+    code, options and study-level qc rows (discovery) its outputs depend on."""
+    files = {"study.toml": study.root / "study.toml", "protocol": protocol.path}
+    if getattr(protocol, "reference_results_path", None) is not None:
+        files["reference_results"] = protocol.reference_results_path
+    if hasattr(protocol.devices, "robot"):
+        files["robot_model"] = protocol.robot_model_path
+    files.update(manifest.folder_files(study.root / "ground_truth", "ground_truth"))
+    inputs = manifest.input_hashes(files)
+    inputs.update(
+        {f"recording/{Path(p).relative_to(study.root)}": h for p, h in file_hashes.items()}
+    )
+    qc_text = "\n".join(json.dumps(row, sort_keys=True) for row in study_qc)
+    options = {
+        "code": code_fingerprint(),
+        "report": report,
+        "representative": representative or "",
+        "study_qc_sha256": hashlib.sha256(qc_text.encode()).hexdigest(),
     }
+    return dict(sorted(inputs.items())), options
+
+
+def _previous_run(out_dir: Path, inputs: dict, options: dict) -> dict[str, pd.DataFrame] | None:
+    """The tables of the last run into ``out_dir`` when its manifest verifies, else None."""
+    names = manifest.reusable_outputs(out_dir, inputs, options)
+    if names is None:
+        return None
+    tables = {}
+    for name in names:
+        if name.startswith("tables/") and name.endswith(".csv") and name.count("/") == 1:
+            try:
+                table = pd.read_csv(out_dir / name, keep_default_na=False, na_values=[""])
+            except (OSError, ValueError, pd.errors.ParserError):
+                return None  # EmptyDataError is a ValueError
+            tables[name.removeprefix("tables/")] = table.fillna(
+                {c: "" for c in ("subject", "task", "condition", "axis", "muscle")}
+            )
+    return tables if "qc.csv" in tables else None
 
 
 def write_report(

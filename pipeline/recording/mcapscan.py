@@ -9,6 +9,8 @@ recovered whole or not at all.
 
 from __future__ import annotations
 
+import os
+import stat
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -73,8 +75,19 @@ class Scan:
 
 
 def read_bytes(path: Path) -> bytes:
-    """The whole file (opened read-only), after checking that it looks like MCAP."""
+    """The whole file (opened read-only), after checking that it looks like MCAP.
+
+    The file type is checked before opening: a device (``/dev/zero``), FIFO or socket, even
+    behind a symlink, is refused instead of hanging or filling memory.
+    """
     try:
+        mode = os.stat(path).st_mode
+        if stat.S_ISDIR(mode):
+            raise RecordingError(path, "is a directory, not an MCAP file")
+        if not stat.S_ISREG(mode):
+            raise RecordingError(
+                path, "is not a regular file (a device, FIFO or socket): not an MCAP recording"
+            )
         with open(path, "rb") as f:
             buf = f.read()
     except FileNotFoundError:

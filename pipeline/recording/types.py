@@ -97,8 +97,16 @@ class Recording:
 
     @property
     def trial(self) -> dict[str, str]:
-        """The ``trial`` metadata: subject, condition, task, run, protocol, protocol_version."""
-        return dict(self.metadata.get("trial", {}))
+        """The ``trial`` metadata: subject, condition, task, run, protocol, protocol_version.
+
+        ``subject`` may be written ``01`` or ``sub-01`` (docs/recording-format.md); it is
+        returned in the file-name form ``sub-01``.
+        """
+        trial = dict(self.metadata.get("trial", {}))
+        subject = trial.get("subject", "")
+        if subject and not subject.startswith("sub-"):
+            trial["subject"] = f"sub-{subject}"
+        return trial
 
     @property
     def devices(self) -> dict[str, dict]:
