@@ -84,6 +84,13 @@ class _Rows:
 def _open(path: Path, trial: TrialId, protocol: Protocol) -> Recording:
     """Load a recording and check that its metadata belongs to this trial and protocol."""
     rec = load_recording(path)
+    if rec.corrupt_chunks:
+        offsets = ", ".join(str(b) for b in rec.corrupt_chunks)
+        raise StageError(
+            "recording-corrupt-chunk",
+            f"{path}: chunk(s) at byte {offsets} fail decompression or their CRC; their "
+            "messages are lost; trial excluded",
+        )
     meta = rec.trial
     if meta.get("protocol", "") != protocol.name:
         raise StageError(
@@ -313,6 +320,40 @@ def _tracker(rec: Recording, protocol: Protocol, rows: _Rows) -> _Tracker:
     return _Tracker(base.time_s, position, quaternion, lg)
 
 
+def _encoders(path: Path, joints: Stream, protocol: Protocol, rows: _Rows) -> gaps.LinearFill:
+    """Robot encoder samples with missing or non-finite values filled by the tracker's gap
+    policy (``gaps.max_fill_samples``); qc rows as for tracker dropouts."""
+    fill = gaps.fill_linear(
+        joints.time_s, joints.data, joints.valid, max_gap_samples=protocol.gaps.max_fill_samples
+    )
+    usable = np.isfinite(fill.values).any(axis=0)
+    empty = [c for c, ok in zip(joints.channels, usable, strict=True) if not ok]
+    if empty:
+        raise StageError(
+            "robot-encoder-missing",
+            f"{path} [{joints.topic}]: no finite sample of {', '.join(empty)}; trial excluded",
+        )
+    if fill.n_filled_gaps:
+        rows.qc(
+            "gaps",
+            "info",
+            "robot-gap-filled",
+            f"{joints.topic}: {fill.n_filled_gaps} missing or non-finite encoder run(s), "
+            f"{fill.n_filled_samples} samples filled (<= {protocol.gaps.max_fill_samples} "
+            "samples each)",
+        )
+    if len(fill.long_gaps_s):
+        rows.qc(
+            "gaps",
+            "warning",
+            "robot-long-gap",
+            f"{joints.topic}: {len(fill.long_gaps_s)} missing or non-finite encoder run(s) "
+            f"longer than {protocol.gaps.max_fill_samples} samples; cycles touching them "
+            "excluded",
+        )
+    return fill
+
+
 def _sync_row(rows: _Rows, reference: str, target: str, res: sync.SyncResult) -> None:
     t = rows.trial
     rows.add(
@@ -393,6 +434,7 @@ class _Clocks:
     trk_t: np.ndarray  # (m,) tracker sample times
     trk_sync: sync.SyncResult
     emg_t: np.ndarray  # (k,) EMG sample times
+    encoder_gaps_s: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))  # (k, 2) s
 
 
 def analyse_task(
@@ -442,6 +484,7 @@ def _task_clocks(
     ua_speed = sync.angular_speed(tracker.time_s, tracker.quaternion[a.arm_sensor])
     if trial.condition in protocol.robot_conditions:
         joints = rec.stream("/robot/joints")
+        encoders = _encoders(rec.path, joints, protocol, rows)
         trig = rec.stream("/robot/trigger")
         digital = rec.stream("/emg/digital")
         emg_sync = sync.sync_trigger(
@@ -455,7 +498,7 @@ def _task_clocks(
         trk_sync = _abrupt(
             protocol,
             joints.time_s,
-            sync.joint_speed(joints.time_s, joints.data[:, cols]),
+            sync.joint_speed(joints.time_s, encoders.values[:, cols]),
             tracker.time_s,
             ua_speed,
             delay_s=0.0,
@@ -463,7 +506,8 @@ def _task_clocks(
         )
         _sync_row(rows, "robot", "aurora", trk_sync)
         enc = {
-            c: joints.column(c) for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
+            c: encoders.values[:, joints.channels.index(c)]
+            for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
         }
         theta = angles.limb_angle_from_encoders(trial.task, **enc)
         trk_t = sync.to_reference_time(trk_sync, tracker.time_s)
@@ -474,6 +518,7 @@ def _task_clocks(
             trk_t,
             trk_sync,
             sync.to_reference_time(emg_sync, raw.time_s),
+            encoders.long_gaps_s,
         )
     burst_t, burst = _burst_signal(raw, protocol)
     trk_sync = _abrupt(
@@ -527,8 +572,12 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
         if len(tracker.long_gaps_s)
         else tracker.long_gaps_s
     )
+    what = "tracker"
+    if len(clocks.encoder_gaps_s):  # encoders are on the reference clock already
+        long_gaps = np.concatenate([long_gaps, clocks.encoder_gaps_s])
+        what = "tracker or encoder"
     keep = gaps.keep_cycles(
-        bounds, long_gaps, min_cycles=protocol.gaps.min_cycles, stream=f"{path} tracker"
+        bounds, long_gaps, min_cycles=protocol.gaps.min_cycles, stream=f"{path} {what}"
     )
     n_excl = int((~keep).sum())
     if n_excl:
@@ -536,7 +585,7 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
             "segment",
             "error",
             "cycle-excluded-dropout",
-            f"{n_excl} of {len(keep)} cycles excluded: they touch a tracker dropout",
+            f"{n_excl} of {len(keep)} cycles excluded: they touch a {what} dropout",
         )
     clock = "robot" if rows.trial.condition in protocol.robot_conditions else "emg"
     t = rows.trial

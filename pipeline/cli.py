@@ -1,7 +1,8 @@
 """The ``exocompat`` command: one sub-command per module in ``pipeline.commands``.
 
 Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
-``run(args) -> int``. Expected faults (``ExocompatError``) print one clear message, no traceback.
+``run(args) -> int``. Expected faults (``ExocompatError``, and ``OSError`` from a file system that
+refuses a read or write) print one clear message, no traceback.
 
 Exit codes: 0 success; 1 problems found in the data (some trials excluded, a file unreadable);
 2 usage, protocol or study-folder error.
@@ -69,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     except ExocompatError as exc:
         print(f"exocompat {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:  # the file system refused (read-only, full, not a folder): one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"exocompat {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"exocompat {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -350,18 +350,25 @@ def _build(file: Path, prefix: str, table: dict, cls: type) -> Any:
     derived = _DERIVED.get(cls, set())
     spec = [f for f in fields(cls) if not f.metadata.get("internal") and f.name not in derived]
     known = {f.name for f in spec}
-    for k in table:
-        if k not in known:
-            where = f"{prefix}.{k}" if prefix else k
-            _fail(file, where, f"unknown key (expected one of: {', '.join(sorted(known))})")
+    errors = [
+        f"{file}:{f'{prefix}.{k}' if prefix else k}: unknown key (expected one of: "
+        f"{', '.join(sorted(known))})"
+        for k in table
+        if k not in known
+    ]
     kwargs = {}
     for f in spec:
         where = f"{prefix}.{f.name}" if prefix else f.name
-        if f.name not in table:
-            _fail(file, where, f"missing key ({_type_name(hints[f.name])} required)")
-        kwargs[f.name] = _convert(
-            file, where, table[f.name], hints[f.name], f.metadata.get("range")
-        )
+        try:  # every broken key is reported at once, not only the first
+            if f.name not in table:
+                _fail(file, where, f"missing key ({_type_name(hints[f.name])} required)")
+            kwargs[f.name] = _convert(
+                file, where, table[f.name], hints[f.name], f.metadata.get("range")
+            )
+        except ProtocolError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise ProtocolError("\n".join(errors))
     return cls(**kwargs)
 
 
@@ -370,26 +377,31 @@ def _build(file: Path, prefix: str, table: dict, cls: type) -> Any:
 
 
 def _check_rules(p: Protocol, file: Path) -> None:
+    """Cross-field rules; every broken rule is reported in one ``ProtocolError``."""
+    errors: list[str] = []
+
+    def fail(key: str, rule: str) -> None:
+        errors.append(f"{file}:{key}: {rule}")
+
     def window(key: str, w: tuple[float, float]) -> None:
         if w[0] >= w[1]:
-            _fail(file, key, f"window start must be before its end, got [{w[0]}, {w[1]}]")
+            fail(key, f"window start must be before its end, got [{w[0]}, {w[1]}]")
 
     for i, c in enumerate(p.conditions):
         if c not in KNOWN_CONDITIONS:
-            _fail(file, f"conditions[{i}]", f"must be one of {KNOWN_CONDITIONS}, got {c!r}")
+            fail(f"conditions[{i}]", f"must be one of {KNOWN_CONDITIONS}, got {c!r}")
     for i, t in enumerate(p.tasks):
         if t not in KNOWN_TASKS:
-            _fail(file, f"tasks[{i}]", f"must be one of {KNOWN_TASKS}, got {t!r}")
+            fail(f"tasks[{i}]", f"must be one of {KNOWN_TASKS}, got {t!r}")
     for i, c in enumerate(p.robot_conditions):
         if c not in p.conditions:
-            _fail(file, f"robot_conditions[{i}]", f"{c!r} is not one of the conditions")
+            fail(f"robot_conditions[{i}]", f"{c!r} is not one of the conditions")
     if "baseline" in p.robot_conditions:
-        _fail(file, "robot_conditions", "baseline is recorded without the robot")
+        fail("robot_conditions", "baseline is recorded without the robot")
 
     m = p.movement
     if m.analysed_repetitions > m.repetitions:
-        _fail(
-            file,
+        fail(
             "movement.analysed_repetitions",
             f"must be <= movement.repetitions ({m.repetitions}), got {m.analysed_repetitions}",
         )
@@ -397,40 +409,54 @@ def _check_rules(p: Protocol, file: Path) -> None:
     window("movement.sync_event_window_s", m.sync_event_window_s)
     window("calibration.static_window_s", p.calibration.static_window_s)
 
+    for key, names in (
+        ("devices.emg.muscles", p.devices.emg.muscles),
+        ("devices.aurora.sensors", p.devices.aurora.sensors),
+        ("devices.robot.joints", p.devices.robot.joints),
+    ):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            fail(key, f"names must be unique, {', '.join(repeated)} repeated")
     r = p.devices.robot
     if len(r.joints) != len(r.units):
-        _fail(file, "devices.robot.units", f"needs one unit per joint ({len(r.joints)})")
+        fail("devices.robot.units", f"needs one unit per joint ({len(r.joints)})")
     a = p.devices.aurora
     for key in ("trunk_sensor", "arm_sensor", "acromion_sensor"):
         if getattr(a, key) not in a.sensors:
-            _fail(file, f"devices.aurora.{key}", f"{getattr(a, key)!r} is not one of the sensors")
+            fail(f"devices.aurora.{key}", f"{getattr(a, key)!r} is not one of the sensors")
 
     try:
         check_settings(p.emg, p.devices.emg.rate_hz)
     except EmgSettingsError as exc:
-        _fail(file, f"emg.{exc.key}" if exc.key else "emg", f"{exc.rule} (devices.emg.rate_hz)")
+        fail(f"emg.{exc.key}" if exc.key else "emg", f"{exc.rule} (devices.emg.rate_hz)")
     if p.mvc.off_fraction >= p.mvc.on_fraction:
-        _fail(file, "mvc.off_fraction", "must be below mvc.on_fraction (hysteresis)")
+        fail("mvc.off_fraction", "must be below mvc.on_fraction (hysteresis)")
 
     for i, link in enumerate(p.sync.links):
         key = f"sync.links[{i}]"
         for c in link.conditions:
             if c not in p.conditions:
-                _fail(file, f"{key}.conditions", f"{c!r} is not one of the conditions")
+                fail(f"{key}.conditions", f"{c!r} is not one of the conditions")
         if link.reference == link.target:
-            _fail(file, key, "reference and target must be different streams")
+            fail(key, "reference and target must be different streams")
         if link.method == "trigger" and {link.reference, link.target} != {"robot", "emg"}:
-            _fail(file, f"{key}.method", "the wired trigger links robot and emg only")
+            fail(f"{key}.method", "the wired trigger links robot and emg only")
     for c in p.conditions:
         targets = {link.target for link in p.sync.links_for(c)}
         needed = {"aurora"} | ({"emg"} if c in p.robot_conditions else set())
         if not needed <= targets:
-            _fail(file, "sync.links", f"condition {c!r} has no link for {sorted(needed - targets)}")
+            fail("sync.links", f"condition {c!r} has no link for {sorted(needed - targets)}")
 
     t = p.calibration.T_B_O
     if len(t) != 4 or any(len(row) != 4 for row in t):
-        _fail(file, "calibration.T_B_O", "must be a 4x4 matrix (4 rows of 4 numbers)")
-    _check_homogeneous(file, "calibration.T_B_O", t)
+        fail("calibration.T_B_O", "must be a 4x4 matrix (4 rows of 4 numbers)")
+    else:
+        try:
+            _check_homogeneous(file, "calibration.T_B_O", t)
+        except ProtocolError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise ProtocolError("\n".join(errors))
 
 
 def _check_homogeneous(file: Path, key: str, t: tuple[tuple[float, ...], ...]) -> None:
@@ -458,6 +484,8 @@ def _check_homogeneous(file: Path, key: str, t: tuple[tuple[float, ...], ...]) -
 
 def _read_toml(path: Path, error=ProtocolError) -> tuple[dict, bytes]:
     try:
+        if path.exists() and not path.is_file():  # a FIFO or device would block or never end
+            raise error(f"{path}: not a regular file")
         raw = path.read_bytes()
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror or exc})") from None
@@ -484,6 +512,8 @@ def resolve_protocol_path(name_or_path: str | Path, base: Path | None = None) ->
 def load_protocol(name_or_path: str | Path, base: Path | None = None) -> Protocol:
     """Load and validate a protocol; raise ``ProtocolError`` naming ``file:key`` and the rule."""
     path = resolve_protocol_path(name_or_path, base)
+    if path.exists() and not path.is_file():
+        raise ProtocolError(f"{path}: not a regular file (a folder, FIFO or device)")
     if not path.is_file():
         known = sorted(p.stem for p in PROTOCOLS_DIR.glob("*.toml"))
         raise ProtocolError(

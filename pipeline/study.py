@@ -24,11 +24,12 @@ import pandas as pd
 from pipeline import analysis, manifest
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import ExocompatError
+from pipeline.errors import ExocompatError, UsageError
 from pipeline.layout import TrialId, check_out_dir, discover_trials
+from pipeline.preflight import reference_claims
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.stats.replication import build_replication, load_reference
+from pipeline.stats.replication import build_replication
 from pipeline.tables import make_table, qc_row
 
 # Study kinds with a runner of their own: kind -> module with ``run_study(study, protocol,
@@ -236,7 +237,13 @@ def run_study(
         return module.run_study(
             study, protocol, out_dir, jobs=jobs, use_cache=use_cache, progress=progress
         )
+    if representative is not None and representative not in study.subjects:
+        raise UsageError(
+            f"--representative {representative}: not a subject of the study "
+            f"({', '.join(study.subjects) or 'none accepted'})"
+        )
     progress = progress or Progress(quiet=True)
+    claims = reference_claims(protocol)
     disc = discover_trials(study.root, protocol, study.subjects)
 
     qc = [
@@ -330,7 +337,7 @@ def run_study(
             "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(stats_qc)])
         )
 
-    replication = _replication(study, protocol, tables)
+    replication = _replication(study, protocol, tables, claims)
     if replication is not None:
         tables["replication.csv"] = replication
 
@@ -454,16 +461,14 @@ def write_report(
     return True
 
 
-def _replication(study: Study, protocol: Protocol, tables: dict[str, pd.DataFrame]):
+def _replication(study: Study, protocol: Protocol, tables: dict[str, pd.DataFrame], claims):
     """replication.csv: the paper's reported comparisons beside this study's (and the truth's).
 
     Written when the protocol names the paper's results; a synthetic study's ground truth (same
     table names under ``STUDY/ground_truth/``) fills the truth column.
     """
-    path = protocol.reference_results_path
-    if path is None:
+    if claims is None:
         return None
-    claims, _ = load_reference(path)
     truth = study.root / "ground_truth"
 
     def read_truth(name: str):

@@ -63,7 +63,8 @@ def test_round_trip_is_bit_exact_for_every_kind(example):
 def test_metadata_and_missing_topic(example):
     path, _ = example
     rec = load_recording(path)
-    assert rec.trial == sample.TRIAL
+    assert rec.metadata["trial"] == sample.TRIAL  # as written: subject "01"
+    assert rec.trial == {**sample.TRIAL, "subject": "sub-01"}  # the file-name form
     assert rec.devices == json.loads(json.dumps(sample.devices()))
     assert set(rec.metadata) == {"trial", "devices"}
     with pytest.raises(RecordingError) as err:

@@ -78,4 +78,4 @@ def test_sigkilled_writer_is_recovered_to_the_last_flush(tmp_path):
     trig = rec.stream("/robot/trigger")
     assert trig.n_samples == n // 200
     assert rec.recovered_messages == emg.n_messages + trig.n_messages == n // 50 + n // 200
-    assert rec.trial["subject"] == "01"
+    assert rec.trial["subject"] == "sub-01"  # "01" as written, in the file-name form

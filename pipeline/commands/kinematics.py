@@ -50,6 +50,8 @@ def _pose(model, values, degrees: bool) -> dict:
             f" got {len(values)}"
         )
     q = np.array(values, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise UsageError(f"--pose values must be finite numbers, got {' '.join(map(str, values))}")
     if degrees:
         rev = np.array([j.is_revolute for j in model.joints])
         q[rev] = np.radians(q[rev])

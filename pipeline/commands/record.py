@@ -13,6 +13,7 @@ is left unfinished and reads as recovered); 2 usage, protocol or device set-up e
 
 from __future__ import annotations
 
+import math
 import sys
 import tomllib
 from pathlib import Path
@@ -68,8 +69,14 @@ def run(args) -> int:
 
     if not SUBJECT_RE.match(args.subject):
         raise UsageError(f"--subject {args.subject!r}: use a label like sub-01")
-    if not args.speed > 0:
-        raise UsageError(f"--speed must be > 0, got {args.speed:g}")
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        raise UsageError(f"--speed must be a finite number > 0, got {args.speed:g}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UsageError(
+            f"--duration must be a finite number of seconds > 0, got {args.duration:g}"
+        )
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UsageError(f"--out {args.out}: exists and is not a folder (give the study folder)")
     protocol = load_protocol(args.protocol)
     trial = TrialId(args.subject, args.task, args.condition)
     opt = Options(

@@ -4,11 +4,14 @@ Every stream of the file is released at its recorded log times, as the recorder 
 With --foxglove (needs the ``foxglove-sdk`` package: extra ``viewer``) the messages are also
 published on a Foxglove WebSocket server, so Foxglove shows the trial live at ws://HOST:PORT.
 
-Exit codes: 0 played; 1 the file is unfinished (played what could be recovered) or unreadable.
+Exit codes: 0 played; 1 the file is unfinished (played what could be recovered) or unreadable;
+2 usage error (a missing file, a --speed that is not a finite number > 0).
 """
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
 
@@ -33,8 +36,10 @@ def run(args) -> int:
     from pipeline.acquisition.replay import replay_devices
     from pipeline.recording.schema import file_descriptor_set
 
-    if not args.speed > 0:
-        raise UsageError(f"--speed must be > 0, got {args.speed:g}")
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        raise UsageError(f"--speed must be a finite number > 0, got {args.speed:g}")
+    if not os.path.lexists(args.file):
+        raise UsageError(f"{args.file}: no such file")
     devices, ft = replay_devices(args.file, speed=args.speed)
     publish = None
     server = None

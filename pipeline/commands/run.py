@@ -33,6 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quiet", action="store_true", help="no progress output, only the final summary"
     )
     parser.add_argument(
+        "--no-report",
+        action="store_true",
+        help="write the tables only (no report.html / report.pdf)",
+    )
+    parser.add_argument(
         "--representative",
         metavar="SUBJECT",
         default=None,
@@ -51,10 +56,16 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)
     result = run_study(
-        args.study, args.out, jobs=args.jobs, use_cache=not args.force, progress=progress
+        args.study,
+        args.out,
+        jobs=args.jobs,
+        use_cache=not args.force,
+        progress=progress,
+        report=not args.no_report,
+        representative=args.representative,
     )
     elapsed = time.monotonic() - t0
-    for line in summary_lines(result, args.out, elapsed):
+    for line in summary_lines(result, args.out, elapsed, with_report=not args.no_report):
         print(line)
     if result.n_errors:
         print(
@@ -64,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     return 1 if result.n_errors else 0
 
 
-def summary_lines(result, out: Path, elapsed_s: float) -> list[str]:
+def summary_lines(result, out: Path, elapsed_s: float, with_report: bool = True) -> list[str]:
     """The five-line summary printed at the end of a run."""
     tables = result.tables
     alpha = getattr(getattr(result.protocol, "statistics", None), "alpha", 0.05)
@@ -96,7 +107,6 @@ def summary_lines(result, out: Path, elapsed_s: float) -> list[str]:
         f"qc: {result.n_errors} error(s) (trials, cycles or channels excluded), "
         f"{int((qc['severity'] == 'warning').sum())} warning(s)"
     )
-    lines.append(
-        f"report: {Path(out) / 'report.html'} and report.pdf; tables: {Path(out) / 'tables'}"
-    )
+    report = f"report: {Path(out) / 'report.html'} and report.pdf; " if with_report else ""
+    lines.append(f"{report}tables: {Path(out) / 'tables'}")
     return lines

@@ -10,6 +10,7 @@ import os
 import sys
 import time
 
+from pipeline.errors import UsageError
 from pipeline.synth.cohort import generate_study
 
 HELP = "generate a synthetic study (recordings + ground truth) from a cohort spec"
@@ -27,8 +28,13 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pipeline.synth.spec import load_cohort_spec
+    from pipeline.synth.spec import check_known_keys, load_cohort_spec
 
+    for name in ("seed", "jobs"):
+        if getattr(args, name) < (0 if name == "seed" else 1):
+            raise UsageError(f"--{name} must be at least {0 if name == 'seed' else 1}")
+    if args.subjects is not None and args.subjects < 1:
+        raise UsageError(f"--subjects must be at least 1, got {args.subjects}")
     spec = load_cohort_spec(args.cohort)
     n = args.subjects if args.subjects is not None else int(spec.num("cohort", "subjects"))
     t0 = time.perf_counter()
@@ -39,6 +45,8 @@ def run(args) -> int:
     # A spec whose [cohort] kind is "armswing-induction" describes the arm-swing bench.
     from pipeline.armswing.synth import generate_bench, is_armswing_spec
 
+    if not is_armswing_spec(spec):
+        check_known_keys(spec)
     if is_armswing_spec(spec):
         generate_bench(spec.path, n, args.seed, args.out, force=args.force, progress=progress)
     else:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from pipeline.errors import RecordingError
 from pipeline.layout import TrialId, discover_trials, required_topics
+from pipeline.preflight import reference_claims
 from pipeline.protocol import Protocol, load_protocol, load_study
 from pipeline.recording.reader import load_recording
 
@@ -40,7 +41,10 @@ def check_recording(path: Path, trial: TrialId, protocol: Protocol) -> list[Find
         rec = load_recording(path)
     except RecordingError as exc:
         return [Finding("error", where, f"unreadable: {exc.reason}")]
-    found: list[Finding] = []
+    found: list[Finding] = [
+        Finding("error", where, f"recording-corrupt-chunk: chunk at byte {b} fails its CRC")
+        for b in rec.corrupt_chunks
+    ]
     meta = rec.trial
     expect = {
         "subject": trial.subject,
@@ -86,6 +90,7 @@ def validate_study(root: Path) -> list[Finding]:
     """Every finding for a study folder; raises StudyError/ProtocolError if it is unusable."""
     study = load_study(root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
+    reference_claims(protocol)  # run would reject it before processing: so does validate
     findings = [
         Finding("error", str(study.root / "study.toml"), why) for _, why in study.rejected_subjects
     ]

@@ -447,7 +447,9 @@ def load_device_model(path: str | Path, **parameters: float) -> DeviceModel:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ProtocolError(f"{path}: device model file not found") from None
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ProtocolError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ProtocolError(f"{path}: cannot read ({exc.strerror or exc})") from None
     model = parse_device_model(doc, str(path))
     return model.with_parameters(**parameters) if parameters else model

@@ -1,7 +1,9 @@
 """Walk an MCAP file's records front to back, tolerating a file whose writer died.
 
-This deliberately does not use the summary section: a recording cut short has none, and a
-linear pass over a trial (a few MB) costs less than decoding it. Every complete record is read;
+This deliberately does not rely on the summary section: a recording cut short has none, and a
+linear pass over a trial (a few MB) costs less than decoding it. Schema and Channel records of
+the summary only fill in ids the data section did not define; where they disagree with the
+records inside the chunks, the chunks win and the disagreement is reported. Every complete record is read;
 a record that runs past the end of the file marks where the writer stopped. Chunks are
 decompressed and checked (size and CRC) before their messages are used, so a chunk is either
 recovered whole or not at all.
@@ -23,7 +25,7 @@ from pipeline.errors import RecordingError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_MESSAGE_INDEX, OP_METADATA = 0x07, 0x0C
+OP_MESSAGE_INDEX, OP_METADATA, OP_DATA_END = 0x07, 0x0C, 0x0F
 
 _REC = struct.Struct("<BQ")  # opcode, record length
 _U16 = struct.Struct("<H")
@@ -72,6 +74,7 @@ class Scan:
     n_chunks: int = 0
     finished: bool = False
     problems: list[str] = field(default_factory=list)
+    corrupt_chunks: list[int] = field(default_factory=list)  # byte offsets of skipped chunks
 
 
 def read_bytes(path: Path) -> bytes:
@@ -114,6 +117,7 @@ def scan_file(path: Path, buf: bytes) -> Scan:
     pos = len(MAGIC)
     end = len(buf)
     header_seen = False
+    in_summary = False  # after DataEnd: schema and channel records there never override
 
     def settle() -> None:
         """Register the pending chunk's messages now that its indexes (if any) are known."""
@@ -147,6 +151,10 @@ def scan_file(path: Path, buf: bytes) -> Scan:
                 header_seen = True
             elif op == OP_CHUNK:
                 pending = _chunk_records(buf, body, body + length)
+            elif op == OP_DATA_END:
+                in_summary = True
+            elif in_summary and op in (OP_SCHEMA, OP_CHANNEL):
+                _summary_record(scan, buf[pos : body + length], pos)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 # A top-level record: copy it so that message offsets address one buffer.
                 records = buf[pos : body + length]
@@ -165,6 +173,8 @@ def scan_file(path: Path, buf: bytes) -> Scan:
         except (Malformed, struct.error, UnicodeDecodeError) as exc:
             if op in (OP_HEADER, OP_METADATA):
                 raise RecordingError(path, f"corrupt record at byte {pos}: {exc}") from None
+            if op == OP_CHUNK:
+                scan.corrupt_chunks.append(pos)
             scan.problems.append(f"skipped a corrupt record (opcode {op}) at byte {pos}: {exc}")
             pending = None
             indexed.clear()
@@ -174,6 +184,25 @@ def scan_file(path: Path, buf: bytes) -> Scan:
         raise RecordingError(path, "cut short before the end of its header: nothing to read")
     scan.data = segments[0] if len(segments) == 1 else b"".join(segments)
     return scan
+
+
+def _summary_record(scan: Scan, record: bytes, pos: int) -> None:
+    """Merge a summary Schema or Channel record: only ids the chunks did not define."""
+    found = Scan()
+    try:
+        _walk(found, record, 0, len(record), 0)
+    except (Malformed, struct.error, UnicodeDecodeError) as exc:
+        scan.problems.append(f"ignored a damaged summary record at byte {pos}: {exc}")
+        return
+    for table, new in ((scan.schemas, found.schemas), (scan.channels, found.channels)):
+        for key, value in new.items():
+            if key not in table:
+                table[key] = value
+            elif table[key] != value:
+                scan.problems.append(
+                    f"summary record at byte {pos} disagrees with the chunks for id {key}; "
+                    "the chunks' record is used"
+                )
 
 
 def _index_offsets(buf: bytes, pos: int, end: int) -> np.ndarray:

@@ -72,6 +72,7 @@ def load_recording(path: str | os.PathLike) -> Recording:
         recovered=not scan.finished,
         recovered_messages=0 if scan.finished else scan.n_messages,
         problems=tuple(problems),
+        corrupt_chunks=tuple(scan.corrupt_chunks),
     )
 
 
@@ -123,6 +124,13 @@ def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Str
             problems.append(f"blocks name channels {out.names}, metadata says {channels}")
         if rate is None and out.period_s:
             rate = 1.0 / out.period_s
+        unusable = valid & ~_usable_samples(kind, data)
+        if unusable.any():
+            valid = valid & ~unusable
+            problems.append(
+                f"{int(unusable.sum())} non-finite sample(s){' or zero quaternions' if kind == 'pose' else ''} "
+                "treated as missing"
+            )
     if units is None or len(units) != len(channels):
         units = spec.units if spec.units is not None else ("",) * len(channels)
     stream = Stream(
@@ -180,6 +188,20 @@ def _decode_events(buf: bytes, starts, stops, spec: KindSpec):
         problems.append(f"{len(gaps)} gap(s) in the event sequence")
     problems.extend(time_problems(time_s))
     return time_s, data, gaps, problems
+
+
+def _usable_samples(kind: str, data: np.ndarray) -> np.ndarray:
+    """(n,) bool: rows whose values are all finite, and for a pose a non-zero quaternion.
+
+    Such samples are kept as recorded but flagged missing (``valid`` False), so the gap policy
+    of the analysis applies to them as to a dropout the device itself flagged.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok = np.all(np.isfinite(data), axis=1)
+        if kind == "pose":
+            q = data[:, 3:7]
+            ok &= np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 1e-9
+    return ok
 
 
 def _json_tuple(text: str | None) -> tuple[str, ...] | None:

@@ -76,6 +76,8 @@ class Recording:
     recovered: True when the file was not finished (no footer) and was read chunk by chunk.
     recovered_messages: messages read from such a file (0 for a finished file).
     problems: human-readable findings (gaps, non-monotonic time, skipped data).
+    corrupt_chunks: byte offsets of chunks that failed decompression or their CRC and were
+        skipped (their messages are lost, so the trial is incomplete).
     """
 
     path: Path
@@ -84,6 +86,7 @@ class Recording:
     recovered: bool
     recovered_messages: int
     problems: tuple[str, ...]
+    corrupt_chunks: tuple[int, ...] = ()
 
     def stream(self, topic: str) -> Stream:
         """The stream on ``topic``; RecordingError naming the file, the topic and what exists."""

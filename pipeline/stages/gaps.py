@@ -1,6 +1,7 @@
 """Tracker dropouts: fill the short ones, report the long ones so their cycles are excluded.
 
-A dropout is a run of samples whose ``valid`` flag is False (or whose values are not finite).
+A dropout is a run of samples whose ``valid`` flag is False (or whose values are not finite, or
+whose quaternion is zero).
 Runs of at most ``max_gap_samples`` between two valid samples are filled: positions linearly,
 orientations by slerp, both in time. Longer runs, and runs touching either end of the stream
 (nothing to interpolate towards), stay NaN and are returned as time intervals; every cycle that
@@ -55,6 +56,7 @@ def fill_gaps(time_s, position, quaternion, valid, *, max_gap_samples: int) -> G
     p = np.array(position, dtype=np.float64)
     q = np.array(quaternion, dtype=np.float64)
     ok = np.asarray(valid, bool) & np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(q), axis=1)
+    ok &= np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 1e-9  # zero: no orientation
     p[~ok] = np.nan
     q[~ok] = np.nan
     filled = np.zeros(len(t), bool)
@@ -80,6 +82,44 @@ def fill_gaps(time_s, position, quaternion, valid, *, max_gap_samples: int) -> G
         n_filled_samples=int(filled.sum()),
         long_gaps_s=np.array(long_gaps, dtype=np.float64).reshape(-1, 2),
     )
+
+
+@dataclass(frozen=True)
+class LinearFill:
+    """Samples of a scalar-per-channel stream (robot encoders) after filling.
+
+    values: ``(n, c)``, NaN inside long gaps; n_filled_gaps, n_filled_samples: short gaps
+    filled and their samples; long_gaps_s: ``(k, 2)`` device times (s) of the first and last
+    missing sample of each unfilled gap.
+    """
+
+    values: np.ndarray
+    n_filled_gaps: int
+    n_filled_samples: int
+    long_gaps_s: np.ndarray
+
+
+def fill_linear(time_s, values, valid, *, max_gap_samples: int) -> LinearFill:
+    """Fill dropouts of at most ``max_gap_samples`` linearly in time, as ``fill_gaps`` does.
+
+    time_s ``(n,)`` s; values ``(n, c)``; valid ``(n,)`` bool. A sample is missing when flagged
+    or when any of its values is not finite.
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    v = np.array(values, dtype=np.float64)
+    ok = np.asarray(valid, bool) & np.all(np.isfinite(v), axis=1)
+    v[~ok] = np.nan
+    n_gaps, n_filled, long_gaps = 0, 0, []
+    for start, stop in find_runs(~ok):
+        if 0 < start and stop < len(t) and stop - start <= max_gap_samples:
+            a, b = start - 1, stop
+            frac = (t[start:stop] - t[a]) / (t[b] - t[a])
+            v[start:stop] = v[a] + frac[:, None] * (v[b] - v[a])
+            n_gaps += 1
+            n_filled += stop - start
+        else:
+            long_gaps.append((t[start], t[stop - 1]))
+    return LinearFill(v, n_gaps, n_filled, np.array(long_gaps, dtype=np.float64).reshape(-1, 2))
 
 
 def cycles_touching_gaps(boundaries_s, gaps_s) -> np.ndarray:

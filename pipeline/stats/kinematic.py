@@ -134,5 +134,6 @@ def kinematic_changes(table: pd.DataFrame) -> pd.DataFrame:
         change_pct``: ``change`` in ``unit``, ``change_pct`` in % of ``median_unlocked``.
     """
     t = _prepare(table)
-    t = t[t.groupby(list(KEYS))["condition"].transform(lambda c: c.isin([FIRST, SECOND]).any())]
+    if len(t):  # an empty table keeps its columns (every trial excluded)
+        t = t[t.groupby(list(KEYS))["condition"].transform(lambda c: c.isin([FIRST, SECOND]).any())]
     return descriptives.median_change(t, [*KEYS, "unit"], "value", FIRST, SECOND, "kinematics")

@@ -101,3 +101,35 @@ def load_cohort_spec(path: str | Path) -> CohortSpec:
     spec = CohortSpec(path=path, data=data, sha256=hashlib.sha256(raw).hexdigest())
     spec.get("cohort", "name")
     return spec
+
+
+REFERENCE_SPEC = Path(__file__).resolve().parents[2] / "data" / "synthetic" / "paper-cohort.toml"
+FREE_FORM = ("faults",)  # entries checked by the fault injector itself
+
+
+def _key_paths(node: dict, prefix: str = "") -> set[str]:
+    out = set()
+    for k, v in node.items():
+        path = f"{prefix}{k}"
+        out.add(path)
+        if isinstance(v, dict):
+            out |= _key_paths(v, f"{path}.")
+    return out
+
+
+def check_known_keys(spec: CohortSpec) -> None:
+    """Raise ``ProtocolError`` naming ``file:key`` for a key the paper cohort's spec lacks.
+
+    Every model parameter has a value in ``data/synthetic/paper-cohort.toml``, so a key it
+    does not know is a typo that would otherwise be ignored silently.
+    """
+    if not REFERENCE_SPEC.is_file():
+        return
+    known = _key_paths(load_cohort_spec(REFERENCE_SPEC).data)
+    data = {k: v for k, v in spec.data.items() if k not in FREE_FORM}
+    unknown = sorted(_key_paths(data) - known)
+    if unknown:
+        raise ProtocolError(
+            f"{spec.path}:{unknown[0]}: unknown key (not a parameter of {REFERENCE_SPEC.name})"
+            + (f"; also {', '.join(unknown[1:4])}" if len(unknown) > 1 else "")
+        )

@@ -1,0 +1,161 @@
+"""The result store and the run manifest against hostile content (unit level).
+
+The codec is checked against the real entries of the base run (every payload kind the stages
+return) and hand-made values; the store against damage, foreign classes, concurrent writers and
+two studies sharing one folder; the manifest against each input it must record.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import codec, manifest
+from pipeline.cache import Cache, CorruptEntry, Store, file_sha256
+from pipeline.protocol import load_protocol, load_study
+from pipeline.study import _manifest_key
+
+
+def test_every_stored_result_of_a_run_round_trips_bit_exactly(base) -> None:
+    """Decoding then encoding each of the base run's entries gives back the same bytes."""
+    _, out = base
+    entries = sorted((out / "cache" / "store").rglob("*.json"))
+    assert len(entries) >= 17  # 16 trials and the statistics
+    kinds = set()
+    for path in entries:
+        value = codec.loads(path.read_bytes())
+        kinds.add(type(getattr(value, "payload", value)).__name__)
+        assert codec.dumps(value).encode() == path.read_bytes(), path
+    assert {"TrackerCalibration", "SphereFit", "MvcResult", "TaskSummary", "tuple"} <= kinds
+
+
+def test_values_round_trip_with_their_types() -> None:
+    frame = pd.DataFrame(
+        {
+            "task": ["a", "b", ""],
+            "n": np.array([1, 2, 3], dtype=np.int64),
+            "p": [0.1, np.nan, np.inf],
+            "ok": [True, False, True],
+            "mixed": ["x", np.nan, None],
+        }
+    )
+    value = {
+        ("sub-01", "locked"): (np.float64(1.5), np.int32(-2), np.arange(6.0).reshape(2, 3)),
+        "f32": np.array([1.25, np.nan], dtype=np.float32),
+        "frame": frame,
+        "nested": [None, True, 3, 2.5e-300, "é"],
+    }
+    back = codec.loads(codec.dumps(value))
+    assert back.keys() == value.keys()
+    k = ("sub-01", "locked")
+    assert type(back[k][0]) is np.float64 and back[k][0] == 1.5
+    assert type(back[k][1]) is np.int32 and back[k][1] == -2
+    assert np.array_equal(back[k][2], value[k][2])
+    assert back["f32"].dtype == np.float32 and back["f32"].tobytes() == value["f32"].tobytes()
+    pd.testing.assert_frame_equal(back["frame"], frame)
+    assert back["nested"] == value["nested"]
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [
+        '{"$dc": "os:system", "fields": {"command": "true"}}',
+        '{"$dc": "subprocess:Popen", "fields": {}}',
+        '{"$dc": "pipeline.cache:file_sha256", "fields": {}}',
+        '{"$dc": "pipeline.stages.ghfit:SphereFit", "fields": {"center_m": 1}}',
+        '{"$nd": "|O", "shape": [1], "b64": "AA=="}',
+        '{"$what": 1}',
+        "not json",
+    ],
+)
+def test_decoding_refuses_anything_it_did_not_write(doc: str) -> None:
+    with pytest.raises(codec.DecodeError):
+        codec.loads(doc)
+
+
+def test_store_verifies_each_entry_and_never_evicts_another_key(tmp_path) -> None:
+    store = Store(tmp_path)
+    store.put("a" * 64, {"v": 1.0})
+    store.put("b" * 64, {"v": 2.0})
+    assert store.get("a" * 64) == {"v": 1.0} and store.get("b" * 64) == {"v": 2.0}
+    with pytest.raises(KeyError):
+        store.get("c" * 64)
+    entry = tmp_path / "aa" / f"{'a' * 64}.json"
+    entry.write_bytes(entry.read_bytes().replace(b"1.0", b"9.0"))
+    with pytest.raises(CorruptEntry, match="does not match its recorded sha256"):
+        store.get("a" * 64)
+    assert store.get("b" * 64) == {"v": 2.0}
+
+
+def test_two_studies_sharing_a_cache_folder_keep_both_results(tmp_path) -> None:
+    """Same trial file name, different studies (inputs): both entries stay, both are hits."""
+    computed = []
+
+    def fn(tag):
+        return lambda: computed.append(tag) or {"study": tag}
+
+    for _ in range(2):
+        for tag, digest in (("A", "1" * 64), ("B", "2" * 64)):
+            cache = Cache(tmp_path, protocol_sha256="p")
+            assert cache.get_or_compute("task", [digest], fn(tag)) == {"study": tag}
+    assert computed == ["A", "B"]
+
+
+def test_a_corrupt_entry_is_recomputed_and_reported(tmp_path) -> None:
+    cache = Cache(tmp_path, protocol_sha256="p")
+    cache.get_or_compute("task", ["x"], lambda: [1.0])
+    (entry,) = (tmp_path / "store").rglob("*.json")
+    entry.write_bytes(b"[2.0]")
+    cache = Cache(tmp_path, protocol_sha256="p")
+    assert cache.get_or_compute("task", ["x"], lambda: [1.0]) == [1.0]
+    assert cache.misses == 1 and len(cache.corrupt) == 1 and str(entry) in cache.corrupt[0]
+    assert Cache(tmp_path, "p").get_or_compute("task", ["x"], lambda: [3.0]) == [1.0]
+
+
+def test_concurrent_writers_of_one_key_leave_a_verifying_entry(tmp_path) -> None:
+    store, key = Store(tmp_path), "d" * 64
+    value = {"rows": list(np.linspace(0, 1, 2000))}
+    seen = []
+
+    def write():
+        for _ in range(20):
+            store.put(key, value)
+
+    def read():
+        for _ in range(200):
+            try:
+                seen.append(store.get(key) == value)
+            except (KeyError, CorruptEntry):
+                seen.append(None)  # absent, or caught between entry and hash: recomputed
+
+    threads = [threading.Thread(target=f) for f in (write, write, read)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert False not in seen  # a reader never got a wrong value
+    assert store.get(key) == value
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_the_manifest_records_every_input_of_a_run(base) -> None:
+    study_root, out = base
+    study = load_study(study_root)
+    protocol = load_protocol(study.protocol_ref, base=study.root)
+    files = {str(p): "h" for p in sorted(study_root.glob("sub-01/*.mcap"))}
+    inputs, options = _manifest_key(study, protocol, files, [], True, None)
+    assert {"study.toml", "protocol", "reference_results", "robot_model"} <= set(inputs)
+    assert "ground_truth/kinematics.csv" in inputs
+    assert sum(k.startswith("recording/sub-01/") for k in inputs) == 16
+    assert (
+        inputs["reference_results"]
+        == hashlib.sha256(protocol.reference_results_path.read_bytes()).hexdigest()
+    )
+    real = {str(p): file_sha256(p) for p in sorted(study_root.glob("sub-01/*.mcap"))}
+    recorded = manifest.reusable_outputs(out, *_manifest_key(study, protocol, real, [], True, None))
+    assert recorded is not None and "tables/qc.csv" in recorded and "report.pdf" in recorded
+    assert manifest.reusable_outputs(out, {**inputs, "reference_results": "x"}, options) is None
