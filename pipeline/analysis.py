@@ -91,6 +91,7 @@ def _open(path: Path, trial: TrialId, protocol: Protocol) -> Recording:
             f"{path}: chunk(s) at byte {offsets} fail decompression or their CRC; their "
             "messages are lost; trial excluded",
         )
+    check_rates(rec, protocol)
     meta = rec.trial
     if meta.get("protocol", "") != protocol.name:
         raise StageError(
@@ -106,6 +107,31 @@ def _open(path: Path, trial: TrialId, protocol: Protocol) -> Recording:
                 f"{getattr(trial, key)!r}; trial excluded",
             )
     return rec
+
+
+# Stream kind -> the protocol device whose rate_hz it must run at.
+RATE_DEVICE = {"joints": "robot", "pose": "aurora", "emg": "emg", "digital": "emg"}
+
+
+def check_rates(rec: Recording, protocol: Protocol) -> None:
+    """``StageError("stream-rate-mismatch")`` when a stream's measured rate (1 / median sample
+    interval, Hz, robust to dropped blocks) is off its device's ``rate_hz`` by more than
+    ``gaps.rate_tolerance_pct``."""
+    tolerance = protocol.gaps.rate_tolerance_pct / 100.0
+    for topic, stream in sorted(rec.streams.items()):
+        device = RATE_DEVICE.get(stream.kind)
+        if device is None or stream.n_samples < 2:
+            continue
+        nominal = getattr(protocol.devices, device).rate_hz
+        step = float(np.median(np.diff(stream.time_s)))
+        measured = 1.0 / step if step > 0 else float("inf")
+        if not abs(measured / nominal - 1.0) <= tolerance:
+            raise StageError(
+                "stream-rate-mismatch",
+                f"{rec.path} [{topic}]: measured rate {measured:.6g} Hz, the protocol's "
+                f"devices.{device}.rate_hz is {nominal:g} Hz (tolerance "
+                f"{protocol.gaps.rate_tolerance_pct:g} %); trial excluded",
+            )
 
 
 def _window(stream: Stream, window_s: tuple[float, float]) -> np.ndarray:
@@ -320,6 +346,29 @@ def _tracker(rec: Recording, protocol: Protocol, rows: _Rows) -> _Tracker:
     return _Tracker(base.time_s, position, quaternion, lg)
 
 
+def _trigger_qc(rows: _Rows, trig: Stream, joints: Stream) -> None:
+    """A sync ``warning`` row when the robot's trigger events cannot all be true edges.
+
+    Events are in sequence order: their device times must increase, their levels alternate
+    (rising, falling, ...), and every event must fall within the robot's own samples.
+    """
+    t, level = trig.time_s, trig.data[:, 0]
+    found = []
+    if np.any(np.diff(t) <= 0):
+        found.append("times do not increase (reversed or repeated events)")
+    if np.any(np.diff(level) == 0):
+        found.append("two successive events have the same level")
+    if len(t) and (t.min() < joints.time_s[0] or t.max() > joints.time_s[-1]):
+        found.append("events outside the robot's recorded time span")
+    if found:
+        rows.qc(
+            "sync",
+            "warning",
+            "sync-trigger-suspect",
+            f"{trig.topic}: {'; '.join(found)}; rising edges used once each, in time order",
+        )
+
+
 def _encoders(path: Path, joints: Stream, protocol: Protocol, rows: _Rows) -> gaps.LinearFill:
     """Robot encoder samples with missing or non-finite values filled by the tracker's gap
     policy (``gaps.max_fill_samples``); qc rows as for tracker dropouts."""
@@ -486,9 +535,10 @@ def _task_clocks(
         joints = rec.stream("/robot/joints")
         encoders = _encoders(rec.path, joints, protocol, rows)
         trig = rec.stream("/robot/trigger")
+        _trigger_qc(rows, trig, joints)
         digital = rec.stream("/emg/digital")
         emg_sync = sync.sync_trigger(
-            trig.time_s[trig.data[:, 0] > 0.5],
+            np.unique(trig.time_s[trig.data[:, 0] > 0.5]),  # a repeated event is one edge
             digital.time_s,
             digital.data[:, 0],
             pair_tolerance_s=protocol.sync.pair_tolerance_s,

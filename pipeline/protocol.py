@@ -196,6 +196,7 @@ class Gaps:
 
     max_fill_samples: int = field(metadata=_rng(0, None))
     min_cycles: int = field(metadata=_rng(1, None))
+    rate_tolerance_pct: float = field(metadata=_rng(0, None, lo_open=True))
 
 
 @dataclass(frozen=True)

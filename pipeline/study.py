@@ -132,7 +132,9 @@ def process_subject(
     hashes = {t: file_hashes[str(p)] for t, p in trials.items()}
 
     def cached(trial: TrialId, kind: str, deps: list[TrialId], fn) -> analysis.Outcome:
-        keys = [hashes[trial]] + [hashes.get(d, "absent") for d in deps]
+        # The file name is part of the key: identical bytes filed as another trial (a copied
+        # calib) must be checked as that trial, not answered with the original's result.
+        keys = [trials[trial].name, hashes[trial]] + [hashes.get(d, "absent") for d in deps]
         return cache.get_or_compute(kind, keys, fn)
 
     def one(trial: TrialId, kind: str, deps: list[TrialId], fn):

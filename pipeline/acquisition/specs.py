@@ -121,7 +121,7 @@ def _udp(protocol: Protocol, rest: str):
         number = int(port)
     except ValueError:
         raise UsageError(f"--devices udp:{rest}: the port must be a number") from None
-    if not 0 < number < 65536:
-        raise UsageError(f"--devices udp:{rest}: the port must be in 1-65535")
+    if not 0 <= number < 65536:  # 0: any free port
+        raise UsageError(f"--devices udp:{rest}: the port must be in 0-65535")
     r = protocol.devices.robot
     return RobotUdpDevice(number, host or "0.0.0.0", rate_hz=r.rate_hz, model=r.model)

@@ -14,7 +14,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.errors import RecordingError
+from pipeline.analysis import check_rates
+from pipeline.errors import RecordingError, StageError
 from pipeline.layout import TrialId, discover_trials, required_topics
 from pipeline.preflight import reference_claims
 from pipeline.protocol import Protocol, load_protocol, load_study
@@ -45,6 +46,11 @@ def check_recording(path: Path, trial: TrialId, protocol: Protocol) -> list[Find
         Finding("error", where, f"recording-corrupt-chunk: chunk at byte {b} fails its CRC")
         for b in rec.corrupt_chunks
     ]
+    if hasattr(protocol, "gaps"):  # the reference protocol's rate rule, as run applies it
+        try:
+            check_rates(rec, protocol)
+        except StageError as exc:
+            found.append(Finding("error", where, f"{exc.code}: {exc}"))
     meta = rec.trial
     expect = {
         "subject": trial.subject,
@@ -91,9 +97,8 @@ def validate_study(root: Path) -> list[Finding]:
     study = load_study(root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
     reference_claims(protocol)  # run would reject it before processing: so does validate
-    findings = [
-        Finding("error", str(study.root / "study.toml"), why) for _, why in study.rejected_subjects
-    ]
+    # ``why`` reads "STUDY/study.toml:study.subjects[i]: reason": print its place once.
+    findings = [Finding("error", *why.split(": ", 1)) for _, why in study.rejected_subjects]
     disc = discover_trials(study.root, protocol, study.subjects)
     findings += [
         Finding("error", str(t.path(study.root)), "missing (expected by the protocol)")

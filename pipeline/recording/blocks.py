@@ -335,10 +335,36 @@ def _assemble(groups: list[Group], spec: KindSpec, c: int, problems: list[str], 
     if gaps:
         lost = sum(g.missing_blocks for g in gaps)
         problems.append(f"{len(gaps)} gap(s) in the block sequence, {lost} block(s) missing")
+        _check_jumps(s, time_s, float(np.median(kb)), next((p for p in periods if p > 0), None))
     problems.extend(time_problems(time_s))
     names = next((g.names for g in groups if g.names), None)
     period = next((p for p in periods if p > 0), None)
     return Assembled(time_s, data, valid, tuple(gaps), names, period, tuple(problems))
+
+
+class ImplausibleSequence(ValueError):
+    """A sequence jump that no dropout can explain: the sequence numbers are corrupt."""
+
+
+def _check_jumps(seq: np.ndarray, time_s: np.ndarray, samples_per_block: float, period_s) -> None:
+    """Raise ``ImplausibleSequence`` when the sequence numbers span more blocks than fit in
+    the stream's duration (with a slack of 10 % and 10 blocks for jitter and lost edges).
+
+    Dropped blocks still take device time, so a stream lasting ``D`` s in blocks of ``b`` s
+    numbers at most about ``D / b`` blocks; a jump far beyond that is a corrupt sequence number,
+    not a dropout. seq: ``(m,)`` sorted block numbers; time_s: ``(n,)`` sample times, s.
+    """
+    if not period_s or not samples_per_block or len(seq) < 2:
+        return
+    block_s = samples_per_block * period_s
+    duration_s = float(np.nanmax(time_s) - np.nanmin(time_s)) + block_s
+    span = int(seq[-1] - seq[0] + 1)
+    allowed = 1.1 * duration_s / block_s + 10
+    if span > allowed:
+        raise ImplausibleSequence(
+            f"block sequence numbers span {span} blocks, but the stream's {duration_s:.3f} s "
+            f"hold about {int(duration_s / block_s)}: corrupt sequence numbers"
+        )
 
 
 def time_problems(time_s: np.ndarray) -> list[str]:

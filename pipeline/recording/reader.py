@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline.errors import RecordingError
 from pipeline.recording import wire
-from pipeline.recording.blocks import decode_blocks, time_problems
+from pipeline.recording.blocks import ImplausibleSequence, decode_blocks, time_problems
 from pipeline.recording.mcapscan import Channel, Scan, Schema, read_bytes, scan_file
 from pipeline.recording.schema import (
     F_EVENT_LEVEL,
@@ -59,7 +59,7 @@ def load_recording(path: str | os.PathLike) -> Recording:
     for channel_id in sorted(scan.channels):
         ch = scan.channels[channel_id]
         try:
-            stream, found = _decode_channel(scan, ch, scan.schemas.get(ch.schema_id))
+            stream, found = _decode_channel(path, scan, ch, scan.schemas.get(ch.schema_id))
         except _Unsupported as exc:
             problems.append(f"{ch.topic}: not read: {exc}")
             continue
@@ -97,7 +97,9 @@ def _check_metadata(path: Path, metadata: dict[str, dict[str, str]]) -> None:
             )
 
 
-def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Stream, list[str]]:
+def _decode_channel(
+    path: Path, scan: Scan, ch: Channel, schema: Schema | None
+) -> tuple[Stream, list[str]]:
     if ch.message_encoding != "protobuf" or schema is None or schema.encoding != "protobuf":
         raise _Unsupported(f"message encoding {ch.message_encoding!r} is not protobuf")
     spec = SPEC_BY_MESSAGE.get(schema.name)
@@ -117,7 +119,10 @@ def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Str
     else:
         if channels is None:
             raise _Unsupported("channel metadata 'channels' is missing")
-        out = decode_blocks(scan.data, starts, stops, spec, len(channels))
+        try:
+            out = decode_blocks(scan.data, starts, stops, spec, len(channels))
+        except ImplausibleSequence as exc:
+            raise RecordingError(path, str(exc), stream=ch.topic) from None
         time_s, data, valid, gaps = out.time_s, out.data, out.valid, out.gaps
         problems = list(out.problems)
         if out.names is not None and out.names != tuple(channels):

@@ -57,7 +57,9 @@ def normalise_to_mvc(envelope: np.ndarray, mvc_v: float) -> np.ndarray:
         StageError: ``mvc-invalid`` if ``mvc_v`` is not a finite positive voltage.
     """
     if not (np.isfinite(mvc_v) and mvc_v > 0):
-        raise StageError("mvc-invalid", f"MVC must be a finite positive voltage, got {mvc_v!r} V")
+        raise StageError(
+            "mvc-invalid", f"MVC must be a finite positive voltage, got {float(mvc_v)!r} V"
+        )
     return np.asarray(envelope, dtype=float) / mvc_v * 100.0
 
 

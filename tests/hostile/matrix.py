@@ -54,7 +54,8 @@ class Case:
     """One row of the matrix.
 
     ``argv`` and ``setup`` take the case's ``World``; ``expect`` is a text the console output
-    must contain, ``qc`` a code OUT/tables/qc.csv must contain (both optional).
+    must contain (``{study}`` stands for the study folder), ``qc`` a code OUT/tables/qc.csv must
+    contain (both optional).
     """
 
     id: str
@@ -124,7 +125,8 @@ def check(case: Case, world: World) -> Outcome:
     assert "Traceback" not in text, text
     assert got.code == case.exit, f"exit {got.code}, expected {case.exit}:\n{text}"
     if case.expect:
-        assert case.expect in text, f"expected {case.expect!r} in:\n{text}"
+        expect = case.expect.replace("{study}", str(world.study.resolve()))
+        assert expect in text, f"expected {expect!r} in:\n{text}"
     if case.qc:
         codes = set(pd.read_csv(world.out / "tables" / "qc.csv")["code"])
         assert case.qc in codes, f"qc code {case.qc!r} not in {sorted(codes)}"
@@ -134,11 +136,12 @@ def check(case: Case, world: World) -> Outcome:
     return got
 
 
-def rewrite(path: Path, *, trial=None, streams=None, drop=()) -> None:
+def rewrite(path: Path, *, trial=None, streams=None, drop=(), jump=None) -> None:
     """Rewrite the recording at ``path`` through the project's writer (a new inode).
 
     ``trial(dict) -> dict`` edits the trial metadata; ``streams(topic, time, data, valid)``
-    returns edited ``(time, data, valid)``; topics in ``drop`` are left out.
+    returns edited ``(time, data, valid)``; topics in ``drop`` are left out; ``jump`` =
+    ``(topic, n)`` makes that topic's block sequence jump by ``n`` half-way, with no time lost.
     """
     rec = load_recording(path)
     meta = dict(rec.metadata["trial"])
@@ -161,4 +164,12 @@ def rewrite(path: Path, *, trial=None, streams=None, drop=()) -> None:
             t, d, v = s.time_s.copy(), s.data.copy(), s.valid.copy()
             if streams is not None:
                 t, d, v = streams(topic, t, d, v)
-            w.write_stream(topic, t, d, v, host_time_s=s.time_s - s.time_s[0])
+            host = s.time_s - s.time_s[0]
+            if jump is not None and jump[0] == topic:
+                half = len(t) // 2
+                w.write_stream(topic, t[:half], d[:half], v[:half], host_time_s=host[:half])
+                w.write_block(topic, time_s=t[half : half + 1], data=d[half : half + 1],
+                              valid=v[half : half + 1], log_time_ns=int(host[half] * 1e9),
+                              sequence=w._state(topic).next_sequence + jump[1])  # fmt: skip
+                t, d, v, host = t[half + 1 :], d[half + 1 :], v[half + 1 :], host[half + 1 :]
+            w.write_stream(topic, t, d, v, host_time_s=host)

@@ -131,6 +131,40 @@ def _time_reversed(w: World) -> None:
     rewrite(w.trial(TRIAL), streams=edit)
 
 
+def _jump(blocks: int):
+    return lambda w: rewrite(w.trial(TRIAL), jump=("/aurora/UA", blocks))
+
+
+def _trigger(edit_events):
+    def edit(topic, time_s, data, valid):
+        if topic == "/robot/trigger":
+            edit_events(time_s, data)
+        return time_s, data, valid
+
+    return lambda w: rewrite(w.trial(TRIAL), streams=edit)
+
+
+def _swap_first(t, d):
+    t[[0, 1]] = t[[1, 0]]
+
+
+def _repeat_first(t, d):
+    t[1], d[1] = t[0], d[0]
+
+
+def _late_last(t, d):
+    t[-1] += 1000.0
+
+
+def _tracker_at_double_rate(w: World) -> None:
+    def edit(topic, time_s, data, valid):
+        if topic.startswith("/aurora/"):
+            time_s = time_s[0] + (time_s - time_s[0]) / 2
+        return time_s, data, valid
+
+    rewrite(w.trial(TRIAL), streams=edit)
+
+
 UNREADABLE = "unreadable"
 # name: (input, setup, inspect (exit, text), validate (exit, text), run (exit, qc code))
 MUTATIONS = {
@@ -357,6 +391,48 @@ MUTATIONS = {
         (1, "non-finite"),
         (0, "non-finite"),
         (1, "robot-encoder-missing"),
+    ),
+    "sequence-jump-huge": (
+        "a UA block sequence jumping by 10^9 with no time lost",
+        _jump(10**9),
+        (1, "corrupt sequence numbers"),
+        (1, "corrupt sequence numbers"),
+        (1, UNREADABLE),
+    ),
+    "sequence-jump-small": (
+        "a UA block sequence jumping by 1 with no time lost (one block of slack)",
+        _jump(1),
+        (1, "1 block(s) missing"),
+        (0, "1 dropped block(s)"),
+        (0, ""),
+    ),
+    "trigger-reversed": (
+        "the first two trigger events in reverse time order",
+        _trigger(_swap_first),
+        (1, "/robot/trigger"),
+        (0, "/robot/trigger"),
+        (0, "sync-trigger-suspect"),
+    ),
+    "trigger-duplicated": (
+        "a trigger event repeated (same time and level)",
+        _trigger(_repeat_first),
+        (1, "/robot/trigger"),
+        (0, "/robot/trigger"),
+        (0, "sync-trigger-suspect"),
+    ),
+    "trigger-implausible": (
+        "the last trigger event 1000 s after the robot's last sample",
+        _trigger(_late_last),
+        (0, "/robot/trigger"),
+        (0, "0 error(s)"),
+        (0, "sync-trigger-suspect"),
+    ),
+    "rate-mismatch": (
+        "tracker streams at 80 Hz where the protocol says 40 Hz",
+        _tracker_at_double_rate,
+        (0, "80.00"),
+        (1, "stream-rate-mismatch"),
+        (1, "stream-rate-mismatch"),
     ),
     "zero-quaternion": (
         "3 zero UA quaternions",

@@ -219,6 +219,12 @@ STUDIES = {
         (1, "sub-02"),
         (1, "missing-trial", True),
     ),
+    "mvc-copied": (
+        "mvc-MD replaced by a byte copy of mvc-TD (a result for those bytes is cached)",
+        lambda w: w.replace(w.trial("task-mvc-MD"), w.trial("task-mvc-TD").read_bytes()),
+        (1, "metadata trial.task"),
+        (1, "metadata-mismatch", True),
+    ),
     "calib-unreadable": (
         "the calib trial empty",
         _empty_trials(["task-calib"]),
@@ -264,6 +270,17 @@ def _cases() -> list[Case]:
                 after=AFTER.get(name),
             )
         )
+    cases.append(
+        Case(
+            "study-label-path-once-validate",
+            "study folders",
+            "a bad label: its place printed once",
+            VALIDATE,
+            1,
+            "error: " + "{study}/study.toml:study.subjects[0]: '01' is not a subject label",
+            setup=_subjects('["01", "sub-01"]'),
+        )
+    )
     cases.append(
         Case(
             "study-path-missing-validate",
