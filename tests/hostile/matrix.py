@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from pipeline.cli import main
 from pipeline.recording.reader import load_recording
@@ -68,6 +69,16 @@ class Case:
     setup: Callable[[World], None] = field(default=lambda w: None)
     warm: bool = False
     after: Callable[[World], None] | None = None  # extra assertions on the result
+
+
+def params(cases: list[Case]) -> list:
+    """pytest parameters of ``cases``; those that run the analysis are marked ``slow``."""
+    return [
+        pytest.param(
+            c, id=c.id, marks=[pytest.mark.slow] if c.warm or c.area == "OUT state" else []
+        )
+        for c in cases
+    ]
 
 
 @dataclass(frozen=True)

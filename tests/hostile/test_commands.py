@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from .matrix import Case, World, check, invoke
+from .matrix import Case, World, check, invoke, params
 
 COHORT = "data/synthetic/paper-cohort.toml"
 MODEL = "protocols/devices/nesm-gamma.toml"
@@ -437,7 +437,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.parametrize("case", params(CASES))
 def test_command(case: Case, world: World) -> None:
     check(case, world)
 

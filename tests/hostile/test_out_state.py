@@ -15,7 +15,7 @@ import shutil
 
 import pytest
 
-from .matrix import Case, World, check
+from .matrix import Case, World, check, params
 
 RUN = lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1", "--quiet", "--no-report"]  # noqa: E731
 # As the base run was made (with its report): a verified manifest may be reused.
@@ -442,6 +442,6 @@ def _no_stale_marker():
     yield
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.parametrize("case", params(CASES))
 def test_out_state(case: Case, world: World) -> None:
     check(case, world)

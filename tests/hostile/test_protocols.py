@@ -13,7 +13,7 @@ import pytest
 
 from pipeline.protocol import PROTOCOLS_DIR
 
-from .matrix import Case, World, check
+from .matrix import Case, World, check, params
 
 SHIPPED = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text(encoding="utf-8")
 REFERENCE = PROTOCOLS_DIR / "reference" / "nesm-gamma-2023.toml"
@@ -176,7 +176,7 @@ def _cases() -> list[Case]:
 CASES = _cases()
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.parametrize("case", params(CASES))
 def test_protocol(case: Case, world: World) -> None:
     got = check(case, world)
     name = case.id.removeprefix("proto-").rsplit("-", 1)[0]

@@ -14,7 +14,7 @@ import pytest
 
 from pipeline.recording.mcapscan import _REC, MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_SCHEMA
 
-from .matrix import Case, World, check, rewrite
+from .matrix import Case, World, check, params, rewrite
 
 TRIAL = "cond-locked_task-abd-frontal"
 
@@ -509,6 +509,6 @@ def _cases() -> list[Case]:
 CASES = _cases()
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.parametrize("case", params(CASES))
 def test_recording(case: Case, world: World) -> None:
     check(case, world)

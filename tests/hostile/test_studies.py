@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.protocol import PROTOCOLS_DIR
 
-from .matrix import Case, World, check
+from .matrix import Case, World, check, params
 
 TASK_TRIALS = [
     f"cond-{c}_task-{t}"
@@ -327,6 +327,6 @@ def _cases() -> list[Case]:
 CASES = _cases()
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+@pytest.mark.parametrize("case", params(CASES))
 def test_study(case: Case, world: World) -> None:
     check(case, world)
