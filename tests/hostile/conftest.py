@@ -25,10 +25,11 @@ COHORT = REPO / "data" / "synthetic" / "paper-cohort.toml"
 
 @pytest.fixture(scope="session")
 def base(tmp_path_factory) -> tuple[Path, Path]:
-    """(study, out): a 1-subject paper-cohort study (seed 1) and its complete run."""
+    """(study, out): a 1-subject paper-cohort study (seed 1) and its run (tables only, as the
+    matrix's ``run --no-report`` cases make it, so that a verified manifest can be reused)."""
     root = tmp_path_factory.mktemp("hostile-base")
     generate_study(COHORT, 1, 1, root / "study", jobs=1)
-    run_study(root / "study", root / "out", jobs=1)
+    run_study(root / "study", root / "out", jobs=1, report=False)
     return root / "study", root / "out"
 
 

@@ -18,8 +18,8 @@ import pytest
 from .matrix import Case, World, check, params
 
 RUN = lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1", "--quiet", "--no-report"]  # noqa: E731
-# As the base run was made (with its report): a verified manifest may be reused.
-RERUN = lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1", "--quiet"]  # noqa: E731
+# As the base run was made (tables only): a verified manifest may be reused.
+RERUN = RUN
 MARKER = "/tmp/exocompat-hostile-pickle-ran"
 
 

@@ -147,7 +147,7 @@ def test_the_manifest_records_every_input_of_a_run(base) -> None:
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
     files = {str(p): "h" for p in sorted(study_root.glob("sub-01/*.mcap"))}
-    inputs, options = _manifest_key(study, protocol, files, [], True, None)
+    inputs, options = _manifest_key(study, protocol, files, [], False, None)
     assert {"study.toml", "protocol", "reference_results", "robot_model"} <= set(inputs)
     assert "ground_truth/kinematics.csv" in inputs
     assert sum(k.startswith("recording/sub-01/") for k in inputs) == 16
@@ -156,6 +156,8 @@ def test_the_manifest_records_every_input_of_a_run(base) -> None:
         == hashlib.sha256(protocol.reference_results_path.read_bytes()).hexdigest()
     )
     real = {str(p): file_sha256(p) for p in sorted(study_root.glob("sub-01/*.mcap"))}
-    recorded = manifest.reusable_outputs(out, *_manifest_key(study, protocol, real, [], True, None))
-    assert recorded is not None and "tables/qc.csv" in recorded and "report.pdf" in recorded
+    recorded = manifest.reusable_outputs(
+        out, *_manifest_key(study, protocol, real, [], False, None)
+    )
+    assert recorded is not None and "tables/qc.csv" in recorded
     assert manifest.reusable_outputs(out, {**inputs, "reference_results": "x"}, options) is None
