@@ -95,9 +95,17 @@ def _source_path(source: Path | Recording) -> Path:
 
 def _open(source: Path | Recording, trial: TrialId, protocol: Protocol) -> Recording:
     """Load a recording (unless given loaded) and check that its metadata belongs to this trial
-    and protocol."""
+    and protocol, that no chunk was lost and that its streams run at the protocol's rates."""
     rec = source if isinstance(source, Recording) else load_recording(source)
     path = rec.path
+    if rec.corrupt_chunks:
+        offsets = ", ".join(str(b) for b in rec.corrupt_chunks)
+        raise StageError(
+            "recording-corrupt-chunk",
+            f"{path}: chunk(s) at byte {offsets} fail decompression or their CRC; their "
+            "messages are lost; trial excluded",
+        )
+    check_rates(rec, protocol)
     meta = rec.trial
     if meta.get("protocol", "") != protocol.name:
         raise StageError(
@@ -113,6 +121,31 @@ def _open(source: Path | Recording, trial: TrialId, protocol: Protocol) -> Recor
                 f"{getattr(trial, key)!r}; trial excluded",
             )
     return rec
+
+
+# Stream kind -> the protocol device whose rate_hz it must run at.
+RATE_DEVICE = {"joints": "robot", "pose": "aurora", "emg": "emg", "digital": "emg"}
+
+
+def check_rates(rec: Recording, protocol: Protocol) -> None:
+    """``StageError("stream-rate-mismatch")`` when a stream's measured rate (1 / median sample
+    interval, Hz, robust to dropped blocks) is off its device's ``rate_hz`` by more than
+    ``gaps.rate_tolerance_pct``."""
+    tolerance = protocol.gaps.rate_tolerance_pct / 100.0
+    for topic, stream in sorted(rec.streams.items()):
+        device = RATE_DEVICE.get(stream.kind)
+        if device is None or stream.n_samples < 2:
+            continue
+        nominal = getattr(protocol.devices, device).rate_hz
+        step = float(np.median(np.diff(stream.time_s)))
+        measured = 1.0 / step if step > 0 else float("inf")
+        if not abs(measured / nominal - 1.0) <= tolerance:
+            raise StageError(
+                "stream-rate-mismatch",
+                f"{rec.path} [{topic}]: measured rate {measured:.6g} Hz, the protocol's "
+                f"devices.{device}.rate_hz is {nominal:g} Hz (tolerance "
+                f"{protocol.gaps.rate_tolerance_pct:g} %); trial excluded",
+            )
 
 
 def _window(stream: Stream, window_s: tuple[float, float]) -> np.ndarray:
@@ -333,6 +366,63 @@ def _tracker(rec: Recording, protocol: Protocol, rows: _Rows) -> _Tracker:
     return _Tracker(base.time_s, position, quaternion, lg)
 
 
+def _trigger_qc(rows: _Rows, trig: Stream, joints: Stream) -> None:
+    """A sync ``warning`` row when the robot's trigger events cannot all be true edges.
+
+    Events are in sequence order: their device times must increase, their levels alternate
+    (rising, falling, ...), and every event must fall within the robot's own samples.
+    """
+    t, level = trig.time_s, trig.data[:, 0]
+    found = []
+    if np.any(np.diff(t) <= 0):
+        found.append("times do not increase (reversed or repeated events)")
+    if np.any(np.diff(level) == 0):
+        found.append("two successive events have the same level")
+    if len(t) and (t.min() < joints.time_s[0] or t.max() > joints.time_s[-1]):
+        found.append("events outside the robot's recorded time span")
+    if found:
+        rows.qc(
+            "sync",
+            "warning",
+            "sync-trigger-suspect",
+            f"{trig.topic}: {'; '.join(found)}; rising edges used once each, in time order",
+        )
+
+
+def _encoders(path: Path, joints: Stream, protocol: Protocol, rows: _Rows) -> gaps.LinearFill:
+    """Robot encoder samples with missing or non-finite values filled by the tracker's gap
+    policy (``gaps.max_fill_samples``); qc rows as for tracker dropouts."""
+    fill = gaps.fill_linear(
+        joints.time_s, joints.data, joints.valid, max_gap_samples=protocol.gaps.max_fill_samples
+    )
+    usable = np.isfinite(fill.values).any(axis=0)
+    empty = [c for c, ok in zip(joints.channels, usable, strict=True) if not ok]
+    if empty:
+        raise StageError(
+            "robot-encoder-missing",
+            f"{path} [{joints.topic}]: no finite sample of {', '.join(empty)}; trial excluded",
+        )
+    if fill.n_filled_gaps:
+        rows.qc(
+            "gaps",
+            "info",
+            "robot-gap-filled",
+            f"{joints.topic}: {fill.n_filled_gaps} missing or non-finite encoder run(s), "
+            f"{fill.n_filled_samples} samples filled (<= {protocol.gaps.max_fill_samples} "
+            "samples each)",
+        )
+    if len(fill.long_gaps_s):
+        rows.qc(
+            "gaps",
+            "warning",
+            "robot-long-gap",
+            f"{joints.topic}: {len(fill.long_gaps_s)} missing or non-finite encoder run(s) "
+            f"longer than {protocol.gaps.max_fill_samples} samples; cycles touching them "
+            "excluded",
+        )
+    return fill
+
+
 def _sync_row(rows: _Rows, reference: str, target: str, res: sync.SyncResult) -> None:
     t = rows.trial
     log.debug("sync %s %s->%s: %s", t.label, reference, target, res)
@@ -430,6 +520,7 @@ class _Clocks:
     trk_t: np.ndarray  # (m,) tracker sample times
     trk_sync: sync.SyncResult
     emg_t: np.ndarray  # (k,) EMG sample times
+    encoder_gaps_s: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))  # (k, 2) s
 
 
 def analyse_task(
@@ -552,13 +643,15 @@ def _task_clocks(
     log.debug("sync %s: %s", trial.label, protocol.sync)
     if trial.condition in protocol.robot_conditions:
         joints = rec.stream("/robot/joints")
+        encoders = _encoders(rec.path, joints, protocol, rows)
         if links["emg"].method == "common-clock":
             emg_sync = _common_clock(rec, links["emg"], raw)
         else:
             trig = rec.stream("/robot/trigger")
+            _trigger_qc(rows, trig, joints)
             digital = rec.stream("/emg/digital")
             emg_sync = sync.sync_trigger(
-                trig.time_s[trig.data[:, 0] > 0.5],
+                np.unique(trig.time_s[trig.data[:, 0] > 0.5]),  # a repeated event is one edge
                 digital.time_s,
                 digital.data[:, 0],
                 pair_tolerance_s=protocol.sync.pair_tolerance_s,
@@ -571,7 +664,7 @@ def _task_clocks(
             trk_sync = _abrupt(
                 protocol,
                 joints.time_s,
-                sync.joint_speed(joints.time_s, joints.data[:, cols]),
+                sync.joint_speed(joints.time_s, encoders.values[:, cols]),
                 tracker.time_s,
                 ua_speed,
                 delay_s=0.0,
@@ -579,7 +672,8 @@ def _task_clocks(
             )
         _sync_row(rows, "robot", "aurora", trk_sync)
         enc = {
-            c: joints.column(c) for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
+            c: encoders.values[:, joints.channels.index(c)]
+            for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
         }
         theta = angles.limb_angle_from_encoders(trial.task, **enc)
         trk_t = sync.to_reference_time(trk_sync, tracker.time_s)
@@ -590,6 +684,7 @@ def _task_clocks(
             trk_t,
             trk_sync,
             sync.to_reference_time(emg_sync, raw.time_s),
+            encoders.long_gaps_s,
         )
     if links["aurora"].method == "common-clock":
         trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, a.arm_sensor))
@@ -647,8 +742,12 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
         if len(tracker.long_gaps_s)
         else tracker.long_gaps_s
     )
+    what = "tracker"
+    if len(clocks.encoder_gaps_s):  # encoders are on the reference clock already
+        long_gaps = np.concatenate([long_gaps, clocks.encoder_gaps_s])
+        what = "tracker or encoder"
     keep = gaps.keep_cycles(
-        bounds, long_gaps, min_cycles=protocol.gaps.min_cycles, stream=f"{path} tracker"
+        bounds, long_gaps, min_cycles=protocol.gaps.min_cycles, stream=f"{path} {what}"
     )
     n_excl = int((~keep).sum())
     if n_excl:
@@ -656,7 +755,7 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
             "segment",
             "error",
             "cycle-excluded-dropout",
-            f"{n_excl} of {len(keep)} cycles excluded: they touch a tracker dropout",
+            f"{n_excl} of {len(keep)} cycles excluded: they touch a {what} dropout",
         )
     clock = "robot" if rows.trial.condition in protocol.robot_conditions else "emg"
     t = rows.trial

@@ -41,6 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "unit in the Parquet schema (needs the parquet extra); see docs/results-tables.md",
     )
     parser.add_argument(
+        "--no-report",
+        action="store_true",
+        help="write the tables only (no report.html / report.pdf)",
+    )
+    parser.add_argument(
         "--representative",
         metavar="SUBJECT",
         default=None,
@@ -66,9 +71,11 @@ def run(args: argparse.Namespace) -> int:
         use_cache=not args.force,
         progress=progress,
         formats=formats,
+        report=not args.no_report,
+        representative=args.representative,
     )
     elapsed = time.monotonic() - t0
-    for line in summary_lines(result, args.out, elapsed):
+    for line in summary_lines(result, args.out, elapsed, with_report=not args.no_report):
         print(line)
     if result.n_errors:
         print(
@@ -93,7 +100,7 @@ def table_formats(text: str) -> tuple[str, ...]:
     return formats
 
 
-def summary_lines(result, out: Path, elapsed_s: float) -> list[str]:
+def summary_lines(result, out: Path, elapsed_s: float, with_report: bool = True) -> list[str]:
     """The five-line summary printed at the end of a run."""
     tables = result.tables
     alpha = getattr(getattr(result.protocol, "statistics", None), "alpha", 0.05)
@@ -125,7 +132,6 @@ def summary_lines(result, out: Path, elapsed_s: float) -> list[str]:
         f"qc: {result.n_errors} error(s) (trials, cycles or channels excluded), "
         f"{int((qc['severity'] == 'warning').sum())} warning(s)"
     )
-    lines.append(
-        f"report: {Path(out) / 'report.html'} and report.pdf; tables: {Path(out) / 'tables'}"
-    )
+    report = f"report: {Path(out) / 'report.html'} and report.pdf; " if with_report else ""
+    lines.append(f"{report}tables: {Path(out) / 'tables'}")
     return lines

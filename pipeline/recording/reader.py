@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline.errors import RecordingError
 from pipeline.recording import wire
-from pipeline.recording.blocks import decode_blocks, time_problems
+from pipeline.recording.blocks import ImplausibleSequence, decode_blocks, time_problems
 from pipeline.recording.mcapscan import Channel, Scan, Schema, read_bytes, scan_file
 from pipeline.recording.schema import (
     F_EVENT_LEVEL,
@@ -59,7 +59,7 @@ def load_recording(path: str | os.PathLike) -> Recording:
     for channel_id in sorted(scan.channels):
         ch = scan.channels[channel_id]
         try:
-            stream, found = _decode_channel(scan, ch, scan.schemas.get(ch.schema_id))
+            stream, found = _decode_channel(path, scan, ch, scan.schemas.get(ch.schema_id))
         except _Unsupported as exc:
             problems.append(f"{ch.topic}: not read: {exc}")
             continue
@@ -72,6 +72,7 @@ def load_recording(path: str | os.PathLike) -> Recording:
         recovered=not scan.finished,
         recovered_messages=0 if scan.finished else scan.n_messages,
         problems=tuple(problems),
+        corrupt_chunks=tuple(scan.corrupt_chunks),
     )
 
 
@@ -96,7 +97,9 @@ def _check_metadata(path: Path, metadata: dict[str, dict[str, str]]) -> None:
             )
 
 
-def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Stream, list[str]]:
+def _decode_channel(
+    path: Path, scan: Scan, ch: Channel, schema: Schema | None
+) -> tuple[Stream, list[str]]:
     if ch.message_encoding != "protobuf" or schema is None or schema.encoding != "protobuf":
         raise _Unsupported(f"message encoding {ch.message_encoding!r} is not protobuf")
     spec = SPEC_BY_MESSAGE.get(schema.name)
@@ -117,13 +120,23 @@ def _decode_channel(scan: Scan, ch: Channel, schema: Schema | None) -> tuple[Str
     else:
         if channels is None:
             raise _Unsupported("channel metadata 'channels' is missing")
-        out = decode_blocks(scan.data, starts, stops, spec, len(channels))
+        try:
+            out = decode_blocks(scan.data, starts, stops, spec, len(channels))
+        except ImplausibleSequence as exc:
+            raise RecordingError(path, str(exc), stream=ch.topic) from None
         time_s, data, valid, gaps = out.time_s, out.data, out.valid, out.gaps
         problems = list(out.problems)
         if out.names is not None and out.names != tuple(channels):
             problems.append(f"blocks name channels {out.names}, metadata says {channels}")
         if rate is None and out.period_s:
             rate = 1.0 / out.period_s
+        unusable = valid & ~_usable_samples(kind, data)
+        if unusable.any():
+            valid = valid & ~unusable
+            problems.append(
+                f"{int(unusable.sum())} non-finite sample(s){' or zero quaternions' if kind == 'pose' else ''} "
+                "treated as missing"
+            )
     if units is None or len(units) != len(channels):
         units = spec.units if spec.units is not None else ("",) * len(channels)
     stream = Stream(
@@ -204,6 +217,20 @@ def _event_stream(seq, times, values, problems):
         problems.append(f"{len(gaps)} gap(s) in the event sequence")
     problems.extend(time_problems(time_s))
     return time_s, data, gaps, problems
+
+
+def _usable_samples(kind: str, data: np.ndarray) -> np.ndarray:
+    """(n,) bool: rows whose values are all finite, and for a pose a non-zero quaternion.
+
+    Such samples are kept as recorded but flagged missing (``valid`` False), so the gap policy
+    of the analysis applies to them as to a dropout the device itself flagged.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok = np.all(np.isfinite(data), axis=1)
+        if kind == "pose":
+            q = data[:, 3:7]
+            ok &= np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 1e-9
+    return ok
 
 
 def _json_tuple(text: str | None) -> tuple[str, ...] | None:

@@ -129,6 +129,8 @@ class Recording:
     recovered: True when the file was not finished (no footer) and was read chunk by chunk.
     recovered_messages: messages read from such a file (0 for a finished file).
     problems: human-readable findings (gaps, non-monotonic time, skipped data).
+    corrupt_chunks: byte offsets of chunks that failed decompression or their CRC and were
+        skipped (their messages are lost, so the trial is incomplete).
     """
 
     path: Path
@@ -137,6 +139,7 @@ class Recording:
     recovered: bool
     recovered_messages: int
     problems: tuple[str, ...]
+    corrupt_chunks: tuple[int, ...] = ()
 
     def stream(self, topic: str) -> Stream:
         """The stream on ``topic``; RecordingError naming the file, the topic and what exists."""
@@ -150,8 +153,16 @@ class Recording:
 
     @property
     def trial(self) -> dict[str, str]:
-        """The ``trial`` metadata: subject, condition, task, run, protocol, protocol_version."""
-        return dict(self.metadata.get("trial", {}))
+        """The ``trial`` metadata: subject, condition, task, run, protocol, protocol_version.
+
+        ``subject`` may be written ``01`` or ``sub-01`` (docs/recording-format.md); it is
+        returned in the file-name form ``sub-01``.
+        """
+        trial = dict(self.metadata.get("trial", {}))
+        subject = trial.get("subject", "")
+        if subject and not subject.startswith("sub-"):
+            trial["subject"] = f"sub-{subject}"
+        return trial
 
     @property
     def devices(self) -> dict[str, dict]:
