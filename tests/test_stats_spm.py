@@ -141,6 +141,38 @@ def test_normality_rule_picks_nonparametric_for_skewed_differences(curves):
     assert not spm.paired_normal(a[:5], b[:5], 0.05)  # fewer than 8 subjects: untestable
 
 
+def test_normality_decision_equals_spm1d_inference():
+    """The K2 shortcut decides as spm1d's own inference, both ways, on smooth and skewed fields,
+    for the paired and the rm-ANOVA normality tests, also inside the margin band around α."""
+    g = np.random.default_rng(5)
+    decisions, banded = [], 0
+    for k in range(40):
+        y = _smooth(g, 24, 1.0).reshape(8, 3, POINTS)
+        if k % 2:
+            y = np.exp(2.0 * y)  # skewed: normality often rejected
+        Y, A, S = spm._stack(y)
+        fields = [
+            spm1d.stats.normality.ttest_paired(y[:, 1], y[:, 0]),
+            spm._one_response_per_cell(
+                lambda Y=Y, A=A, S=S: spm1d.stats.normality.anova1rm(Y, A, S)
+            ),
+        ]
+        for field in fields:
+            p = spm1d.rft1d.chi2.sf_resels(
+                float(field.z.max()), field.df[1], field.resels, withBonf=True, nNodes=field.Q
+            )
+            for alpha in (0.05, 0.01, p):  # alpha = p: inside the band, spm1d's inference decides
+                banded += alpha == p
+                ref = bool(field.inference(alpha).h0reject)
+                assert spm._k2_rejects(field, alpha) == ref
+                decisions.append(ref)
+    assert banded == 80 and 0 < sum(decisions) < len(decisions)  # both decisions occur
+    # and the public rules use it: a rejected field selects the non-parametric branch
+    y = np.exp(3.0 * _smooth(g, 24, 1.0)).reshape(8, 3, POINTS)
+    ref = spm1d.stats.normality.ttest_paired(y[:, 1], y[:, 0]).inference(0.05).h0reject
+    assert spm.paired_normal(y[:, 0], y[:, 1], 0.05) == (not ref)
+
+
 def _tables(y: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows, emg = [], []
     for i in range(y.shape[0]):

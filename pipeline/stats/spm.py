@@ -65,6 +65,8 @@ CORRECTIONS = ("bonferroni", "sidak")
 #: (cluster integral) with ``np.trapz``, which numpy 2.4 removed; the extent metric is used for
 #: every non-parametric test so that a family's cluster p-values mean the same thing.
 CLUSTER_METRIC = "MaxClusterExtent"
+#: Relative band around α in which a normality decision is left to spm1d's full inference.
+K2_MARGIN = 0.05
 
 CLUSTER_COLUMNS = TABLE_COLUMNS["spm_clusters.csv"]  # the results contract, pipeline/tables.py
 CURVE_COLUMNS = TABLE_COLUMNS["spm_curves.csv"]
@@ -190,7 +192,7 @@ def paired_normal(first: np.ndarray, second: np.ndarray, alpha: float, skip: int
     if first.shape[0] < MIN_NORMALITY_SUBJECTS:
         return False
     spm = _spm1d().stats.normality.ttest_paired(second[:, skip:], first[:, skip:])
-    return not bool(spm.inference(alpha).h0reject)
+    return not _k2_rejects(spm, alpha)
 
 
 def rm_normal(y: np.ndarray, alpha: float) -> bool:
@@ -202,7 +204,24 @@ def rm_normal(y: np.ndarray, alpha: float) -> bool:
         return False
     Y, A, S = _stack(y)
     spm = _one_response_per_cell(lambda: _spm1d().stats.normality.anova1rm(Y, A, S))
-    return not bool(spm.inference(alpha).h0reject)
+    return not _k2_rejects(spm, alpha)
+
+
+def _k2_rejects(spm, alpha: float) -> bool:
+    """spm1d's ``spm.inference(alpha).h0reject`` of a K2 normality SPM{X2}, mostly without it.
+
+    The inference searches the RFT threshold with about a hundred evaluations of the survival
+    function (a quarter of the SPM step's cost); the decision only needs one, at the field's
+    maximum: it rejects when that maximum's RFT p is below α. Within :data:`K2_MARGIN` of α the
+    inference itself decides, so that the threshold search's tolerance cannot flip a decision.
+    """
+    z_max = float(np.max(spm.z))
+    p = _spm1d().rft1d.chi2.sf_resels(z_max, spm.df[1], spm.resels, withBonf=True, nNodes=spm.Q)
+    if p < alpha * (1.0 - K2_MARGIN):
+        return True
+    if p > alpha * (1.0 + K2_MARGIN):
+        return False
+    return bool(spm.inference(alpha).h0reject)
 
 
 def _one_response_per_cell(fn):
