@@ -8,12 +8,22 @@ cost.
 2. Measurement path: seed 1 of the SPM cohort generated and run through `exocompat run`; the
    same figures on the pipeline's own spm_clusters.csv, and the cost of the SPM step against the
    rest of the run.
-3. Family-wise false-positive rate: seed 1 of the null cohort through `exocompat run` (every
-   family), and over 100 seeds of data/synthetic/spm-null.toml (no condition
-   effect), the SPM step on the noise-free curves of a subset of families (NULL_FAMILIES); a
-   family is a false positive when any of its comparisons has a cluster.
+3. Family-wise false-positive rate on data/synthetic/spm-null.toml (no condition effect), with
+   exact binomial 95 % intervals. A family is the three paired comparisons of a curve (each at
+   the corrected alpha) or, for a muscle, the omnibus SPM{F} at alpha and its three post hoc
+   tests; it is a false positive when any of its tests has a cluster. Printed per test, per
+   family (with the range its per-test rates imply: the largest one, their independent
+   combination, their sum) and pooled.
+   - Through `exocompat run` (measurement chain included), every family, over
+     --null-pipeline-seeds seeds (about a minute and a half each here).
+   - Over --null-seeds seeds, the noise-free curves (pipeline.synth.curves) of NULL_FAMILIES.
+     Calibration of each test alone at uncorrected alpha on the same curves: the parametric
+     (RFT) test, its permutation counterpart, and how often |t| exceeds the one-point (0-D)
+     critical t anywhere; the RFT smoothness (FWHM) and the share of the paired differences'
+     variance in their first principal component; and, as the reference where RFT's
+     assumptions hold, the RFT test on smooth Gaussian null fields of that FWHM.
 
-Run: .venv/bin/python bench/spm.py [--seeds 20] [--null-seeds 100]
+Run: .venv/bin/python bench/spm.py [--seeds 20] [--null-seeds 100] [--null-pipeline-seeds 1]
 """
 
 from __future__ import annotations
@@ -25,10 +35,23 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import binomtest
+from scipy.stats import t as t_dist
+from spm1d import rft1d, stats
 
 from pipeline import analysis
 from pipeline.protocol import load_protocol
-from pipeline.stats.spm import SpmSettings, spm_tables
+from pipeline.stats.spm import (
+    CONDITIONS,
+    OMNIBUS,
+    PAIRS,
+    SpmSettings,
+    _curves,
+    anova1rm,
+    corrected_alpha,
+    paired_t,
+    spm_tables,
+)
 from pipeline.study import run_study
 from pipeline.synth.cohort import generate_study
 from pipeline.synth.curves import truth_curves
@@ -48,6 +71,8 @@ NULL_FAMILIES = (
     ("abd-frontal", "emg", "", "MD"),
 )
 KEYS = ["task", "quantity", "axis", "muscle"]
+#: Per-seed diagnostics of a comparison in the calibration run (prefixes of its columns).
+DIAGNOSTICS = ("perm", "0d", "fwhm", "pc1")
 
 
 def settings() -> SpmSettings:
@@ -158,51 +183,176 @@ def bench_pipeline(s: SpmSettings) -> None:
     )
 
 
-def bench_null_pipeline() -> None:
-    """Seed 1 of the null cohort through `exocompat run`: families with any cluster."""
-    with tempfile.TemporaryDirectory() as tmp:
-        study, out = Path(tmp) / "study", Path(tmp) / "out"
-        generate_study(NULL_COHORT, SUBJECTS, 1, study, jobs=2)
-        result = run_study(study, out, jobs=2, use_cache=False, report=False)
-    c = result.tables["spm_clusters.csv"].fillna({"axis": "", "muscle": ""})
-    fams = c.groupby(KEYS)["start_pct"].apply(lambda v: v.notna().any())
-    hit = fams[fams]
-    print(
-        f"null, pipeline seed 1: {int(fams.sum())} of {fams.size} families with a cluster "
-        f"(expected about {result.protocol.statistics.alpha * fams.size:.1f} at alpha): "
-        + ", ".join(" ".join(v for v in k if v) for k in hit.index)
+def rate(hits: int, n: int) -> str:
+    """``hits / n`` with its exact (Clopper-Pearson) binomial 95 % interval."""
+    ci = binomtest(hits, n).proportion_ci(0.95)
+    return f"{hits / n:.3f} [{ci.low:.3f}, {ci.high:.3f}]"
+
+
+def _hits(clusters: pd.DataFrame) -> pd.Series:
+    """Per (task, quantity, axis, muscle, comparison): whether it has a cluster."""
+    c = clusters.fillna({"axis": "", "muscle": ""})
+    return c.groupby([*KEYS, "comparison"], sort=False)["start_pct"].apply(
+        lambda v: v.notna().any()
     )
 
 
-def bench_null(n_seeds: int, s: SpmSettings) -> None:
+def report_rates(
+    tests: pd.DataFrame, n: int, s: SpmSettings, label: str, per_test: bool = True
+) -> None:
+    """Per test (``per_test``), per family and pooled false-positive rates of ``tests`` (one
+    column per test, one row per seed: had a cluster), against what the per-test rates imply
+    for a family; without ``per_test``, the per-test rates pooled over paired tests and omnibus."""
+    a = corrected_alpha(s.alpha, len(PAIRS), s.correction)
+    print(f"{label}: {n} seeds, alpha {s.alpha}, {s.correction} alpha {a:.4f} per comparison")
+    family_hits = 0
+    for fam, cols in tests.T.groupby(level=[0, 1, 2, 3], sort=False):
+        name = " ".join(v for v in fam if v)
+        per = cols.T
+        for (*_, comparison), col in per.items() if per_test else ():
+            at = s.alpha if comparison == OMNIBUS else a
+            print(f"  {name} {comparison}: rate {rate(int(col.sum()), n)} (tested at {at:.4f})")
+        fw = int(per.any(axis=1).sum())
+        family_hits += fw
+        indep = 1.0 - np.prod(1.0 - per.mean().to_numpy())
+        print(
+            f"  {name} family (any cluster): FWER {rate(fw, n)}; from its per-test rates: "
+            f"at least {per.mean().max():.3f} (one test), {indep:.3f} if independent, at most "
+            f"{per.mean().sum():.3f} (sum); with every test at its nominal alpha: "
+            f"{_nominal(per.columns, s.alpha, a):.3f} if independent"
+        )
+    fams = tests.T.groupby(level=[0, 1, 2, 3]).ngroups
+    print(f"  pooled FWER over {fams * n} family tests: {rate(family_hits, fams * n)}")
+    omni = [c for c in tests.columns if c[-1] == OMNIBUS]
+    for kind, cols in (("paired SPM{t}", tests.columns.difference(omni)), ("SPM{F}", omni)):
+        if len(cols):
+            hits = int(tests[cols].to_numpy().sum())
+            print(f"  per test, pooled over {len(cols) * n} {kind}: {rate(hits, len(cols) * n)}")
+
+
+def _nominal(columns, alpha: float, a: float) -> float:
+    """A family's FWER if each of its tests held its nominal alpha and they were independent."""
+    return 1.0 - np.prod([1.0 - (alpha if c[-1] == OMNIBUS else a) for c in columns])
+
+
+def bench_null_pipeline(n_seeds: int, s: SpmSettings) -> None:
+    """Null cohort seeds through `exocompat run` (measurement chain included): every family."""
+    rows = []
+    for seed in range(1, n_seeds + 1):
+        with tempfile.TemporaryDirectory() as tmp:
+            study, out = Path(tmp) / "study", Path(tmp) / "out"
+            generate_study(NULL_COHORT, SUBJECTS, seed, study, jobs=2)
+            result = run_study(study, out, jobs=2, use_cache=False, report=False)
+        rows.append(_hits(result.tables["spm_clusters.csv"]))
+    report_rates(pd.DataFrame(rows), n_seeds, s, "null, through the pipeline", per_test=False)
+
+
+def calibration(y: np.ndarray, kinematic: bool, alpha: float, s: SpmSettings) -> dict:
+    """Each test of one family's curves ``y`` (n, 3, points) alone, at uncorrected ``alpha``.
+
+    Per comparison: a cluster of the parametric (RFT) and of the permutation SPM{t}; whether
+    |t| exceeds the one-point (0-D) critical t anywhere; the RFT smoothness (FWHM, nodes); the
+    share of the paired differences' variance in their first principal component. For EMG also
+    the parametric omnibus SPM{F}.
+    """
+    skip = 1 if kinematic else 0
+    out = {}
+    if not kinematic:
+        out[OMNIBUS] = bool(anova1rm(y, alpha, parametric=True, s=s).clusters)
+    for first, second in PAIRS:
+        i, j = CONDITIONS.index(first), CONDITIONS.index(second)
+        res = paired_t(y[:, i], y[:, j], alpha, parametric=True, s=s, skip=skip)
+        perm = paired_t(y[:, i], y[:, j], alpha, parametric=False, s=s, skip=skip)
+        d = (y[:, j] - y[:, i])[:, skip:]
+        sv = np.linalg.svd(d - d.mean(axis=0), compute_uv=False) ** 2
+        one_point = t_dist.isf(alpha / 2, d.shape[0] - 1)
+        c = f"{first}-{second}"
+        out[c] = bool(res.clusters)
+        out[f"perm {c}"] = bool(perm.clusters)
+        out[f"0d {c}"] = bool(np.nanmax(np.abs(res.statistic)) > one_point)
+        out[f"fwhm {c}"] = float(stats.ttest_paired(y[:, j, skip:], y[:, i, skip:]).fwhm)
+        out[f"pc1 {c}"] = float(sv[0] / sv.sum())
+    return out
+
+
+def ideal_rate(n_fields: int, fwhm: float, alpha: float) -> int:
+    """Rejections of spm1d's two-tailed one-sample SPM{t} on ``n_fields`` samples of null smooth
+    Gaussian fields (SUBJECTS x 100 nodes, ``fwhm`` nodes): where RFT's assumptions hold."""
+    np.random.seed(0)  # noqa: NPY002 (rft1d.randn1d draws from numpy's global generator)
+    return sum(
+        bool(
+            stats.ttest(rft1d.randn1d(SUBJECTS, 100, fwhm))
+            .inference(alpha, two_tailed=True, interp=True)
+            .h0reject
+        )
+        for _ in range(n_fields)
+    )
+
+
+def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
+    """The NULL_FAMILIES over ``n_seeds`` seeds of the null cohort's noise-free curves: the
+    pipeline's tests (per test, family, pooled) and each test's calibration at uncorrected α."""
     tasks = sorted({f[0] for f in NULL_FAMILIES})
-    hits = {f: 0 for f in NULL_FAMILIES}
-    omnibus_hits, t_total = 0, time.perf_counter()
+    pipe, calib, t0 = [], [], time.perf_counter()
     for seed in range(1, n_seeds + 1):
         traj, emg = truth_curves(NULL_COHORT, SUBJECTS, seed, tasks=tasks)
-        clusters, _, _ = spm_tables(*_subset(traj, emg, NULL_FAMILIES), s)
-        found = clusters.dropna(subset=["start_pct"]).fillna({"axis": "", "muscle": ""})
-        for f in NULL_FAMILIES:
-            fam = found[(found[KEYS].astype(str) == list(f)).all(axis=1)]
-            hits[f] += int(not fam.empty)
-            omnibus_hits += int((fam.comparison == "omnibus").any())
-    t_total = time.perf_counter() - t_total
-    rates = {f: h / n_seeds for f, h in hits.items()}
-    for f, r in rates.items():
-        print(f"null, {n_seeds} seeds: family {' '.join(v for v in f if v)}: FWER {r:.3f}")
-    n_emg = sum(f[1] == "emg" for f in NULL_FAMILIES)
-    pooled = sum(hits.values()) / (n_seeds * len(NULL_FAMILIES))
+        traj, emg = _subset(traj, emg, NULL_FAMILIES)
+        pipe.append(_hits(spm_tables(traj, emg, s)[0]))
+        row = {}
+        for task, quantity, axis, muscle in NULL_FAMILIES:
+            kin = quantity != "emg"
+            g = (
+                traj[(traj.task == task) & (traj.quantity == quantity) & (traj.axis == axis)]
+                if kin
+                else emg[(emg.task == task) & (emg.muscle == muscle)]
+            )
+            y = _curves(g, "mean" if kin else "mean_pct_mvc", CONDITIONS)[0]
+            for k, v in calibration(y, kin, s.alpha, s).items():
+                row[(task, quantity, axis, muscle, k)] = v
+        calib.append(row)
+    cost = (time.perf_counter() - t0) / n_seeds
+    report_rates(pd.DataFrame(pipe), n_seeds, s, "null, noise-free curves, pipeline tests")
+    cal = pd.DataFrame(calib)
+    is_test = [not str(c[-1]).startswith(DIAGNOSTICS) for c in cal.columns]
     print(
-        f"null: pooled FWER {pooled:.3f} over {n_seeds * len(NULL_FAMILIES)} family tests "
-        f"(alpha {s.alpha}); EMG omnibus alone {omnibus_hits / (n_seeds * n_emg):.3f}; "
-        f"{t_total / n_seeds:.2f} s per seed"
+        f"calibration, each test alone at uncorrected alpha {s.alpha}: parametric (RFT); "
+        "permutation (same curves); |t| above the one-point (0-D) critical t anywhere:"
     )
+    for c in cal.columns[is_test]:
+        task, quantity, axis, muscle, comparison = c
+        name = " ".join(v for v in (task, quantity, axis, muscle) if v)
+        extra = ""
+        if comparison != OMNIBUS:
+            col = {k: cal[(*c[:4], f"{k} {comparison}")] for k in DIAGNOSTICS}
+            extra = (
+                f"; permutation {rate(int(col['perm'].sum()), n_seeds)}"
+                f"; 0-D {rate(int(col['0d'].sum()), n_seeds)}"
+                f"; FWHM median {col['fwhm'].median():.1f} nodes"
+                f"; first component {100 * col['pc1'].median():.0f} % of variance"
+            )
+        print(f"  {name} {comparison}: RFT {rate(int(cal[c].sum()), n_seeds)}{extra}")
+    for label, prefix in (("RFT", ""), ("permutation", "perm "), ("0-D", "0d ")):
+        cols = [c for c in cal.columns if c[-1] in {f"{prefix}{f}-{t}" for f, t in PAIRS}]
+        hits = int(cal[cols].to_numpy().sum())
+        print(f"  all paired SPM{{t}}, {label}: {rate(hits, len(cols) * n_seeds)}")
+    fw = [cal[c].median() for c in cal.columns if c[1] != "emg" and c[-1].startswith("fwhm ")]
+    if n_ideal:
+        fwhm = float(np.median(fw))
+        hits = ideal_rate(n_ideal, fwhm, s.alpha)
+        print(
+            f"  reference: smooth Gaussian null fields ({SUBJECTS} x 100 nodes, the kinematic "
+            f"median FWHM {fwhm:.1f}): "
+            f"{rate(hits, n_ideal)} over {n_ideal} fields"
+        )
+    print(f"  {cost:.2f} s per seed")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--null-seeds", type=int, default=100)
+    ap.add_argument("--null-pipeline-seeds", type=int, default=1, help="null seeds, full run")
+    ap.add_argument("--ideal-fields", type=int, default=300, help="Gaussian reference fields")
     ap.add_argument("--no-pipeline", action="store_true", help="skip the full-pipeline run")
     args = ap.parse_args()
     s = settings()
@@ -210,9 +360,10 @@ def main() -> None:
         bench_recovery(args.seeds, s)
     if not args.no_pipeline:
         bench_pipeline(s)
-        bench_null_pipeline()
+    if args.null_pipeline_seeds:
+        bench_null_pipeline(args.null_pipeline_seeds, s)
     if args.null_seeds:
-        bench_null(args.null_seeds, s)
+        bench_null(args.null_seeds, s, args.ideal_fields)
 
 
 if __name__ == "__main__":
