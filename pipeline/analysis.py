@@ -489,7 +489,7 @@ def task_series(
     tracker = _tracker(rec, protocol, rows)
     raw = rec.stream("/emg/raw")
     clocks = _task_clocks(rec, trial, protocol, tracker, raw, rows)
-    _, bounds, keep = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
+    _, bounds, keep, _ = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
     a = protocol.devices.aurora
     origins = {
         name: calibrate.poses_to_frame_o(
