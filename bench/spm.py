@@ -236,15 +236,25 @@ def _nominal(columns, alpha: float, a: float) -> float:
 
 
 def bench_null_pipeline(n_seeds: int, s: SpmSettings) -> None:
-    """Null cohort seeds through `exocompat run` (measurement chain included): every family."""
+    """Null cohort seeds through `exocompat run` (measurement chain included): every family.
+
+    A seed the generator cannot simulate (its robot model raises ValueError, e.g. a GH centre
+    out of the locked chain's reach) is reported and left out of the rates.
+    """
     rows = []
     for seed in range(1, n_seeds + 1):
         with tempfile.TemporaryDirectory() as tmp:
             study, out = Path(tmp) / "study", Path(tmp) / "out"
-            generate_study(NULL_COHORT, SUBJECTS, seed, study, jobs=2)
+            try:
+                generate_study(NULL_COHORT, SUBJECTS, seed, study, jobs=2)
+            except ValueError as e:
+                print(f"null, through the pipeline: seed {seed} not generated: {e}")
+                continue
             result = run_study(study, out, jobs=2, use_cache=False, report=False)
         rows.append(_hits(result.tables["spm_clusters.csv"]))
-    report_rates(pd.DataFrame(rows), n_seeds, s, "null, through the pipeline", per_test=False)
+    if rows:
+        label = "null, through the pipeline"
+        report_rates(pd.DataFrame(rows), len(rows), s, label, per_test=False)
 
 
 def calibration(y: np.ndarray, kinematic: bool, alpha: float, s: SpmSettings) -> dict:
