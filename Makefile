@@ -21,8 +21,8 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev,ndi,lsl,c3d,xdf,viewer,parquet,export-test]'
 	touch $(STAMP)
 
-# The main job on a generated cohort: the 8-subject paper cohort (seed 000), then the arm-swing
-# bench (seed 002). `exocompat run` exits 1 when trials were excluded; the paper cohort has none.
+# The main job on a generated cohort: the 8-subject paper cohort (Pan et al. 2023), then the arm-swing
+# bench (Bloom et al.). `exocompat run` exits 1 when trials were excluded; the paper cohort has none.
 demo: install
 	$(EXO) synth --cohort data/synthetic/paper-cohort.toml --subjects 8 --seed 1 --out $(DEMO_STUDY) --force
 	$(EXO) run $(DEMO_STUDY) --out $(DEMO_OUT)

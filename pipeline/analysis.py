@@ -2,11 +2,11 @@
 
 Each ``analyse_*`` function reads one recording (the only file access here, through
 ``pipeline.recording``), runs the stages with the protocol's parameters and returns an
-``Outcome``: table rows (DESIGN section 7) plus the payload later trials of the subject need
+``Outcome``: table rows (docs/results-tables.md) plus the payload later trials of the subject need
 (the tracker calibration, the GH centre, the MVC, the mean cycle trajectories).
 
 Clocks: in a trial with the robot every stream is mapped onto the robot clock; without it, onto
-the EMG clock (DESIGN section 7, sync vocabulary). Cycle boundaries are found on that clock and
+the EMG clock (docs/results-tables.md, sync vocabulary). Cycle boundaries are found on that clock and
 used unchanged for tracker and EMG data mapped onto it.
 """
 
@@ -123,8 +123,21 @@ def _open(source: Path | Recording, trial: TrialId, protocol: Protocol) -> Recor
     return rec
 
 
-# Stream kind -> the protocol device whose rate_hz it must run at.
-RATE_DEVICE = {"joints": "robot", "pose": "aurora", "emg": "emg", "digital": "emg"}
+# Topic (or topic prefix, ending "/") the analysis reads -> the protocol device whose rate_hz it
+# must run at. Other topics (an importer's extra /c3d/<point> or marker topics) are not checked.
+RATE_DEVICE = {
+    "/robot/joints": "robot",
+    "/aurora/": "aurora",
+    "/emg/raw": "emg",
+    "/emg/digital": "emg",
+}
+
+
+def _rate_device(topic: str) -> str | None:
+    for key, device in RATE_DEVICE.items():
+        if topic == key or (key.endswith("/") and topic.startswith(key)):
+            return device
+    return None
 
 
 def check_rates(rec: Recording, protocol: Protocol) -> None:
@@ -133,7 +146,7 @@ def check_rates(rec: Recording, protocol: Protocol) -> None:
     ``gaps.rate_tolerance_pct``."""
     tolerance = protocol.gaps.rate_tolerance_pct / 100.0
     for topic, stream in sorted(rec.streams.items()):
-        device = RATE_DEVICE.get(stream.kind)
+        device = _rate_device(topic)
         if device is None or stream.n_samples < 2:
             continue
         nominal = getattr(protocol.devices, device).rate_hz

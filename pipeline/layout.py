@@ -1,4 +1,4 @@
-"""Study-folder layout: BIDS-style trial file names (DESIGN section 4).
+"""Study-folder layout: BIDS-style trial file names (docs/recording-format.md).
 
 ``STUDY/sub-01/sub-01_cond-unlocked_task-abd-frontal.mcap``; trials that belong to no condition
 (calib, cor, mvc-<MUSCLE>) drop the ``cond-`` part: ``sub-01_task-cor.mcap``.
@@ -65,7 +65,7 @@ def expected_trials(protocol: Protocol, subject: str) -> list[TrialId]:
 
 
 def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
-    """The recording topics a trial needs for its analysis (DESIGN section 4)."""
+    """The recording topics a trial needs for its analysis (docs/recording-format.md)."""
     if hasattr(protocol, "required_topics"):
         return protocol.required_topics(trial.task)
     aurora = protocol.devices.aurora

@@ -89,7 +89,7 @@ class Devices:
 
 @dataclass(frozen=True)
 class Movement:
-    """Task trials (seed 000 III-D): repetitions, pace, windows, segmentation."""
+    """Task trials (Pan et al. 2023 III-D): repetitions, pace, windows, segmentation."""
 
     repetitions: int = field(metadata=_rng(1, None))
     analysed_repetitions: int = field(metadata=_rng(1, None))
@@ -110,7 +110,7 @@ class Movement:
 
 @dataclass(frozen=True)
 class Mvc:
-    """MVC trials (seed 000 III-C-2) and the contraction detector's parameters."""
+    """MVC trials (Pan et al. 2023 III-C-2) and the contraction detector's parameters."""
 
     contractions: int = field(metadata=_rng(1, None))
     contraction_s: float = field(metadata=_rng(0, None, lo_open=True))
@@ -150,7 +150,7 @@ class SyncLink:
 
 @dataclass(frozen=True)
 class SyncSettings:
-    """Clock alignment (seed 000 III-B); parameters of ``pipeline.stages.sync``."""
+    """Clock alignment (Pan et al. 2023 III-B); parameters of ``pipeline.stages.sync``."""
 
     electromechanical_delay_s: float = field(metadata=_rng(0, 1))
     pair_tolerance_s: float = field(metadata=_rng(0, None, lo_open=True))
@@ -172,7 +172,7 @@ class SyncSettings:
 
 @dataclass(frozen=True)
 class Calibration:
-    """Tracker calibration (seed 000 III-C-3, eq. 6-7)."""
+    """Tracker calibration (Pan et al. 2023 III-C-3, eq. 6-7)."""
 
     T_B_O: tuple[tuple[float, ...], ...]
     static_window_s: tuple[float, float] = field(metadata=_rng(0, None))
@@ -183,7 +183,7 @@ class Calibration:
 
 @dataclass(frozen=True)
 class GhFit:
-    """GH centre identification (seed 000 III-C-4, eq. 8-9)."""
+    """GH centre identification (Pan et al. 2023 III-C-4, eq. 8-9)."""
 
     min_span_deg: float = field(metadata=_rng(0, 180, lo_open=True))
     min_minor_span_deg: float = field(metadata=_rng(0, 180, lo_open=True))

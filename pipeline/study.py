@@ -410,7 +410,7 @@ def run_study(
     return result
 
 
-def _manifest_key(study, protocol, file_hashes, study_qc, report, representative, formats):
+def _manifest_key(study, protocol, file_hashes, study_qc, report, representative, formats=("csv",)):
     """(inputs, options) of a run for its manifest: every file read, by sha256, and the
     code, options and study-level qc rows (discovery) its outputs depend on."""
     files = {"study.toml": study.root / "study.toml", "protocol": protocol.path}

@@ -1,4 +1,4 @@
-"""The results tables of DESIGN section 7 (contract): names, columns, row order.
+"""The results tables of docs/results-tables.md (contract): names, columns, row order.
 
 Every table is long format, one row per observation. ``make_table`` fixes the column order and
 sorts rows on the key columns, so the same results always give the same bytes.

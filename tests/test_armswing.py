@@ -106,7 +106,7 @@ def test_bench_layout_and_truth(bench):
         # ROM and torque grow with frequency: the physics of the arm on its cable
         assert np.all(np.diff(g["rom_deg"]) > 0) and np.all(np.diff(g["peak_torque_nm"]) > 0)
     inplane = rt[rt["condition"] == "inplane"].set_index("frequency_hz")["rom_deg"]
-    assert inplane[0.67] == pytest.approx(34.8, abs=1.5)  # tuned to seed 002 Table III
+    assert inplane[0.67] == pytest.approx(34.8, abs=1.5)  # tuned to Bloom et al. Table III
     assert inplane[1.10] == pytest.approx(69.6, abs=2.0)
     lag = pd.read_csv(bench / "ground_truth" / "xcorr.csv")["lag_s"]
     assert lag.between(0.01, 0.1).all()

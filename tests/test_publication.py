@@ -81,7 +81,7 @@ def test_a_csv_only_rerun_removes_stale_parquet(run, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(run, out)  # with its cache: only the tables are written again
     assert (out / "tables" / "qc.parquet").is_file()
-    (out / "cache" / "run.json").unlink()
+    (out / "manifest.json").unlink()  # no run-level reuse: the tables are written again
     study = run.parent / "study"  # beside OUT in the session fixture
     assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
     assert not list((out / "tables").glob("*.parquet"))

@@ -21,7 +21,7 @@ def test_reference_file_holds_the_papers_comparisons():
     ids = [c.id for c in claims]
     assert len(ids) == len(set(ids)) == 25
     by_id = {c.id: c for c in claims}
-    # spot checks against seed 000, section IV
+    # spot checks against Pan et al. 2023, section IV
     k2 = by_id["K2"]
     assert (k2.task, k2.metric, k2.axis, k2.change_pct, k2.change, k2.p) == (
         "abd-frontal",

@@ -82,7 +82,7 @@ def test_cor_tracking_against_truth_stats_and_report(paper):
     assert (rms["median_locked"] > 2 * rms["median_unlocked"]).all()
     html = (out / "report.html").read_text("utf-8")
     figure = re.search(r'<figure id="fig-11">(.*?)</figure>', html, re.S).group(1)
-    assert "data:image/png;base64," in figure
+    assert "data:image/svg+xml;base64," in figure
     table = html[html.find('id="table-cor-tracking"') :]
     assert "dynamic_rms" in table[: table.find("</table>")]
 

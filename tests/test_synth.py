@@ -1,5 +1,5 @@
 """The synthetic generator obeys its own model (issue 3): chain, eq. 12, sphere, EMG, sync,
-determinism, faults and the paper cohort's true group medians (seed 000 section IV)."""
+determinism, faults and the paper cohort's true group medians (Pan et al. 2023 section IV)."""
 
 from __future__ import annotations
 
@@ -168,7 +168,7 @@ def test_sync_jerk_inside_protocol_window_of_every_stream():
 def test_paper_cohort_true_group_medians_match_seed_000():
     frames = paper_truth()
     med = group_medians(frames).set_index(["task", "metric", "axis", "condition"])["value"]
-    targets = {  # seed 000 section IV-A
+    targets = {  # Pan et al. 2023 section IV-A
         ("abd-frontal", "gh_rmse", "z"): (6.8, 19.9),
         ("flex-sagittal", "gh_rmse", "y"): (8.5, 30.3),
         ("flex-horizontal", "gh_rmse", "y"): (17.4, 50.7),
@@ -184,7 +184,7 @@ def test_paper_cohort_true_group_medians_match_seed_000():
         for a in "xz":
             assert med[(t, "gh_rmse", a, "unlocked")] < 10 and med[(t, "gh_rmse", a, "locked")] < 10
     ch = emg_median_changes(frames).set_index(["task", "muscle"])
-    paper = {  # seed 000 section IV-B, percent changes of the medians
+    paper = {  # Pan et al. 2023 section IV-B, percent changes of the medians
         ("abd-frontal", "PD", "unlocked_vs_baseline"): 62.8,
         ("abd-frontal", "MD", "unlocked_vs_baseline"): 29.3,
         ("abd-frontal", "TD", "locked_vs_unlocked"): 52.8,

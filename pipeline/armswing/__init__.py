@@ -1,4 +1,4 @@
-"""Arm-swing induction study (seed 002 IV-A): a motor drives a passive arm through a cable.
+"""Arm-swing induction study (Bloom et al. IV-A): a motor drives a passive arm through a cable.
 
 Modules: ``protocol`` (schema of protocols/armswing-induction.toml, trial names), ``dynamics``
 (forward model of the bench), ``synth`` (synthetic bench generator), ``angles`` (IMU quaternion

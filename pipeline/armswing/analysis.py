@@ -6,7 +6,7 @@
    between the two sensors' sampling instants does not bias the lag.
 3. Steady cycles: the last ``induction.cycles`` full-amplitude motor cycles (``cycles``).
 4. Cross-correlation of motor and arm angle over those cycles (``xcorr``): r keeps the sign
-   (the arm IMU measures the opposite sense: r < 0 as in seed 002), lag > 0 = arm follows motor.
+   (the arm IMU measures the opposite sense: r < 0 as in Bloom et al.), lag > 0 = arm follows motor.
 5. θ = arm_sense × arm angle (the arm's flexion sense, rad from hanging); θ, θ̈ filtered
    (``pendulum.derivatives``); ROM = mean over cycles of each cycle's range of the filtered θ;
    peak torque = mean over cycles of each cycle's max |I θ̈ + m g l sin θ|.
@@ -38,7 +38,7 @@ class TrialResult:
     """One trial's results (angles in deg, torque N·m, lag s) and a short trace for the figure.
 
     trace_t_s, trace_motor_deg, trace_arm_deg: (k,) from the analysed window's start, the arm
-    in the sense its IMU measures (as seed 002 Fig. 9 plots it).
+    in the sense its IMU measures (as Bloom et al. Fig. 9 plots it).
     """
 
     trial: SwingTrial

@@ -1,4 +1,4 @@
-"""Values reported by seed 002 (Tables II and III) for the passive-arm induction test.
+"""Values reported by Bloom et al. (Tables II and III) for the passive-arm induction test.
 
 Keyed by (condition, frequency_hz). Lags are as printed: negative. They are read here as the
 output of a correlation xcorr(motor, arm) whose lag is negative when the arm follows the motor

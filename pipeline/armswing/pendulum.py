@@ -1,4 +1,4 @@
-"""Filtered derivatives of a sampled angle and the one-DOF pendulum torque (seed 002 IV-A).
+"""Filtered derivatives of a sampled angle and the one-DOF pendulum torque (Bloom et al. IV-A).
 
 τ = I θ̈ + m g l sin θ, θ from the arm hanging (rad), I about the shoulder axis (kg·m²),
 l the distance of the centre of mass from it (m). θ̈ comes from the measured angle by either

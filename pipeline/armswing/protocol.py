@@ -27,7 +27,7 @@ _NAME_RE = re.compile(
 
 @dataclass(frozen=True)
 class ImuDevice:
-    """The IMUs (seed 002 IV-A: Xsens, 60 Hz), one on the arm and one on the motor shaft."""
+    """The IMUs (Bloom et al. IV-A: Xsens, 60 Hz), one on the arm and one on the motor shaft."""
 
     model: str
     rate_hz: float = field(metadata=_rng(0, None, lo_open=True))
@@ -51,7 +51,7 @@ class Devices:
 
 @dataclass(frozen=True)
 class Induction:
-    """What the motor does in each trial (seed 002 IV-A)."""
+    """What the motor does in each trial (Bloom et al. IV-A)."""
 
     amplitude_deg: float = field(metadata=_rng(0, 90, lo_open=True))
     frequencies_hz: tuple[float, ...] = field(metadata=_rng(0, 5, lo_open=True))

@@ -46,8 +46,8 @@ th{background:#eee} td.l{text-align:left} img{max-width:100%}
 <h2>Table II: cross-correlation between motor and arm angle</h2>
 <p>Mean over subjects. r is the Pearson correlation at the lag of largest |r| (the arm IMU
 measures the swing in the opposite sense, so r &lt; 0). lag &gt; 0: the arm follows the motor;
-seed 002 prints its lags negative, read here as the same delay with the opposite sign
-convention. <span class="paper">Grey: seed 002 Table II.</span></p>
+Bloom et al. print their lags negative, read here as the same delay with the opposite sign
+convention. <span class="paper">Grey: Bloom et al. Table II.</span></p>
 <table><tr><th>frequency</th>{% for c in conditions %}<th>{{ titles[c] }} r</th>
 <th class="paper">paper</th><th>lag (s)</th><th class="paper">paper</th>{% endfor %}</tr>
 {% for row in table2 %}<tr><td>{{ row.f }} Hz</td>{% for cell in row.cells %}
@@ -58,7 +58,7 @@ convention. <span class="paper">Grey: seed 002 Table II.</span></p>
 <p>ROM: mean over the analysed cycles of each cycle's range of the low-passed arm angle.
 Torque: one-DOF pendulum τ = I θ̈ + m g l sin θ (m = {{ arm.mass_kg }} kg, l = {{ arm.com_distance_m }} m,
 I = {{ arm.inertia_kgm2 }} kg·m²), θ̈ by {{ derivative }}; mean of each cycle's max |τ|.
-<span class="paper">Grey: seed 002 Table III.</span></p>
+<span class="paper">Grey: Bloom et al. Table III.</span></p>
 <table><tr><th>frequency</th>{% for c in conditions %}<th>{{ titles[c] }} ROM (°)</th>
 <th class="paper">paper</th>{% endfor %}{% for c in conditions %}<th>{{ titles[c] }} torque (N·m)</th>
 <th class="paper">paper</th>{% endfor %}</tr>

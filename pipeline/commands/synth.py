@@ -1,7 +1,7 @@
 """Generate a synthetic study folder (recordings and ground truth) from a cohort spec.
 
-The generator is a forward model of subjects, the NESM-γ exoskeleton and the sensors (DESIGN
-section 6). Same spec and seed give byte-identical files.
+The generator is a forward model of subjects, the NESM-γ exoskeleton and the sensors; each
+cohort writes its ground truth beside the recordings (README, data/synthetic/). Same spec and seed give byte-identical files.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ from pipeline.kinematics.workspace import (
     yaw_pitch_roll,
 )
 
-THEORETICAL_RADIUS_M = 0.295  # seed 003 Table IV
+THEORETICAL_RADIUS_M = 0.295  # Bodo et al. Table IV
 ROM_COLUMNS = ["device", "movement", "human_deg", "device_deg", "coverage_pct"]
 AREA_COLUMNS = ["device", "region", "area_m2", "method"]
 MANIP_COLUMNS = ["device", "measure", "min", "median", "max"]

@@ -32,12 +32,12 @@ def yoshikawa(jac: np.ndarray) -> np.ndarray:
 
 
 def singular_value_product(jac: np.ndarray) -> np.ndarray:
-    """(N,) product of the min(m, k) singular values (seed 003 eq. 1); = yoshikawa if m <= k."""
+    """(N,) product of the min(m, k) singular values (Bodo et al. eq. 1); = yoshikawa if m <= k."""
     return np.prod(np.linalg.svd(jac, compute_uv=False), axis=1)
 
 
 def normalise_to_max(w: np.ndarray) -> np.ndarray:
-    """``w / max(w)`` (seed 000: w in [0, 1]); all-zero input stays zero."""
+    """``w / max(w)`` (Pan et al. 2023: w in [0, 1]); all-zero input stays zero."""
     top = np.max(w) if w.size else 0.0
     return w / top if top > 0 else np.zeros_like(w)
 

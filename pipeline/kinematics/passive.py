@@ -1,4 +1,4 @@
-"""NESM-γ passive chain: GH point from P1-P4 and its closed-form inverse (seed 000, eq. 5, II-E).
+"""NESM-γ passive chain: GH point from P1-P4 and its closed-form inverse (Pan et al. 2023, eq. 5, II-E).
 
 The passive chain is a vertical slider P1 followed by three parallel vertical revolute joints
 P2-P4 (a planar RRR arm) and a fixed offset P4 -> O_GH (horizontal length l4 = r2, height 261 mm).

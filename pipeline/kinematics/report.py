@@ -1,8 +1,8 @@
 """Figures and a small self-contained HTML / PDF report of a ``DeviceAnalysis``.
 
-Figures (matplotlib, Agg): workspace coloured by normalised manipulability (seed 000 Fig. 3),
-flexion-abduction region with the theoretical rectangles (seed 003 Fig. 7), I/E-rotation range
-over the yaw-pitch grid (seed 003 Fig. 6). Returned as PNG bytes; the HTML embeds them base64.
+Figures (matplotlib, Agg): workspace coloured by normalised manipulability (Pan et al. 2023 Fig. 3),
+flexion-abduction region with the theoretical rectangles (Bodo et al. Fig. 7), I/E-rotation range
+over the yaw-pitch grid (Bodo et al. Fig. 6). Returned as PNG bytes; the HTML embeds them base64.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def workspace_figure(a: DeviceAnalysis) -> bytes:
 
 
 def region_figure(a: DeviceAnalysis) -> bytes:
-    """Samples in the (θ, Φ) domain of seed 003 eq. 2 with the theoretical regions."""
+    """Samples in the (θ, Φ) domain of Bodo et al. eq. 2 with the theoretical regions."""
     theta, phi = a.sphere
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.scatter(np.degrees(theta), np.degrees(phi), s=1, alpha=0.4, label="device samples")

@@ -1,4 +1,4 @@
-"""Range-of-motion coverage against human reference ranges (seed 002 Table IV)."""
+"""Range-of-motion coverage against human reference ranges (Bloom et al. Table IV)."""
 
 from __future__ import annotations
 

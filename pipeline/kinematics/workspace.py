@@ -4,12 +4,12 @@ Anatomical angles use the model's trunk axes (``[analysis] trunk_axes``: rows = 
 anterior, up in the base frame) and the humerus direction h from ``centre_frame`` to
 ``sphere_frame`` (default ``end_frame``):
 
-* sphere coordinates of seed 003 eq. 2: Φ = polar angle of h from straight down (0 = arm at
+* sphere coordinates of Bodo et al. eq. 2: Φ = polar angle of h from straight down (0 = arm at
   rest, 90° = horizontal), θ = azimuth of h about the vertical from lateral towards anterior
   (0 = frontal plane, 90° = sagittal plane, negative = behind the frontal plane). The area
   element is R² sin Φ dΦ dθ, so a rectangle [θ1, θ2] x [Φ1, Φ2] has area
   R² (θ2 - θ1)(cos Φ1 - cos Φ2);
-* yaw / pitch / roll (seed 003 Fig. 3 and 6): yaw = horizontal rotation of h from anterior
+* yaw / pitch / roll (Bodo et al. Fig. 3 and 6): yaw = horizontal rotation of h from anterior
   towards lateral, pitch = elevation of h above the horizontal, roll = rotation about h
   (positive about +h: external rotation of a right arm) of the ``roll_frame``'s ``roll_axis``
   relative to ``roll_reference`` carried along by yaw and pitch.
@@ -25,7 +25,7 @@ from pipeline.kinematics.fk import fk_and_jacobian, forward_kinematics, frame_po
 from pipeline.kinematics.manipulability import normalise_to_max, select, yoshikawa
 from pipeline.kinematics.model import DeviceModel
 
-# seed 003 Table IV: theoretical regions (max flexion, max abduction), deg
+# Bodo et al. Table IV: theoretical regions (max flexion, max abduction), deg
 THEORETICAL_REGIONS = {"GH": (90.0, 90.0), "GH+SC": (161.5, 151.5)}
 
 
@@ -86,7 +86,7 @@ def rectangle_area(theta_min, theta_max, phi_min, phi_max, radius_m: float):
 
 
 def theoretical_area(flexion_max_deg: float, abduction_max_deg: float, radius_m: float) -> float:
-    """Area of the region 0 <= θ <= flexion_max, 0 <= Φ <= abduction_max (seed 003 Table IV)."""
+    """Area of the region 0 <= θ <= flexion_max, 0 <= Φ <= abduction_max (Bodo et al. Table IV)."""
     return float(
         rectangle_area(
             0.0, np.radians(flexion_max_deg), 0.0, np.radians(abduction_max_deg), radius_m
@@ -131,7 +131,7 @@ def monte_carlo_workspace(model: DeviceModel, n: int, *, seed: int, chunk: int =
 
     Manipulability: ``[analysis] manipulability`` part (translational / rotational / full) of the
     Jacobian restricted to the sampled joints, Yoshikawa sqrt(det(J J^T)) (= product of
-    singular values when J is square or wide), normalised to its maximum (seed 000).
+    singular values when J is square or wide), normalised to its maximum (Pan et al. 2023).
     """
     joints = model.setting("workspace_joints", list(model.joint_names))
     cols = [model.joint_index(j) for j in joints]
@@ -183,7 +183,7 @@ class IEMap:
 
 
 def ie_map(ypr: np.ndarray, *, yaw_edges_deg, pitch_edges_deg) -> IEMap:
-    """Internal/external-rotation range over a yaw-pitch grid (seed 003 Fig. 6)."""
+    """Internal/external-rotation range over a yaw-pitch grid (Bodo et al. Fig. 6)."""
     yd, pd, rd = np.degrees(ypr).T
     ye, pe = np.asarray(yaw_edges_deg, float), np.asarray(pitch_edges_deg, float)
     iy, ip = np.digitize(yd, ye) - 1, np.digitize(pd, pe) - 1
@@ -199,7 +199,7 @@ def ie_map(ypr: np.ndarray, *, yaw_edges_deg, pitch_edges_deg) -> IEMap:
 
 
 def anatomical_rom(model: DeviceModel, q, *, plane_tol_deg: float = 10.0) -> dict[str, float]:
-    """Maximum angle per movement direction reached by the samples, deg (signs as seed 002).
+    """Maximum angle per movement direction reached by the samples, deg (signs as Bloom et al.).
 
     Flexion/extension: samples within ``plane_tol_deg`` of the sagittal plane, angle of h from
     straight down towards anterior (in [-120, 240) so flexion beyond 180 stays positive).

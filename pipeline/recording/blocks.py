@@ -377,5 +377,5 @@ def time_problems(time_s: np.ndarray) -> list[str]:
     i = int(np.flatnonzero(bad)[0])
     return [
         f"device time is not increasing at {int(bad.sum())} step(s), first after sample {i} "
-        f"(t = {time_s[i]!r} s, then {time_s[i + 1]!r} s)"
+        f"(t = {float(time_s[i])!r} s, then {float(time_s[i + 1])!r} s)"
     ]

@@ -172,7 +172,7 @@ def spm_paragraph(protocol: Protocol) -> str | None:
     name = {"bonferroni": "Bonferroni", "sidak": "Šidák"}[spm.correction]
     return (
         "Whole-cycle differences were tested by one-dimensional statistical parametric mapping "
-        f"(spm1d; Pataky, J Biomech 2012) on the {protocol.movement.cycle_points}-point mean "
+        f"(spm1d; Pataky, Comput Methods Biomech Biomed Engin 2012) on the {protocol.movement.cycle_points}-point mean "
         "cycles of each subject. Kinematic curves (θ_lb and each axis of ΔP_GH and ΔP_Trk) were "
         "compared by two-tailed paired SPM{t} tests, HIL-unlocked vs HIL-locked and each HIL "
         "condition vs baseline; EMG profiles by a one-way repeated-measures SPM{F} over the "

@@ -2,7 +2,7 @@
 
 A ``TableView`` is what the template renders: a caption, column headers and rows of strings
 (already formatted, not yet escaped: the template escapes every cell). Formats: NaN and missing
-values show as an en dash; p-values with four decimals (``<0.001`` below that) and seed 000's
+values show as an en dash; p-values with four decimals (``<0.001`` below that) and Pan et al.'s
 significance stars.
 """
 

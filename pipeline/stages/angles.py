@@ -1,4 +1,4 @@
-"""Limb angle theta_lb of the one-DOF shoulder tasks (seed 000, eq. 10-12). Radians.
+"""Limb angle theta_lb of the one-DOF shoulder tasks (Pan et al. 2023, eq. 10-12). Radians.
 
 Without the robot, theta_lb comes from the UA sensor's rotation away from its zero pose q0:
 ``dtheta = 2 acos(|w(q0^-1 q)|)`` (|w| because q and -q are the same rotation), then

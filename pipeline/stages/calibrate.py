@@ -1,4 +1,4 @@
-"""Tracker calibration: field-generator frame S to robot frame O (seed 000, eq. 6-7).
+"""Tracker calibration: field-generator frame S to robot frame O (Pan et al. 2023, eq. 6-7).
 
 In the ``calib`` trial the CAL sensor sits on the calibration link's end B, so its averaged
 static pose is ``T_B^S``; ``T_B^O`` comes from the CAD (protocol). Any tracker pose then maps to
@@ -109,7 +109,7 @@ class TrackerCalibration:
     static: StaticPose
 
     def quantities(self) -> dict[str, tuple[float, str]]:
-        """calibration.csv quantities of T_B^S: name -> (value, unit) (DESIGN section 7)."""
+        """calibration.csv quantities of T_B^S: name -> (value, unit) (docs/results-tables.md)."""
         x, y, z = self.T_B_S[:3, 3] * 1e3
         angle = float(np.rad2deg(rot.quat_angle(rot.matrix_to_quat(self.T_B_S[:3, :3]))))
         return {

@@ -1,7 +1,7 @@
 """Settings of the EMG chain (protocol table ``[emg]``) and their checks against a stream's rate.
 
 The field names match the keys of the protocol's ``[emg]`` table; the values written below are the
-reference study's (seed 000, III-E-3) and only document what the protocol file is expected to say.
+reference study's (Pan et al. 2023, III-E-3) and only document what the protocol file is expected to say.
 The protocol loader builds this dataclass; stages never fall back on these values silently.
 """
 

@@ -1,4 +1,4 @@
-"""Glenohumeral centre of rotation from the ``cor`` sweep (seed 000, eq. 8-9).
+"""Glenohumeral centre of rotation from the ``cor`` sweep (Pan et al. 2023, eq. 8-9).
 
 The UA sensor, expressed in the AM frame (``(T_AM^S)^-1 p_UA^S``), moves on a sphere around
 the GH centre while the extended arm sweeps an eighth of a sphere. The centre and radius come

@@ -1,4 +1,4 @@
-"""Kinematic metrics of one subject and task, as tidy kinematics.csv rows (DESIGN section 7).
+"""Kinematic metrics of one subject and task, as tidy kinematics.csv rows (docs/results-tables.md).
 
 * ``limb_angle_rmse`` (deg): RMSE over the 101 normalised points between a condition's mean
   theta_lb cycle and the baseline's.

@@ -4,7 +4,7 @@ One repetition (there and back) is one cycle; a cycle runs from one rest extreme
 to the next (``boundary="min"`` when the rest pose is the smallest angle). The movement peaks
 are found with a prominence relative to the angle's range and a minimal distance derived from
 the metronome period, the expected number of repetitions must be found exactly, and the last
-``n_keep`` cycles are kept (seed 000 III-E-2: the last 10 of 12).
+``n_keep`` cycles are kept (Pan et al. 2023 III-E-2: the last 10 of 12).
 
 The seed paces the tasks with a metronome at 24 bpm. This module takes the repetition period
 as an argument; the protocol derives it (``beats_per_repetition * 60 / bpm``). Peak detection

@@ -1,4 +1,4 @@
-"""Clock synchronisation between device streams (DESIGN sections 5 and 7).
+"""Clock synchronisation between device streams (docs/method.md and docs/results-tables.md).
 
 A ``SyncResult`` says ``t_reference = t_target + offset_s`` at the target time ``target_start_s``
 (the target stream's first sample), the two clocks drifting apart by ``drift_ppm``:

@@ -9,7 +9,7 @@ squares run over all channels (each channel centred on its own mean), so a chann
 proportion to its variance.
 The lag reported is the L (in s) of the extremum of largest |r|; **lag > 0 means y follows x**
 (y(t) ≈ ±x(t − lag)). The sign of r is kept: two angles measured in opposite senses give r < 0,
-as in seed 002 Table II. The extremum is refined with a parabola through the three samples
+as in Bloom et al. Table II. The extremum is refined with a parabola through the three samples
 around it (vertex of the parabola for both the lag and r).
 """
 

@@ -1,4 +1,4 @@
-"""Statistics stage: decision rules, tests and effect sizes of seed 000 (III-F), plus replication.
+"""Statistics stage: decision rules, tests and effect sizes of Pan et al. 2023 (III-F), plus replication.
 
 Public entry points (tidy DataFrames in, tidy DataFrames and qc records out):
 

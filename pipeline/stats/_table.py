@@ -1,4 +1,4 @@
-"""Checks and reshaping of the tidy input tables of the statistics stage (DESIGN section 7).
+"""Checks and reshaping of the tidy input tables of the statistics stage (docs/results-tables.md).
 
 The stage receives long tables (one row per subject x task x condition x quantity) and needs, per
 comparison, a subjects x conditions matrix of complete cases. This module does that reshaping in
@@ -199,7 +199,7 @@ def sort_rows(frame: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
 def qc_record(
     subject: str, task: str, condition: str, severity: str, code: str, message: str
 ) -> dict[str, str]:
-    """One qc.csv row of this stage (DESIGN section 7: ``stage`` is ``"stats"``)."""
+    """One qc.csv row of this stage (docs/results-tables.md: ``stage`` is ``"stats"``)."""
     return {
         "subject": subject,
         "task": task,

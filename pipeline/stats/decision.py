@@ -1,4 +1,4 @@
-"""Decision rules of seed 000 (III-F): Shapiro-Wilk first, then a parametric or rank-based test.
+"""Decision rules of Pan et al. 2023 (III-F): Shapiro-Wilk first, then a parametric or rank-based test.
 
 Normality rule: data are taken as normal when the Shapiro-Wilk p-value is >= ``alpha`` (the test
 does not reject normality). When normality cannot be tested (fewer than 3 values or zero range)

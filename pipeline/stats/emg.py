@@ -1,6 +1,6 @@
-"""EMG comparisons: baseline vs unlocked vs locked within subjects (seed 000, III-F).
+"""EMG comparisons: baseline vs unlocked vs locked within subjects (Pan et al. 2023, III-F).
 
-Input: the tidy ``emg_peaks.csv`` table (DESIGN section 7) with columns
+Input: the tidy ``emg_peaks.csv`` table (docs/results-tables.md) with columns
 ``subject, task, condition, muscle, peak_pct_mvc``. Per task x muscle: an omnibus test over the
 three conditions and three post hoc pairs, see :mod:`pipeline.stats.decision` for the rules:
 normal -> rm-anova (Mauchly, Greenhouse-Geisser when sphericity is rejected) + paired t;
@@ -57,7 +57,7 @@ def compare_emg(
             ``"conditions"``: each condition's values, all three must have p >= alpha,
             ``normality_p`` = the smallest p; ``"residuals"``: the pooled residuals of the
             additive subject + condition model, one test. The reference protocol uses
-            ``"conditions"``: it is the plain reading of seed 000 ("the Shapiro-Wilk test was
+            ``"conditions"``: it is the plain reading of Pan et al. 2023 ("the Shapiro-Wilk test was
             used to check the data normality", data of each condition), so replication runs the
             paper's procedure, and it errs towards the rank-based branch when any condition
             looks non-normal. ``"residuals"`` tests the rANOVA's own error assumption and has

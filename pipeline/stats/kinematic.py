@@ -1,6 +1,6 @@
-"""Kinematic comparisons: HIL-unlocked vs HIL-locked, paired over subjects (seed 000, III-F).
+"""Kinematic comparisons: HIL-unlocked vs HIL-locked, paired over subjects (Pan et al. 2023, III-F).
 
-Input: the tidy ``kinematics.csv`` table (DESIGN section 7) with columns
+Input: the tidy ``kinematics.csv`` table (docs/results-tables.md) with columns
 ``subject, task, condition, metric, axis, value, unit``; ``axis`` is ``""`` or NaN where it does
 not apply. Every task x metric x axis with values is compared, unlocked against locked
 (``limb_angle_rmse``, ``gh_rmse``, ``trunk_rmse`` and ``limb_angle_rom``; baseline rows of

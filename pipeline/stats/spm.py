@@ -1,6 +1,6 @@
 """Waveform statistics: one-dimensional statistical parametric mapping (SPM1D) of mean cycles.
 
-Pataky's ``spm1d`` (Pataky, J Biomech 2012; Pataky et al., J Biomech 2015 for the
+Pataky's ``spm1d`` (Pataky, Comput Methods Biomech Biomed Engin 2012; Pataky et al., J Biomech 2015 for the
 non-parametric tests) tests a whole time-normalised curve at once and controls the family-wise
 error over its points by random field theory (parametric) or by permutation (non-parametric).
 Inputs are the tidy ``trajectories.csv`` and ``emg_profiles.csv`` tables (columns ``mean`` /

@@ -3,7 +3,7 @@ compactly.
 
 The true clock of a trial is the robot's clock (it exists even in baseline trials, where the robot
 is not recorded). Every other device samples regularly on its own clock, which relates to the
-true clock by the sync convention of DESIGN section 7::
+true clock by the sync convention of docs/results-tables.md::
 
     t_true = t_dev + offset_s + drift_ppm * 1e-6 * (t_dev - t0_dev)
 

@@ -1,6 +1,6 @@
 """Noise-free movement of one trial on the true (robot) clock: limb angle, GH centre, trunk.
 
-Task trials (seed 000, III-D; protocol [movement]): the arm holds the zero pose, makes the abrupt
+Task trials (Pan et al. 2023, III-D; protocol [movement]): the arm holds the zero pose, makes the abrupt
 sync movement (a brief Gaussian jerk of the limb angle) inside the protocol's sync-event window,
 returns to the zero pose, then performs ``repetitions`` back-and-forth repetitions of about
 ``repetition_s`` each. Between turning points the limb angle follows a half cosine, so it is
@@ -176,7 +176,7 @@ def make_task_motion(
 @dataclass(frozen=True)
 class CorMotion:
     """The CoR trial: the extended arm sweeps an eighth of a sphere (lateral-forward-down octant)
-    with vertical and horizontal back-and-forth movements (seed 000 III-C-4, Fig. 7c)."""
+    with vertical and horizontal back-and-forth movements (Pan et al. 2023 III-C-4, Fig. 7c)."""
 
     t_end: float
     gh_zero: np.ndarray

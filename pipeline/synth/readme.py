@@ -11,7 +11,7 @@ The true clock of a trial is the robot clock (it also exists, unrecorded, in bas
 Each other device samples regularly on its own clock, with
 `t_true = t_dev + offset_s + drift_ppm * 1e-6 * (t_dev - t0_dev)`, t0_dev = its first sample.
 
-## Contract tables (DESIGN section 7 columns)
+## Contract tables (docs/results-tables.md columns)
 - `sync.csv`: t_reference = t_target + offset_s at the target's first sample, drifting by
   drift_ppm (exact values of the clock model). Reference robot in unlocked/locked trials
   (robot-emg by trigger, robot-aurora by abrupt movement), emg in baseline (emg-aurora).
@@ -65,7 +65,7 @@ Each other device samples regularly on its own clock, with
   missing-trial, truncated-file, missing-sync-event. Truth rows are written for faulty trials too
   (they are the model's values, not what a pipeline can recover).
 
-## Limb angle conventions (seed 000 eq. 10-12)
+## Limb angle conventions (Pan et al. 2023 eq. 10-12)
 abd-frontal / flex-sagittal: θ_lb = elevation in the task plane, 90° at the zero pose;
 flex-horizontal: θ_lb = azimuth of the horizontal arm from lateral (+x) towards anterior (+y),
 0° at the zero pose. The robot encoders satisfy eq. 12 up to their quantisation.

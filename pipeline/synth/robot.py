@@ -1,4 +1,4 @@
-"""Robot encoders of a HIL trial, consistent with the NESM-γ chain (seed 000 eq. 5, 12, II-E).
+"""Robot encoders of a HIL trial, consistent with the NESM-γ chain (Pan et al. 2023 eq. 5, 12, II-E).
 
 - unlocked: the passive chain follows the GH centre: P1 tracks its height, P2-P4 reach its
   horizontal position with the sA/A axis parallel to the trunk (axis azimuth = 90° + trunk yaw),

@@ -1,7 +1,7 @@
 """NDI Aurora model: sensor poses in the field-generator frame S, noise, dropouts.
 
 Sensor frames at time t (frame O): SC (trunk) at the trunk point, rotated by the trunk yaw; AM
-(acromion) rigid with the GH centre, so P_GH^AM is constant (seed 000 III-C-4); UA rigid on the
+(acromion) rigid with the GH centre, so P_GH^AM is constant (Pan et al. 2023 III-C-4); UA rigid on the
 humerus at ``ua_in_arm``; CAL (calib trial) at B with orientation T_B^O. Every pose is mapped to S
 by (T_S^O)^-1, then perturbed: position N(0, σ_p) per axis, orientation by a random rotation
 vector with per-axis SD σ_o / sqrt(3) (RMS angle σ_o). Dropouts: missing samples (NaN values,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import shutil
 import stat
 import warnings
@@ -106,6 +107,10 @@ def snapshot(root: Path, skip: Path) -> dict[str, tuple]:
     return found
 
 
+#: What a numpy scalar looks like when a message formats it with repr, e.g. ``np.float64(1.5)``.
+NUMPY_REPR = re.compile(r"\bnp\.(?:float|int|uint|bool|str)\w*\(")
+
+
 def invoke(argv: list[str]) -> Outcome:
     """Run ``exocompat ARGV`` in this process; an uncaught exception fails the case."""
     out, err = io.StringIO(), io.StringIO()
@@ -134,6 +139,9 @@ def check(case: Case, world: World) -> Outcome:
     got = invoke(argv)
     text = got.stdout + got.stderr
     assert "Traceback" not in text, text
+    qc_file = world.out / "tables" / "qc.csv"
+    messages = qc_file.read_text("utf-8") if qc_file.is_file() else ""
+    assert not NUMPY_REPR.search(text + messages), f"a numpy repr in a message:\n{text}"
     assert got.code == case.exit, f"exit {got.code}, expected {case.exit}:\n{text}"
     if case.expect:
         expect = case.expect.replace("{study}", str(world.study.resolve()))
