@@ -396,7 +396,12 @@ def run_study(
     if report:
         progress.start("report", 1)
         write_report(
-            result, out_dir, representative=representative, command=command, use_cache=use_cache
+            result,
+            out_dir,
+            representative=representative,
+            command=command,
+            use_cache=use_cache,
+            jobs=jobs,
         )
         progress.advance("report.html + report.pdf")
         progress.finish()
@@ -460,8 +465,11 @@ def write_report(
     command: list[str] | None = None,
     use_cache: bool = True,
     table_texts: dict[str, str] | None = None,
+    jobs: int = 1,
 ) -> bool:
     """Write OUT/report.html and OUT/report.pdf; return False when skipped as up to date.
+
+    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``).
 
     The report is a pure function of the tables, the provenance and the representative subject;
     when none of them changed since the last run (the command line aside), the files on disk
@@ -494,6 +502,7 @@ def write_report(
         out_dir=out_dir,
         provenance=provenance,
         representative=representative,
+        jobs=jobs,
     )
     write_text(stamp, key + "\n")
     return True
