@@ -424,6 +424,18 @@ def test_c3d_without_analogs(tmp_path, capsys):
     _one_line_error(argv, capsys, "points.c3d", "no analog channels")
 
 
+def test_c3d_that_crashes_ezc3d_is_one_error_line(tmp_path, capsys):
+    c3d = pytest.importorskip("c3d")
+    w = c3d.Writer(point_rate=100.0, analog_rate=1000.0)  # ANALOG:SCALE left empty
+    w.set_analog_labels(["TD", "MD"])
+    w.add_frames([(np.zeros((0, 5)), np.ones((2, 10)))] * 20)
+    src = tmp_path / "noscale.c3d"
+    with open(src, "wb") as fh:
+        w.write(fh)
+    argv = ["import", str(src), "--subject", "sub-01", "--task", "mvc-TD"]
+    _one_line_error([*argv, "--out", str(tmp_path / "s")], capsys, "noscale.c3d", "ezc3d crashed")
+
+
 # -- round trips on a synthetic study ----------------------------------------------------------
 
 

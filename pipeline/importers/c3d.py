@@ -15,6 +15,8 @@ first frame / point rate + i / analog rate, or at start_s + i / analog rate when
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -45,8 +47,36 @@ def _scalar(group: Mapping, key: str, default: float = 0.0) -> float:
     return float(value[0]) if value.size else default
 
 
+# ezc3d 1.7 dies with SIGSEGV on some malformed files (e.g. an empty ANALOG:SCALE, as the `c3d`
+# package writes by default), which no except clause can catch: a child process reads the file
+# first, so such a file is one error line instead of a crashed import.
+_PROBE = "import sys, ezc3d; ezc3d.c3d(sys.argv[1])"
+PROBE_TIMEOUT_S = 120.0
+
+
+def _probe(path: Path) -> None:
+    """SourceError when reading ``path`` with ezc3d kills the reading process."""
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE, str(path)],
+            capture_output=True,
+            timeout=PROBE_TIMEOUT_S,
+        )
+    except subprocess.TimeoutExpired:
+        raise source_error(
+            path, f"ezc3d did not read the file within {PROBE_TIMEOUT_S:g} s"
+        ) from None
+    if done.returncode < 0:
+        raise source_error(
+            path,
+            f"not a readable C3D file (ezc3d crashed reading it, signal {-done.returncode}; "
+            "check the ANALOG:SCALE and ANALOG:OFFSET parameters)",
+        )
+
+
 def _open(path: Path):
     ezc3d = import_driver("ezc3d", "c3d", "c3d", "ezc3d (C3D reader)")
+    _probe(path)
     try:
         return ezc3d.c3d(str(path))
     except Exception as exc:  # ezc3d raises RuntimeError / IOError from C++
