@@ -241,12 +241,14 @@ def html(built) -> str:
 # -- structure -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_html_has_every_section_in_order(html):
     positions = [html.find(f'<section id="{s}"') for s in SECTIONS]
     assert all(p >= 0 for p in positions), dict(zip(SECTIONS, positions, strict=True))
     assert positions == sorted(positions)
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_html_embeds_every_figure_as_svg(html):
     for fig_id in FIGURE_IDS:
         block = re.search(rf'<figure id="{fig_id}">(.*?)</figure>', html, re.S)
@@ -261,6 +263,7 @@ def test_html_embeds_every_figure_as_svg(html):
     assert not re.search(r'(src|href)="(https?:|file:|/)', html)
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_summary_lists_exclusions_first(html):
     summary_html = html[html.find('<section id="summary"') : html.find('<section id="methods"')]
     excl = summary_html.find('id="table-exclusions"')
@@ -273,6 +276,7 @@ def test_summary_lists_exclusions_first(html):
     assert "emg-mains" in html[html.find('<section id="qc"') :]
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_tables_qc_and_provenance_rendered(html):
     for table_id in (
         "table-kinematics",
@@ -359,6 +363,7 @@ def _pdf_text(path: Path) -> str:
     pytest.skip("no PDF text extractor: install pypdf (dev dependency) or poppler's pdftotext")
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_pdf_exists_and_its_text_is_extractable(built):
     data = built.pdf.read_bytes()
     assert data.startswith(b"%PDF-")
@@ -378,6 +383,7 @@ def test_pdf_exists_and_its_text_is_extractable(built):
         assert expected in text, expected
 
 
+@pytest.mark.slow  # renders the whole report (HTML and PDF) once per module
 def test_outputs_written_atomically(built):
     assert built.html.name == "report.html" and built.pdf.name == "report.pdf"
     leftovers = [p.name for p in built.html.parent.iterdir() if p.name.endswith(".tmp")]
