@@ -334,10 +334,7 @@ def run_study(
     progress.start("statistics", 1)
     # Statistics depend only on three tables and the protocol: reuse them when all are unchanged.
     stats_cache = Cache(cache_root, protocol.sha256)
-    stats_inputs = [
-        hashlib.sha256(texts[n].encode()).hexdigest()
-        for n in ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv")
-    ]
+    stats_inputs = _text_hashes(texts, ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv"))
     stats_tables, stats_qc = stats_cache.get_or_compute(
         "statistics",
         stats_inputs,
@@ -345,10 +342,7 @@ def run_study(
     )
     spm = protocol.statistics.spm
     if spm is not None and spm.enabled:
-        spm_inputs = [
-            hashlib.sha256(texts[n].encode()).hexdigest()
-            for n in ("trajectories.csv", "emg_profiles.csv")
-        ]
+        spm_inputs = _text_hashes(texts, ("trajectories.csv", "emg_profiles.csv"))
         spm_tables, spm_qc = stats_cache.get_or_compute(
             "spm", spm_inputs, lambda: analysis.cohort_spm(tables, protocol)
         )
@@ -384,7 +378,7 @@ def run_study(
         write_parquet_tables(out_dir / "tables", tables, {n: u for n, (_, u) in wide.items()})
     else:  # no stale Parquet from an earlier run beside these CSVs
         for name in tables:
-            (out_dir / "tables" / name.replace(".csv", ".parquet")).unlink(missing_ok=True)
+            (out_dir / "tables" / _parquet_name(name)).unlink(missing_ok=True)
     result = RunResult(
         study=study,
         protocol=protocol,
@@ -405,14 +399,23 @@ def run_study(
         )
         progress.advance("report.html + report.pdf")
         progress.finish()
-    outputs = [f"tables/{name}" for name in sorted(tables)]
+    written = [f"tables/{name}" for name in sorted(tables)]
     if parquet:
-        outputs += [f"tables/{name.replace('.csv', '.parquet')}" for name in sorted(tables)]
+        written += [f"tables/{_parquet_name(name)}" for name in sorted(tables)]
     if report:
-        outputs += ["report.html", "report.pdf"]
-        outputs += [f"figures/{f.name}" for f in sorted((out_dir / "figures").glob("*"))]
-    manifest.write(out_dir, inputs, options, outputs)
+        written += ["report.html", "report.pdf"]
+        written += [f"figures/{f.name}" for f in sorted((out_dir / "figures").glob("*"))]
+    manifest.write(out_dir, inputs, options, written)
     return result
+
+
+def _text_hashes(texts: dict[str, str], names: tuple[str, ...]) -> list[str]:
+    """sha256 of each named table's CSV text: the inputs of a cached cohort step."""
+    return [hashlib.sha256(texts[n].encode()).hexdigest() for n in names]
+
+
+def _parquet_name(csv_name: str) -> str:
+    return csv_name.removesuffix(".csv") + ".parquet"
 
 
 def _manifest_key(study, protocol, file_hashes, study_qc, report, representative, formats=("csv",)):

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from pipeline.protocol import load_protocol
 from pipeline.report import figure_registry
 from pipeline.report.build import build_report
-from pipeline.report.figure_output import render, render_all
+from pipeline.report.figure_output import render, render_all, write_figure_files
 from pipeline.report.figure_registry import FigureContext, ReportFigure
 from pipeline.report.table_layout import PAGE_WIDTH_PT, column_widths, split_table
 
@@ -78,6 +78,16 @@ def test_parallel_rendering_gives_the_same_bytes():
 def test_rendering_an_empty_figure():
     empty = render(ReportFigure("e", "1", "t", "c", partial(lambda: None)))
     assert (empty.svg, empty.pdf, empty.png, empty.width_in) == (None, None, None, 0.0)
+
+
+def test_a_figure_no_longer_drawn_leaves_no_files(tmp_path):
+    figs = [ReportFigure(f"f{n}", str(n), "t", "c", partial(_custom_figure, n)) for n in (3, 4)]
+    write_figure_files(tmp_path, render_all(figs))
+    (tmp_path / "notes.md").write_text("kept")  # not a figure file
+    write_figure_files(tmp_path, render_all(figs[:1]))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "f3.pdf", "f3.png", "f3.svg", "f3.txt", "notes.md",
+    ]  # fmt: skip
 
 
 # -- table widths ------------------------------------------------------------------------------

@@ -305,16 +305,7 @@ def test_real_xdf_empty_streams_reported_not_fatal(real_data):
 def test_real_xdf_import_command(real_data, tmp_path, capsys):
     src = real_data / "xdf" / "minimal.xdf"
     before = src.stat().st_mtime_ns
-    argv = [
-        "import",
-        str(src),
-        "--subject",
-        "sub-01",
-        "--task",
-        "cor",
-        "--out",
-        str(tmp_path / "s"),
-    ]
+    argv = _import_argv(src, "cor", tmp_path / "s")
     assert main(argv + ["--allow-missing"]) == 0
     out = capsys.readouterr().out
     assert "unmapped: minimal.xdf: stream 'SendDataC'" in out
@@ -345,6 +336,11 @@ def _exact_xdf_map(root: Path) -> Path:
     return path
 
 
+def _import_argv(src: Path, task: str, out: Path) -> list[str]:
+    """``exocompat import SRC --subject sub-01 --task TASK --out OUT``."""
+    return ["import", str(src), "--subject", "sub-01", "--task", task, "--out", str(out)]
+
+
 def _one_line_error(argv, capsys, *needles):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
@@ -372,32 +368,14 @@ def test_truncated_xdf(tmp_path, capsys):
     )
     bad = tmp_path / "bad.xdf"
     bad.write_bytes(good.read_bytes()[: len(good.read_bytes()) // 2])
-    argv = [
-        "import",
-        str(bad),
-        "--subject",
-        "sub-01",
-        "--task",
-        "mvc-TD",
-        "--out",
-        str(tmp_path / "s"),
-    ]
+    argv = _import_argv(bad, "mvc-TD", tmp_path / "s")
     _one_line_error(argv, capsys, "bad.xdf", "XDF")
 
 
 def test_csv_missing_column(tmp_path, capsys):
     src = tmp_path / "robot.csv"
     src.write_text("time_s,theta1,theta2\n0.0,0.1,0.2\n")
-    argv = [
-        "import",
-        str(src),
-        "--subject",
-        "sub-01",
-        "--task",
-        "cor",
-        "--out",
-        str(tmp_path / "s"),
-    ]
+    argv = _import_argv(src, "cor", tmp_path / "s")
     _one_line_error(argv, capsys, "robot.csv", "missing column 'theta3'", "/robot/joints")
 
 
@@ -411,16 +389,7 @@ def test_c3d_without_analogs(tmp_path, capsys):
     src = tmp_path / "points.c3d"
     with open(src, "wb") as fh:
         w.write(fh)
-    argv = [
-        "import",
-        str(src),
-        "--subject",
-        "sub-01",
-        "--task",
-        "mvc-TD",
-        "--out",
-        str(tmp_path / "s"),
-    ]
+    argv = _import_argv(src, "mvc-TD", tmp_path / "s")
     _one_line_error(argv, capsys, "points.c3d", "no analog channels")
 
 
@@ -432,8 +401,8 @@ def test_c3d_that_crashes_ezc3d_is_one_error_line(tmp_path, capsys):
     src = tmp_path / "noscale.c3d"
     with open(src, "wb") as fh:
         w.write(fh)
-    argv = ["import", str(src), "--subject", "sub-01", "--task", "mvc-TD"]
-    _one_line_error([*argv, "--out", str(tmp_path / "s")], capsys, "noscale.c3d", "ezc3d crashed")
+    argv = _import_argv(src, "mvc-TD", tmp_path / "s")
+    _one_line_error(argv, capsys, "noscale.c3d", "ezc3d crashed")
 
 
 # -- round trips on a synthetic study ----------------------------------------------------------

@@ -64,6 +64,10 @@ class RenderedFigure:
         return f"Figure {self.number}. {self.title}. {self.caption}\n"
 
 
+#: What write_figure_files writes per figure.
+FILE_SUFFIXES = (".svg", ".pdf", ".png", ".txt")
+
+
 def _save(fig: Figure, fmt: str) -> bytes:
     buf = io.BytesIO()
     dpi = PNG_DPI if fmt == "png" else 72
@@ -98,7 +102,9 @@ def render_all(figures: Sequence[ReportFigure], jobs: int = 1) -> list[RenderedF
 
 def write_figure_files(folder: str | os.PathLike, figures: Sequence[RenderedFigure]) -> list[Path]:
     """Write ``folder/<id>.svg``, ``.pdf``, ``.png`` and ``.txt`` (caption) of each drawn figure
-    (atomically); figures without data get no files. Returns the paths written."""
+    (atomically); figures without data get no files. Figure files of an earlier report that this
+    one no longer has are removed, so the folder holds exactly this report's figures. Returns the
+    paths written."""
     folder = Path(folder)
     written = []
     for f in figures:
@@ -109,4 +115,11 @@ def write_figure_files(folder: str | os.PathLike, figures: Sequence[RenderedFigu
             written.append(folder / f"{f.fig_id}.{ext}")
         write_text(folder / f"{f.fig_id}.txt", f.caption_text)
         written.append(folder / f"{f.fig_id}.txt")
+    for stale in set(_figure_files(folder)) - set(written):
+        stale.unlink()
     return written
+
+
+def _figure_files(folder: Path) -> list[Path]:
+    """The figure files (svg, pdf, png, txt) in ``folder``; none if it does not exist."""
+    return [p for p in folder.glob("*") if p.is_file() and p.suffix in FILE_SUFFIXES]
