@@ -24,11 +24,13 @@ cost.
      assumptions hold, the RFT test on smooth Gaussian null fields of that FWHM.
 
 Run: .venv/bin/python bench/spm.py [--seeds 20] [--null-seeds 100] [--null-pipeline-seeds 1]
+     [--null-pipeline-log FILE]   (resumable: seeds already in FILE are not run again)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -235,23 +237,58 @@ def _nominal(columns, alpha: float, a: float) -> float:
     return 1.0 - np.prod([1.0 - (alpha if c[-1] == OMNIBUS else a) for c in columns])
 
 
-def bench_null_pipeline(n_seeds: int, s: SpmSettings) -> None:
-    """Null cohort seeds through `exocompat run` (measurement chain included): every family.
+def _seed_hits(seed: int) -> pd.Series | None:
+    """One null seed generated and run through `exocompat run`: which tests had a cluster;
+    None when the generator cannot simulate the seed (its robot model raises ValueError)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        study, out = Path(tmp) / "study", Path(tmp) / "out"
+        try:
+            generate_study(NULL_COHORT, SUBJECTS, seed, study, jobs=2)
+        except ValueError as e:
+            print(f"null, through the pipeline: seed {seed} not generated: {e}", flush=True)
+            return None
+        result = run_study(study, out, jobs=2, use_cache=False, report=False)
+    return _hits(result.tables["spm_clusters.csv"])
 
-    A seed the generator cannot simulate (its robot model raises ValueError, e.g. a GH centre
-    out of the locked chain's reach) is reported and left out of the rates.
+
+def _read_log(log: Path) -> dict[int, dict | None]:
+    """Seeds already run (JSON lines of {seed, hits}: test key joined by '|' -> bool)."""
+    if not log.is_file():
+        return {}
+    done = {}
+    for line in log.read_text().splitlines():
+        if line.strip():
+            row = json.loads(line)
+            done[row["seed"]] = row["hits"]
+    return done
+
+
+def bench_null_pipeline(n_seeds: int, s: SpmSettings, log: Path | None = None) -> None:
+    """Null cohort seeds 1..``n_seeds`` through `exocompat run` (measurement chain included):
+    every family. With ``log``, each seed's result is appended to that JSON-lines file as it
+    finishes and seeds already in it are not run again, so a long run can be resumed.
+
+    A seed the generator cannot simulate (e.g. a GH centre out of the locked chain's reach) is
+    reported and left out of the rates.
     """
-    rows = []
+    done = _read_log(log) if log is not None else {}
     for seed in range(1, n_seeds + 1):
-        with tempfile.TemporaryDirectory() as tmp:
-            study, out = Path(tmp) / "study", Path(tmp) / "out"
-            try:
-                generate_study(NULL_COHORT, SUBJECTS, seed, study, jobs=2)
-            except ValueError as e:
-                print(f"null, through the pipeline: seed {seed} not generated: {e}")
-                continue
-            result = run_study(study, out, jobs=2, use_cache=False, report=False)
-        rows.append(_hits(result.tables["spm_clusters.csv"]))
+        if seed in done:
+            continue
+        hits = _seed_hits(seed)
+        done[seed] = None if hits is None else {"|".join(k): bool(v) for k, v in hits.items()}
+        if log is not None:
+            with log.open("a") as f:
+                f.write(json.dumps({"seed": seed, "hits": done[seed]}) + "\n")
+        print(f"null, through the pipeline: seed {seed} done", flush=True)
+    rows = [
+        pd.Series({tuple(k.split("|")): v for k, v in h.items()})
+        for seed, h in sorted(done.items())
+        if seed <= n_seeds and h is not None
+    ]
+    skipped = [seed for seed, h in sorted(done.items()) if seed <= n_seeds and h is None]
+    if skipped:
+        print(f"null, through the pipeline: seeds not generated: {skipped}")
     if rows:
         label = "null, through the pipeline"
         report_rates(pd.DataFrame(rows), len(rows), s, label, per_test=False)
@@ -362,6 +399,11 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--null-seeds", type=int, default=100)
     ap.add_argument("--null-pipeline-seeds", type=int, default=1, help="null seeds, full run")
+    ap.add_argument(
+        "--null-pipeline-log",
+        type=Path,
+        help="JSON-lines file of per-seed results: appended as seeds finish, resumed from",
+    )
     ap.add_argument("--ideal-fields", type=int, default=300, help="Gaussian reference fields")
     ap.add_argument("--no-pipeline", action="store_true", help="skip the full-pipeline run")
     args = ap.parse_args()
@@ -371,7 +413,7 @@ def main() -> None:
     if not args.no_pipeline:
         bench_pipeline(s)
     if args.null_pipeline_seeds:
-        bench_null_pipeline(args.null_pipeline_seeds, s)
+        bench_null_pipeline(args.null_pipeline_seeds, s, args.null_pipeline_log)
     if args.null_seeds:
         bench_null(args.null_seeds, s, args.ideal_fields)
 
