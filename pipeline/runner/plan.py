@@ -1,0 +1,118 @@
+"""A study's work as a plan: per-trial tasks with their real dependencies, run by an executor.
+
+A study kind turns the trials it found into a list of ``Task`` (``StudyKind.plan``): for the
+shoulder-compatibility study calib, cor and the MVC trials, then every task trial (which needs
+them), then the subject's metrics (which need the task trials). An executor runs the list and
+returns every task's ``TaskResult``; which executor (one process, a local pool, a Dask cluster)
+never changes a result, because the tables are assembled in plan order, not completion order.
+
+Contract of a task's ``fn``: a module-level function (so worker processes and Dask can pickle
+it), called as ``fn(*task.args, *[results[d].payload for d in task.deps])``, returning a
+``TaskResult``. It must not raise for an expected fault: the kind's guard turns a fault into qc
+rows and a ``None`` payload, which dependents receive as ``None``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass
+class TaskResult:
+    """What a task returns: table rows, the payload its dependents get, bookkeeping.
+
+    ``rows`` maps a table name (``kinematics.csv``) to its new rows; ``tracebacks`` are the
+    unexpected errors met (for ``errors.log``); ``cache_hits``/``cache_misses`` count the result
+    store's answers.
+    """
+
+    rows: dict[str, list[dict]] = field(default_factory=dict)
+    payload: Any = None
+    tracebacks: list[str] = field(default_factory=list)
+    cache_hits: int = 0
+    cache_misses: int = 0
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: usually one trial of one subject, or one subject's metrics.
+
+    ``key`` is unique in the study (``"sub-01/calib"``); ``subject`` groups a subject's tasks
+    (progress is reported per subject); ``deps`` are keys of earlier tasks of the plan whose
+    payloads are appended to ``args``, in that order.
+    """
+
+    key: str
+    subject: str
+    fn: Callable[..., TaskResult]
+    args: tuple = ()
+    deps: tuple[str, ...] = ()
+
+
+def check_plan(tasks: Sequence[Task]) -> None:
+    """Raise ValueError unless keys are unique and every dependency is an earlier task."""
+    seen: set[str] = set()
+    for t in tasks:
+        if t.key in seen:
+            raise ValueError(f"plan: task {t.key!r} appears twice")
+        missing = [d for d in t.deps if d not in seen]
+        if missing:
+            raise ValueError(f"plan: task {t.key!r} depends on {missing}, not earlier tasks")
+        seen.add(t.key)
+
+
+def call(task: Task, dep_payloads: Iterable[Any]) -> TaskResult:
+    """Run one task with its dependencies' payloads."""
+    return task.fn(*task.args, *dep_payloads)
+
+
+def run_serial(tasks: Sequence[Task]) -> dict[str, TaskResult]:
+    """Run ``tasks`` in plan order in this process: the reference every executor must equal."""
+    check_plan(tasks)
+    results: dict[str, TaskResult] = {}
+    for t in tasks:
+        results[t.key] = call(t, [results[d].payload for d in t.deps])
+    return results
+
+
+def by_subject(tasks: Sequence[Task]) -> dict[str, list[Task]]:
+    """The plan split per subject, each part in plan order (subjects in first-seen order)."""
+    groups: dict[str, list[Task]] = {}
+    for t in tasks:
+        groups.setdefault(t.subject, []).append(t)
+    return groups
+
+
+def run_local(
+    tasks: Sequence[Task],
+    *,
+    jobs: int = 1,
+    on_subject_done: Callable[[str], None] | None = None,
+) -> dict[str, TaskResult]:
+    """Run ``tasks`` in ``jobs`` local worker processes, one subject's tasks per process call.
+
+    Dependencies must stay within a subject (the local pool ships a subject's tasks together).
+    ``on_subject_done(subject)`` is called in subject order as each finishes.
+    """
+    check_plan(tasks)
+    groups = by_subject(tasks)
+    subject_of = {t.key: t.subject for t in tasks}
+    for t in tasks:
+        if any(subject_of[d] != t.subject for d in t.deps):
+            raise ValueError(f"plan: task {t.key!r} depends on another subject's task")
+    done = on_subject_done or (lambda subject: None)
+    results: dict[str, TaskResult] = {}
+    if jobs <= 1 or len(groups) <= 1:
+        for subject, group in groups.items():
+            results.update(run_serial(group))
+            done(subject)
+        return results
+    with ProcessPoolExecutor(max_workers=min(jobs, len(groups))) as pool:
+        futures = {s: pool.submit(run_serial, g) for s, g in groups.items()}
+        for subject, future in futures.items():
+            results.update(future.result())
+            done(subject)
+    return results
