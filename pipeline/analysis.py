@@ -963,11 +963,15 @@ def cohort_statistics(
     """stats_kinematics.csv, stats_emg.csv and stats_cor_tracking.csv from the per-subject
     tables, plus qc rows."""
     st = protocol.statistics
-    kin, qc_k = compare_kinematics(tables["kinematics.csv"], alpha=st.alpha)
+    kin, qc_k = compare_kinematics(
+        tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality
+    )
     emg, qc_e = compare_emg(
         tables["emg_peaks.csv"], alpha=st.alpha, adjust=st.adjust, normality=st.emg_normality
     )
-    cor, qc_c = compare_cor_tracking(tables["cor_tracking.csv"], alpha=st.alpha)
+    cor, qc_c = compare_cor_tracking(
+        tables["cor_tracking.csv"], alpha=st.alpha, normality=st.kinematic_normality
+    )
     out = {"stats_kinematics.csv": kin, "stats_emg.csv": emg, "stats_cor_tracking.csv": cor}
     return out, [*qc_k, *qc_e, *qc_c]
 

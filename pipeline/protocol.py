@@ -222,7 +222,7 @@ class SpmStatistics:
 @dataclass(frozen=True)
 class Statistics:
     alpha: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    kinematic_normality: Literal["differences"]
+    kinematic_normality: Literal["differences", "conditions"]
     emg_normality: Literal["conditions", "residuals"]
     adjust: Literal["bonf", "holm"]
     # Optional table: a protocol without [statistics.spm] runs no SPM step.

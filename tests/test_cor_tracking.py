@@ -295,7 +295,7 @@ def _cor_table():
 
 def test_stats_follow_the_paired_rule_and_skip_the_lag():
     table = _cor_table()
-    stats, qc = compare_cor_tracking(table, alpha=0.05)
+    stats, qc = compare_cor_tracking(table, alpha=0.05, normality="differences")
     assert list(stats["quantity"]) == ["static_offset", "dynamic_rms"] or set(
         stats["quantity"]
     ) == {"static_offset", "dynamic_rms"}

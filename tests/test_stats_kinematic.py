@@ -72,13 +72,15 @@ def rank_biserial_ref(d: np.ndarray) -> float:
 
 
 def only_row(table):
-    stats_, qc = kinematic.compare_kinematics(table, alpha=0.05)
+    stats_, qc = kinematic.compare_kinematics(table, alpha=0.05, normality="differences")
     assert len(stats_) == 1
     return stats_.iloc[0], qc
 
 
 def test_columns_are_the_contract():
-    stats_, _ = kinematic.compare_kinematics(kin_table(UNLOCKED_N8, LOCKED_N8), alpha=0.05)
+    stats_, _ = kinematic.compare_kinematics(
+        kin_table(UNLOCKED_N8, LOCKED_N8), alpha=0.05, normality="differences"
+    )
     assert list(stats_.columns) == [
         "task",
         "metric",
@@ -115,6 +117,24 @@ def test_normal_branch_n8_paired_t():
     assert row["median_locked"] == pytest.approx(ml, **TOL)
     assert row["change_pct"] == pytest.approx(100 * (ml - mu) / mu, **TOL)
     assert qc == []
+
+
+def test_normality_mode_decides_the_branch():
+    """statistics.kinematic_normality: normal differences of two skewed conditions (one subject
+    far above the others in both) are a paired t under "differences", a Wilcoxon under
+    "conditions"; normality_p is the smaller per-condition Shapiro-Wilk p."""
+    unlocked = np.array([1.0, 1.2, 0.9, 1.1, 1.0, 1.3, 0.95, 20.0])
+    locked = unlocked + (LOCKED_N8 - UNLOCKED_N8)
+    table = kin_table(unlocked, locked)
+    by_diff, _ = kinematic.compare_kinematics(table, alpha=0.05, normality="differences")
+    by_cond, _ = kinematic.compare_kinematics(table, alpha=0.05, normality="conditions")
+    sw = min(stats.shapiro(unlocked).pvalue, stats.shapiro(locked).pvalue)
+    assert sw < 0.05 < stats.shapiro(locked - unlocked).pvalue
+    assert by_diff.iloc[0]["test"] == "paired-t"
+    assert by_cond.iloc[0]["test"] == "wilcoxon"
+    assert by_cond.iloc[0]["normality_p"] == pytest.approx(sw, **TOL)
+    with pytest.raises(ValueError, match="normality must be one of"):
+        kinematic.compare_kinematics(table, alpha=0.05, normality="residuals")
 
 
 def test_sign_follows_locked_minus_unlocked():
@@ -209,7 +229,9 @@ def test_missing_subject_is_dropped_with_qc():
 
 
 def test_fewer_than_three_subjects_no_test_and_qc():
-    stats_, qc = kinematic.compare_kinematics(kin_table([1.0, 2.0], [2.0, 3.5]), alpha=0.05)
+    stats_, qc = kinematic.compare_kinematics(
+        kin_table([1.0, 2.0], [2.0, 3.5]), alpha=0.05, normality="differences"
+    )
     assert stats_.empty and list(stats_.columns) == list(kinematic.COLUMNS)
     assert [q["code"] for q in qc] == ["stats-too-few-subjects"]
 
@@ -218,7 +240,7 @@ def test_duplicate_rows_raise():
     table = kin_table(UNLOCKED_N8, LOCKED_N8)
     table = pd.concat([table, table.iloc[[3]]], ignore_index=True)
     with pytest.raises(StageError) as err:
-        kinematic.compare_kinematics(table, alpha=0.05)
+        kinematic.compare_kinematics(table, alpha=0.05, normality="differences")
     assert err.value.code == "stats-duplicate-rows"
     assert "never averaged" in str(err.value)
 
@@ -232,8 +254,8 @@ def test_axis_nan_and_empty_string_are_the_same_and_output_is_deterministic():
     rom_base = rom[rom.condition == "unlocked"].assign(condition="baseline", value=90.0)
     full_a = pd.concat([gh, a, rom, rom_base], ignore_index=True)
     full_b = pd.concat([rom_base, b, gh, rom], ignore_index=True).sample(frac=1, random_state=3)
-    sa, _ = kinematic.compare_kinematics(full_a, alpha=0.05)
-    sb, _ = kinematic.compare_kinematics(full_b, alpha=0.05)
+    sa, _ = kinematic.compare_kinematics(full_a, alpha=0.05, normality="differences")
+    sb, _ = kinematic.compare_kinematics(full_b, alpha=0.05, normality="differences")
     assert sa.to_csv(index=False) == sb.to_csv(index=False)
     assert list(zip(sa.task, sa.metric, sa.axis, strict=True)) == [
         ("abd-frontal", "limb_angle_rmse", ""),
@@ -280,6 +302,8 @@ def test_unknown_condition_and_missing_column_raise():
     table = kin_table(UNLOCKED_N8, LOCKED_N8)
     table.loc[0, "condition"] = "HIL-locked"
     with pytest.raises(StageError, match="unknown condition"):
-        kinematic.compare_kinematics(table, alpha=0.05)
+        kinematic.compare_kinematics(table, alpha=0.05, normality="differences")
     with pytest.raises(StageError, match="lacks column"):
-        kinematic.compare_kinematics(table.drop(columns="unit"), alpha=0.05)
+        kinematic.compare_kinematics(
+            table.drop(columns="unit"), alpha=0.05, normality="differences"
+        )

@@ -87,7 +87,7 @@ def cohort():
     e = _emg(np.c_[base, base + jitter, base * 1.456 + jitter], "abd-frontal", "TD")
     flat = _emg(np.c_[base, base + jitter, base - jitter], "flex-sagittal", "TD")
     peaks = pd.concat([e, flat], ignore_index=True)
-    s_kin, _ = kinematic.compare_kinematics(kin, alpha=0.05)
+    s_kin, _ = kinematic.compare_kinematics(kin, alpha=0.05, normality="differences")
     s_emg, _ = emg.compare_emg(peaks, alpha=0.05, adjust="bonf", normality="conditions")
     return kin, peaks, s_kin, s_emg
 

@@ -39,14 +39,8 @@ class ImuDevice:
 
 
 @dataclass(frozen=True)
-class MotorDevice:
-    model: str
-
-
-@dataclass(frozen=True)
 class Devices:
     imu: ImuDevice
-    motor: MotorDevice
 
 
 @dataclass(frozen=True)
@@ -57,7 +51,6 @@ class Induction:
     frequencies_hz: tuple[float, ...] = field(metadata=_rng(0, 5, lo_open=True))
     cycles: int = field(metadata=_rng(1, None))
     conditions: tuple[str, ...]
-    out_of_plane_rotation_deg: float = field(metadata=_rng(0, 90))
 
 
 @dataclass(frozen=True)
@@ -65,7 +58,6 @@ class Arm:
     """The passive arm as a one-DOF pendulum about the shoulder axis."""
 
     mass_kg: float = field(metadata=_rng(0, None, lo_open=True))
-    length_m: float = field(metadata=_rng(0, None, lo_open=True))
     com_distance_m: float = field(metadata=_rng(0, None, lo_open=True))
     inertia_kgm2: float = field(metadata=_rng(0, None, lo_open=True))
     source: str
@@ -184,8 +176,6 @@ def check_rules(p: ArmswingProtocol, file: Path) -> None:
     if len(set(ind.conditions)) != len(ind.conditions):
         _fail(file, "induction.conditions", "conditions must be distinct")
     arm = p.arm
-    if arm.com_distance_m > arm.length_m:
-        _fail(file, "arm.com_distance_m", f"must be <= arm.length_m ({arm.length_m})")
     if arm.inertia_kgm2 < arm.mass_kg * arm.com_distance_m**2:
         _fail(
             file,

@@ -156,7 +156,12 @@ def methods_paragraphs(protocol: Protocol) -> list[str]:
         f"Statistics used a significance level α = {_num(st.alpha)}. Normality was assessed with "
         "the Shapiro-Wilk test (normal when p ≥ α). Kinematic metrics were compared between "
         "HIL-unlocked and HIL-locked with a paired t-test (effect size Cohen's d_z) when the "
-        "paired differences were normal, otherwise with the Wilcoxon signed-rank test (effect "
+        + (
+            "paired differences were normal"
+            if st.kinematic_normality == "differences"
+            else "values of both conditions were normal"
+        )
+        + ", otherwise with the Wilcoxon signed-rank test (effect "
         "size matched-pairs rank-biserial r). EMG peaks were compared across the three "
         "conditions with a one-way repeated-measures ANOVA (Mauchly's sphericity test, "
         "Greenhouse-Geisser correction when rejected; effect size partial η²) followed by paired "

@@ -5,7 +5,8 @@ does not reject normality). When normality cannot be tested (fewer than 3 values
 the rank-based branch is used and ``normality_p`` is NaN.
 
 Two conditions (:func:`compare_pair`), paired over subjects, d = second - first:
-    Shapiro-Wilk on d; normal -> paired t-test (statistic t, effect Cohen's d_z), otherwise
+    normality test chosen by ``normality`` (see :data:`PAIR_NORMALITY_MODES`: Shapiro-Wilk on d,
+    or on each condition); normal -> paired t-test (statistic t, effect Cohen's d_z), otherwise
     Wilcoxon signed-rank test (statistic min(R+, R-), effect matched-pairs rank-biserial r).
 
 Three conditions (:func:`compare_repeated`), within subjects:
@@ -47,6 +48,13 @@ FRIEDMAN = "friedman"
 #: ``"residuals"``: the n*k residuals of the additive model y_ij - mean_i - mean_j + grand mean
 #: (the errors whose normality the rANOVA assumes), pooled in one test; ``normality_p`` is its p.
 NORMALITY_MODES = ("conditions", "residuals")
+
+#: What Shapiro-Wilk tests before the two-condition choice.
+#: ``"differences"``: the n paired differences d (the errors whose normality the paired t-test
+#: assumes); ``normality_p`` is its p.
+#: ``"conditions"``: each condition's n values separately (the plain reading of Pan et al.'s
+#: "check the data normality"); normal only if both p >= alpha; ``normality_p`` is the smaller.
+PAIR_NORMALITY_MODES = ("differences", "conditions")
 
 #: Minimum subjects for any test (Shapiro-Wilk needs 3).
 MIN_SUBJECTS = 3
@@ -92,17 +100,28 @@ def _shapiro_or_nan(values: np.ndarray) -> float:
     return engine.shapiro_p(v)
 
 
-def pair_normality_p(first: np.ndarray, second: np.ndarray) -> float:
-    """Shapiro-Wilk p of the paired differences second - first (NaN if not testable)."""
-    return _shapiro_or_nan(np.asarray(second, float) - np.asarray(first, float))
+def _smallest_p(columns) -> float:
+    """The smallest Shapiro-Wilk p of several samples; NaN if any is not testable."""
+    ps = [_shapiro_or_nan(c) for c in columns]
+    return float("nan") if any(np.isnan(ps)) else float(min(ps))
+
+
+def pair_normality_p(first: np.ndarray, second: np.ndarray, normality: str) -> float:
+    """Shapiro-Wilk p for two paired ``(n,)`` samples under ``normality``
+    (see :data:`PAIR_NORMALITY_MODES`; NaN if not testable)."""
+    first, second = np.asarray(first, float), np.asarray(second, float)
+    if normality == "differences":
+        return _shapiro_or_nan(second - first)
+    if normality == "conditions":
+        return _smallest_p((first, second))
+    raise ValueError(f"normality must be one of {PAIR_NORMALITY_MODES}, not {normality!r}")
 
 
 def repeated_normality_p(values: np.ndarray, normality: str) -> float:
     """Shapiro-Wilk p for a ``(n, k)`` matrix under ``normality`` (see :data:`NORMALITY_MODES`)."""
     y = np.asarray(values, float)
     if normality == "conditions":
-        ps = [_shapiro_or_nan(y[:, j]) for j in range(y.shape[1])]
-        return float("nan") if any(np.isnan(ps)) else float(min(ps))
+        return _smallest_p(y.T)
     if normality == "residuals":
         resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + y.mean()
         # the residuals of a perfectly additive matrix are zero up to rounding
@@ -124,9 +143,10 @@ def _two_sample(first, second, parametric: bool) -> tuple[str, float, float, flo
 
 
 def compare_pair(
-    first: np.ndarray, second: np.ndarray, *, alpha: float, comparison: str = ""
+    first: np.ndarray, second: np.ndarray, *, alpha: float, normality: str, comparison: str = ""
 ) -> ComparisonResult:
-    """Paired comparison of ``second`` against ``first`` (both ``(n,)``, same subject order).
+    """Paired comparison of ``second`` against ``first`` (both ``(n,)``, same subject order);
+    ``normality`` is one of :data:`PAIR_NORMALITY_MODES`.
 
     Requires n >= :data:`MIN_SUBJECTS` (the caller reports smaller groups as qc).
     """
@@ -138,7 +158,7 @@ def compare_pair(
         )
     if first.size < MIN_SUBJECTS:
         raise ValueError(f"a paired test needs at least {MIN_SUBJECTS} subjects, got {first.size}")
-    norm_p = pair_normality_p(first, second)
+    norm_p = pair_normality_p(first, second, normality)
     test, stat, p, eff, eff_name = _two_sample(first, second, is_normal(norm_p, alpha))
     return ComparisonResult(comparison, first.size, norm_p, test, stat, p, p, eff, eff_name)
 

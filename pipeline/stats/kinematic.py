@@ -6,7 +6,8 @@ not apply. Every task x metric x axis with values is compared, unlocked against 
 (``limb_angle_rmse``, ``gh_rmse``, ``trunk_rmse`` and ``limb_angle_rom``; baseline rows of
 ``limb_angle_rom`` are described but not tested).
 
-Rule (see :mod:`pipeline.stats.decision`): Shapiro-Wilk on d = locked - unlocked at ``alpha``;
+Rule (see :mod:`pipeline.stats.decision`): Shapiro-Wilk at ``alpha`` on d = locked - unlocked
+(``normality = "differences"``) or on each condition's values (``"conditions"``);
 paired t (effect Cohen's d_z) if normal, else Wilcoxon signed-rank (effect rank-biserial r).
 Positive t, d_z and r mean larger values when locked. ``median_unlocked``, ``median_locked`` and
 ``change_pct = 100 (median_locked - median_unlocked) / median_unlocked`` use the tested
@@ -56,13 +57,15 @@ def _label(metric: str, axis: str) -> str:
 
 
 def compare_kinematics(
-    table: pd.DataFrame, *, alpha: float
+    table: pd.DataFrame, *, alpha: float, normality: str
 ) -> tuple[pd.DataFrame, list[dict[str, str]]]:
     """Unlocked vs locked test for every task x metric x axis of ``table``.
 
     Args:
         table: tidy kinematics table (module docstring).
         alpha: significance level of the Shapiro-Wilk decision (protocol ``[statistics]``).
+        normality: what Shapiro-Wilk tests, one of ``decision.PAIR_NORMALITY_MODES`` (protocol
+            ``statistics.kinematic_normality``).
 
     Returns:
         ``(stats, qc)``: ``stats`` has exactly :data:`COLUMNS` (stats_kinematics.csv), sorted by
@@ -81,7 +84,7 @@ def compare_kinematics(
         )  # fmt: skip
         if values is None:
             continue
-        res = decision.compare_pair(values[:, 0], values[:, 1], alpha=alpha)
+        res = decision.compare_pair(values[:, 0], values[:, 1], alpha=alpha, normality=normality)
         if not np.isfinite(res.p):
             qc.append(
                 _table.qc_record(
