@@ -664,9 +664,11 @@ def _task_clocks(
             _trigger_qc(rows, trig, joints)
             digital = rec.stream("/emg/digital")
             emg_sync = sync.sync_trigger(
-                np.unique(trig.time_s[trig.data[:, 0] > 0.5]),  # a repeated event is one edge
+                # a repeated event is one edge
+                np.unique(trig.time_s[trig.data[:, 0] >= protocol.sync.trigger_threshold]),
                 digital.time_s,
                 digital.data[:, 0],
+                threshold=protocol.sync.trigger_threshold,
                 pair_tolerance_s=protocol.sync.pair_tolerance_s,
             )
         _sync_row(rows, "robot", "emg", emg_sync)

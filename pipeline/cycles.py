@@ -33,10 +33,11 @@ class Cycles:
 
     @classmethod
     def from_signal(
-        cls, time_s, signal, boundaries_s, *, channels=None, n_points: int = 101, keep=None
+        cls, time_s, signal, boundaries_s, *, n_points: int, channels=None, keep=None
     ) -> Cycles:
         """Cut ``signal`` ``(n,)`` or ``(n, k)`` sampled at ``time_s`` ``(n,)`` (s) at
-        ``boundaries_s`` (s, same clock). ``channels`` defaults to ``"0"``, ``"1"``, ..."""
+        ``boundaries_s`` (s, same clock) into ``n_points`` per cycle (the protocol's
+        ``movement.cycle_points``). ``channels`` defaults to ``"0"``, ``"1"``, ..."""
         sig = np.asarray(signal, dtype=np.float64)
         sig = sig[:, None] if sig.ndim == 1 else sig
         b = np.asarray(boundaries_s, dtype=np.float64)

@@ -153,6 +153,7 @@ class SyncSettings:
     """Clock alignment (Pan et al. 2023 III-B); parameters of ``pipeline.stages.sync``."""
 
     electromechanical_delay_s: float = field(metadata=_rng(0, 1))
+    trigger_threshold: float = field(metadata=_rng(0, 1, lo_open=True))
     pair_tolerance_s: float = field(metadata=_rng(0, None, lo_open=True))
     grid_hz: float = field(metadata=_rng(0, None, lo_open=True))
     smooth_s: float = field(metadata=_rng(0, None))
@@ -364,15 +365,10 @@ def _convert(file: Path, key: str, value: Any, tp: Any, rng=None) -> Any:
     return value
 
 
-# Fields filled from elsewhere in the protocol rather than from their own table.
-_DERIVED = {EmgSettings: {"cycle_points"}}
-
-
 def _build(file: Path, prefix: str, table: dict, cls: type) -> Any:
     """Build ``cls`` from a TOML table. Every field is required: no default is taken from code."""
     hints = typing.get_type_hints(cls)
-    derived = _DERIVED.get(cls, set())
-    spec = [f for f in fields(cls) if not f.metadata.get("internal") and f.name not in derived]
+    spec = [f for f in fields(cls) if not f.metadata.get("internal")]
     known = {f.name for f in spec}
     errors = [
         f"{file}:{f'{prefix}.{k}' if prefix else k}: unknown key (expected one of: "
@@ -563,7 +559,6 @@ def load_protocol(name_or_path: str | Path, base: Path | None = None) -> Protoco
         module.check_rules(proto, path)
     else:
         proto = _build(path, "", table, Protocol)
-        proto = replace(proto, emg=replace(proto.emg, cycle_points=proto.movement.cycle_points))
         _check_rules(proto, path)
     return replace(proto, path=path.resolve(), sha256=hashlib.sha256(raw).hexdigest())
 

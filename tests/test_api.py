@@ -105,7 +105,7 @@ def test_cycles_from_signal_by_hand():
     assert len(df) == 10 and df["percent"].iloc[4] == 100.0 and df["t_end_s"].iloc[9] == 3.0
     np.testing.assert_allclose(df.loc[df["cycle"] == 2, "a"], c.epochs[1, :, 0])
     with pytest.raises(ValueError, match="channel names"):
-        pipeline.Cycles.from_signal(t, sig, [0.0, 1.0], channels=("a",))
+        pipeline.Cycles.from_signal(t, sig, [0.0, 1.0], n_points=5, channels=("a",))
 
 
 def test_cycles_from_segmentation_match_the_stage():
@@ -113,12 +113,23 @@ def test_cycles_from_segmentation_match_the_stage():
     t = np.arange(0.0, 3.0 + 12 * period + 3.0, 1 / fs)
     a = np.clip(t - 3.0, 0.0, 12 * period)
     theta = 45.0 * (1 - np.cos(2 * np.pi * a / period))
-    seg = segment.segment_repetitions(t, theta, period_s=period, n_expected=12, n_keep=10)
+    m = load_protocol("nesm-gamma").movement
+    seg = segment.segment_repetitions(
+        t,
+        theta,
+        period_s=period,
+        n_expected=12,
+        n_keep=10,
+        boundary="min",
+        prominence_fraction=m.prominence_fraction,
+    )
     keep = np.ones(10, bool)
     keep[4] = False
-    c = pipeline.Cycles.from_segmentation(seg, t, theta, keep=keep)
+    c = pipeline.Cycles.from_segmentation(seg, t, theta, n_points=m.cycle_points, keep=keep)
     np.testing.assert_array_equal(c.boundaries_s, seg.boundaries_s)
-    direct = segment.cycle_stats(segment.time_normalise(t, theta, seg.boundaries_s), keep)
+    direct = segment.cycle_stats(
+        segment.time_normalise(t, theta, seg.boundaries_s, m.cycle_points), keep
+    )
     np.testing.assert_array_equal(c.stats().mean[:, 0], direct.mean)
     assert c.stats().n_used == 9 and c.to_dataframe()["excluded"].sum() == 101
     np.testing.assert_allclose(c.boundaries_s, 3.0 + period * np.arange(2, 13), atol=1 / fs)
@@ -196,7 +207,8 @@ def test_cycles_of_a_loaded_stream_from_the_trial_boundaries(one_trial):
     _, rec, results = one_trial
     task = results[-1]
     joints = rec.stream("/robot/joints")  # the robot is the reference clock of this trial
-    cycles = pipeline.Cycles.from_stream(joints, task.boundaries_s, keep=task.keep)
+    pts = load_protocol("nesm-gamma").movement.cycle_points
+    cycles = pipeline.Cycles.from_stream(joints, task.boundaries_s, n_points=pts, keep=task.keep)
     assert cycles.n_cycles == 10 and cycles.epochs.shape == (10, 101, len(joints.channels))
     # each cycle starts and ends at the rest pose: the limb angle's first and last points agree
     theta = np.rad2deg(task.payload.means.theta_rad)

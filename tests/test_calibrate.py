@@ -8,7 +8,10 @@ from scipy.spatial.transform import Rotation
 
 from pipeline import rotations as rot
 from pipeline.errors import StageError
+from pipeline.protocol import load_protocol
 from pipeline.stages import calibrate as cal
+
+MIN_INLIERS = load_protocol("nesm-gamma").calibration.min_inlier_fraction
 
 # Known geometry: T_S_O (field generator in the robot frame) and T_B_O (from "CAD").
 R_SO = Rotation.from_euler("zyx", [30, -10, 5], degrees=True)
@@ -39,7 +42,14 @@ def _cal_samples(n=200, seed=0, n_outliers=10):
 
 def test_static_average_rejects_outliers():
     p, q, valid = _cal_samples()
-    st = cal.average_static_pose(p, q, valid, max_position_dev_m=0.003, max_angle_dev_deg=2.0)
+    st = cal.average_static_pose(
+        p,
+        q,
+        valid,
+        max_position_dev_m=0.003,
+        max_angle_dev_deg=2.0,
+        min_inlier_fraction=MIN_INLIERS,
+    )
     assert st.n_rejected >= 10 and st.n_used + st.n_rejected == 197
     assert np.linalg.norm(st.position_m - T_B_S[:3, 3]) < 1e-4
     assert rot.relative_angle(st.quaternion, rot.matrix_to_quat(T_B_S[:3, :3])) < np.deg2rad(0.05)
@@ -49,7 +59,14 @@ def test_static_average_rejects_outliers():
 
 def test_calibration_maps_tracker_poses_to_frame_o():
     p, q, valid = _cal_samples(seed=1)
-    st = cal.average_static_pose(p, q, valid, max_position_dev_m=0.003, max_angle_dev_deg=2.0)
+    st = cal.average_static_pose(
+        p,
+        q,
+        valid,
+        max_position_dev_m=0.003,
+        max_angle_dev_deg=2.0,
+        min_inlier_fraction=MIN_INLIERS,
+    )
     c = cal.calibrate_tracker(st, T_B_O)
     np.testing.assert_allclose(c.T_S_O, T_S_O, atol=2e-3)
     # a sensor at a known O pose, as the tracker would see it in S
@@ -92,10 +109,17 @@ def test_moving_sensor_is_rejected():
     p = np.cumsum(rng.normal(0, 0.002, (100, 3)), axis=0)  # random walk: not static
     q = np.tile([1.0, 0, 0, 0], (100, 1))
     with pytest.raises(StageError) as err:
-        cal.average_static_pose(p, q, max_position_dev_m=0.003, max_angle_dev_deg=2.0)
+        cal.average_static_pose(
+            p, q, max_position_dev_m=0.003, max_angle_dev_deg=2.0, min_inlier_fraction=MIN_INLIERS
+        )
     assert err.value.code == "calib-static-unstable"
     with pytest.raises(StageError) as err:
         cal.average_static_pose(
-            p, q, np.zeros(100, bool), max_position_dev_m=0.003, max_angle_dev_deg=2.0
+            p,
+            q,
+            np.zeros(100, bool),
+            max_position_dev_m=0.003,
+            max_angle_dev_deg=2.0,
+            min_inlier_fraction=MIN_INLIERS,
         )
     assert err.value.code == "calib-static-unstable"

@@ -9,24 +9,13 @@ from scipy.signal import butter, sosfiltfilt
 from pipeline.errors import StageError
 from pipeline.protocol import load_protocol
 from pipeline.stages.emg_filters import emg_envelope
-from pipeline.stages.emg_mvc import ContractionSettings, detect_contractions, mvc_from_trial
+from pipeline.stages.emg_mvc import detect_contractions, mvc_from_trial
 
 REFERENCE = load_protocol("nesm-gamma")
 
 FS = 1000.0
 EMG = REFERENCE.emg  # the reference protocol's [emg] table
-DETECT = ContractionSettings(
-    expected_count=3,
-    expected_duration_s=5.0,
-    rest_percentile=10.0,
-    active_percentile=99.0,
-    on_fraction=0.3,
-    off_fraction=0.15,
-    min_duration_s=1.0,
-    merge_gap_s=0.5,
-    duration_tolerance=0.5,
-    min_contrast=3.0,
-)
+DETECT = REFERENCE.mvc.contraction_settings()
 
 
 def mvc_trial(amplitudes_v, contraction_s=5.0, rest_s=5.0, seed=0):

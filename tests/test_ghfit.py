@@ -10,7 +10,10 @@ from scipy.spatial.transform import Rotation
 
 from pipeline import rotations as rot
 from pipeline.errors import StageError
+from pipeline.protocol import load_protocol
 from pipeline.stages import ghfit
+
+REFINE = load_protocol("nesm-gamma").gh_fit.refine
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 SPHERES = SHARED / "real-data" / "sphere-scans"
@@ -71,7 +74,7 @@ def test_noisy_octant_sweep_recovers_centre():
     am_p, am_q, ua_s, _ = _in_tracker(_octant_sweep(), seed=1, noise_m=0.001)
     pts = ghfit.ua_in_am(am_p, am_q, ua_s)
     pts[::37] = np.nan  # dropouts are ignored
-    fit = ghfit.fit_sphere(pts, min_span_deg=60, min_minor_span_deg=40)
+    fit = ghfit.fit_sphere(pts, min_span_deg=60, min_minor_span_deg=40, refine=REFINE)
     assert np.linalg.norm(fit.center_m - GH_AM) < 0.002
     assert abs(fit.radius_m - ARM_R) < 0.0015
     assert 0.0007 < fit.residual_rms_m < 0.0013  # ~1 mm noise
@@ -100,7 +103,7 @@ def test_small_or_flat_sweep_is_refused(az, el, why):
     u = _directions(np.ravel(az), np.ravel(el))
     pts = GH_AM + ARM_R * u + rng.normal(0, 0.0005, u.shape)
     with pytest.raises(StageError) as err:
-        ghfit.fit_sphere(pts, min_span_deg=60, min_minor_span_deg=40)
+        ghfit.fit_sphere(pts, min_span_deg=60, min_minor_span_deg=40, refine=REFINE)
     assert err.value.code == "cor-span-too-small", why
     assert "need 60 x 40 deg" in str(err.value)
 
@@ -111,7 +114,7 @@ def test_real_sphere_scans_radius():
         pytest.skip(f"real sphere scans absent: {SPHERES}")
     for f in files:
         pts = np.loadtxt(f)
-        fit = ghfit.fit_sphere(pts, min_span_deg=30, min_minor_span_deg=30)
+        fit = ghfit.fit_sphere(pts, min_span_deg=30, min_minor_span_deg=30, refine=REFINE)
         # The scanned reference spheres measure 100 mm across (50 mm radius): the fit gives
         # 50.00-50.07 mm with ~0.1 mm residual RMS on all three scans.
         assert fit.radius_m * 1e3 == pytest.approx(50.0, abs=0.15), f.name

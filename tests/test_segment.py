@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from pipeline.errors import StageError
+from pipeline.protocol import load_protocol
 from pipeline.stages import segment as seg
+
+MOVEMENT = load_protocol("nesm-gamma").movement  # the reference protocol's [movement] table
+PROM = MOVEMENT.prominence_fraction
 
 FS = 40.0
 PERIOD = seg.repetition_period_s(24.0, 1.0)  # one repetition per beat: 2.5 s
@@ -36,7 +40,9 @@ def test_repetition_period():
 @pytest.mark.parametrize("noise_deg, dwell_s, tol_s", [(0.0, 0.0, 1 / FS), (0.3, 0.4, 0.1)])
 def test_boundaries_match_truth(noise_deg, dwell_s, tol_s):
     t, ang, truth = _profile(noise_deg=noise_deg, dwell_s=dwell_s)
-    s = seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10)
+    s = seg.segment_repetitions(
+        t, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
+    )
     assert s.n_cycles == 10 and len(s.all_boundaries_s) == 13
     if dwell_s == 0:
         np.testing.assert_allclose(s.all_boundaries_s, truth, atol=tol_s)
@@ -56,7 +62,13 @@ def test_boundaries_match_truth(noise_deg, dwell_s, tol_s):
 def test_boundary_max_for_inverted_profiles():
     t, ang, truth = _profile()
     s = seg.segment_repetitions(
-        t, 90.0 - ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="max"
+        t,
+        90.0 - ang,
+        period_s=PERIOD,
+        n_expected=12,
+        n_keep=10,
+        boundary="max",
+        prominence_fraction=PROM,
     )
     np.testing.assert_allclose(s.all_boundaries_s, truth, atol=1 / FS)
 
@@ -65,19 +77,37 @@ def test_two_beats_per_repetition_still_found():
     # if the metronome paces half-repetitions the period is 5 s; segmenting with 2.5 s works
     t, ang, truth = _profile()
     t2 = t * 2  # the same profile, twice as slow
-    s = seg.segment_repetitions(t2, ang, period_s=PERIOD, n_expected=12, n_keep=10)
+    s = seg.segment_repetitions(
+        t2, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
+    )
     np.testing.assert_allclose(s.all_boundaries_s, 2 * truth, atol=2 / FS)
 
 
 def test_wrong_repetition_count():
     t, ang, _ = _profile(n_reps=11)
     with pytest.raises(StageError) as err:
-        seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10)
+        seg.segment_repetitions(
+            t,
+            ang,
+            period_s=PERIOD,
+            n_expected=12,
+            n_keep=10,
+            boundary="min",
+            prominence_fraction=PROM,
+        )
     assert err.value.code == "repetition-count"
     assert "found 11 repetitions, expected 12" in str(err.value)
     t, ang, _ = _profile(n_reps=13)
     with pytest.raises(StageError, match="found 13"):
-        seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10)
+        seg.segment_repetitions(
+            t,
+            ang,
+            period_s=PERIOD,
+            n_expected=12,
+            n_keep=10,
+            boundary="min",
+            prominence_fraction=PROM,
+        )
 
 
 def test_small_wiggles_and_sync_spike_are_not_repetitions():
@@ -85,8 +115,26 @@ def test_small_wiggles_and_sync_spike_are_not_repetitions():
     ang[(t > 1.0) & (t < 1.2)] += 60.0  # the abrupt sync movement, before start_s
     ang += 3 * np.sin(2 * np.pi * 3.1 * t)  # tremor-like wiggle, low prominence
     with pytest.raises(StageError, match="found 13"):
-        seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10, start_s=None)
-    s = seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10, start_s=2.0)
+        seg.segment_repetitions(
+            t,
+            ang,
+            period_s=PERIOD,
+            n_expected=12,
+            n_keep=10,
+            start_s=None,
+            boundary="min",
+            prominence_fraction=PROM,
+        )
+    s = seg.segment_repetitions(
+        t,
+        ang,
+        period_s=PERIOD,
+        n_expected=12,
+        n_keep=10,
+        start_s=2.0,
+        boundary="min",
+        prominence_fraction=PROM,
+    )
     assert abs(s.all_boundaries_s[-1] - truth[-1]) < 0.15
 
 
@@ -106,7 +154,7 @@ def test_time_normalise_and_stats_by_hand():
     np.testing.assert_allclose(seg.delta_trajectory(st.mean), [0.0, 1.625, 4.5])
     np.testing.assert_allclose(seg.delta_trajectory(c3[1])[0], [0.0, 0.0])
     with pytest.raises(ValueError, match="exceed"):
-        seg.time_normalise(t, x, [0.0, 5.0])
+        seg.time_normalise(t, x, [0.0, 5.0], MOVEMENT.cycle_points)
 
 
 def test_nan_cycles_never_reach_the_mean():
@@ -129,5 +177,7 @@ def test_noisy_turning_points_located_to_a_fraction_of_the_sampling(seed):
     (interior) and square-root (rest) fits are what bring the boundaries inside this bound.
     """
     t, ang, truth = _profile(noise_deg=0.2, seed=seed)
-    s = seg.segment_repetitions(t, ang, period_s=PERIOD, n_expected=12, n_keep=10)
+    s = seg.segment_repetitions(
+        t, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
+    )
     assert np.abs(s.all_boundaries_s - truth).max() < 0.040

@@ -6,7 +6,22 @@ import numpy as np
 import pytest
 
 from pipeline.errors import StageError
+from pipeline.protocol import load_protocol
 from pipeline.stages import sync
+
+SYNC = load_protocol("nesm-gamma").sync  # the reference protocol's [sync] table
+TRIGGER = dict(threshold=SYNC.trigger_threshold, pair_tolerance_s=SYNC.pair_tolerance_s)
+ABRUPT = dict(
+    grid_hz=SYNC.grid_hz,
+    smooth_s=SYNC.smooth_s,
+    window_s=SYNC.window_s,
+    max_lag_s=SYNC.max_lag_s,
+    delay_s=0.0,
+    min_snr=SYNC.min_snr,
+    ambiguity_ratio=SYNC.ambiguity_ratio,
+    separation_s=SYNC.separation_s,
+    min_correlation=SYNC.min_correlation,
+)
 
 # ------------------------------------------------------------------ trigger
 
@@ -27,7 +42,9 @@ def _emg_digital(edges_world, offset_s, drift_ppm, t0_emg, duration_s, fs=1000.0
 def test_rising_edges_midpoint():
     t = np.arange(10) * 0.001
     level = np.array([0, 0, 0, 1, 1, 0, 0, 1, 1, 1])
-    np.testing.assert_allclose(sync.rising_edges(t, level), [0.0025, 0.0065])
+    np.testing.assert_allclose(
+        sync.rising_edges(t, level, SYNC.trigger_threshold), [0.0025, 0.0065]
+    )
 
 
 def test_single_edge_offset_within_one_sample():
@@ -36,7 +53,7 @@ def test_single_edge_offset_within_one_sample():
         offset = rng.uniform(-3, 3)
         edge = 12.0 + rng.uniform(0, 1)
         t, lvl = _emg_digital([edge], offset, 0.0, t0_emg=2.0 - offset, duration_s=30)
-        res = sync.sync_trigger([edge], t, lvl)
+        res = sync.sync_trigger([edge], t, lvl, **TRIGGER)
         assert res.method == "trigger" and res.n_events == 1 and res.drift_ppm == 0.0
         assert abs(res.offset_s - offset) <= 0.0005 + 1e-12
         assert res.target_start_s == t[0]
@@ -46,12 +63,12 @@ def test_many_edges_fit_offset_and_drift():
     offset, drift = 1.2345, 80.0
     edges = 10.0 + np.arange(0, 50, 2.5) + np.random.default_rng(1).uniform(0, 0.3, 20)
     t, lvl = _emg_digital(edges, offset, drift, t0_emg=5.0, duration_s=70)
-    res = sync.sync_trigger(edges, t, lvl)
+    res = sync.sync_trigger(edges, t, lvl, **TRIGGER)
     assert res.n_events == 20 and res.quality == 1.0
     assert abs(res.offset_s - offset) < 0.0005
     assert abs(res.drift_ppm - drift) < 15.0  # 0.5 ms quantisation over ~50 s
     # the mapping reproduces the robot time of every edge to within one sample
-    mapped = sync.to_reference_time(res, sync.rising_edges(t, lvl))
+    mapped = sync.to_reference_time(res, sync.rising_edges(t, lvl, SYNC.trigger_threshold))
     assert np.max(np.abs(mapped - edges)) <= 0.001
 
 
@@ -60,7 +77,7 @@ def test_unequal_edge_counts_are_paired_by_offset():
     edges = np.array([3.0, 4.1, 6.7, 9.2, 15.0])
     # the EMG recording starts after the first robot edge
     t, lvl = _emg_digital(edges, offset, 0.0, t0_emg=3.9 - offset, duration_s=20)
-    res = sync.sync_trigger(edges, t, lvl)
+    res = sync.sync_trigger(edges, t, lvl, **TRIGGER)
     assert res.n_events == 4 and res.quality == pytest.approx(0.8)
     assert abs(res.offset_s - offset) <= 0.0005 + 1e-12
 
@@ -68,13 +85,13 @@ def test_unequal_edge_counts_are_paired_by_offset():
 def test_trigger_missing_and_ambiguous():
     t = np.arange(1000) / 1000.0
     with pytest.raises(StageError) as err:
-        sync.sync_trigger([0.5], t, np.zeros_like(t))
+        sync.sync_trigger([0.5], t, np.zeros_like(t), **TRIGGER)
     assert err.value.code == "sync-event-missing"
     # periodic edges, one fewer on the EMG side: two pairings are equally good
     edges = np.arange(1.0, 6.0)
     tt, lvl = _emg_digital(edges[:4], 0.0, 0.0, t0_emg=0.0, duration_s=8)
     with pytest.raises(StageError) as err:
-        sync.sync_trigger(edges, tt, lvl)
+        sync.sync_trigger(edges, tt, lvl, **TRIGGER)
     assert err.value.code == "sync-event-ambiguous"
 
 
@@ -131,7 +148,7 @@ def test_abrupt_movement_robot_vs_tracker_within_5ms():
             t_t,
             sync.angular_speed(t_t, q),
             search_s=(0.0, 5.0),
-            smooth_s=0.025,
+            **ABRUPT,
         )
         assert res.method == "abrupt-movement" and res.quality > 0.9
         errors.append(res.offset_s - offset)
@@ -153,7 +170,12 @@ def test_abrupt_movement_emg_burst_with_delay():
     ang = np.interp(t_trk + offset, t_fine, angle)
     q = np.column_stack([np.cos(ang / 2), 0 * ang, np.sin(ang / 2), 0 * ang])
     res = sync.sync_abrupt_movement(
-        t_emg, env, t_trk, sync.angular_speed(t_trk, q), search_s=(0, 6), delay_s=delay
+        t_emg,
+        env,
+        t_trk,
+        sync.angular_speed(t_trk, q),
+        search_s=(0, 6),
+        **{**ABRUPT, "delay_s": delay},
     )
     assert abs(res.offset_s - offset) <= 0.005
 
@@ -165,7 +187,7 @@ def test_abrupt_movement_missing_event():
     speed_t = sync.angular_speed(t_t, quiet) + np.random.default_rng(0).normal(0, 0.01, len(t_t))
     with pytest.raises(StageError) as err:
         sync.sync_abrupt_movement(
-            t_r, sync.joint_speed(t_r, joints), t_t, speed_t, search_s=(0.0, 5.0)
+            t_r, sync.joint_speed(t_r, joints), t_t, speed_t, search_s=(0.0, 5.0), **ABRUPT
         )
     assert err.value.code == "sync-event-missing"
     assert "robust SDs" in str(err.value)
@@ -176,6 +198,6 @@ def test_abrupt_movement_ambiguous_event():
     two = _pulse(t, 2.0) + _pulse(t, 3.5, amp=5.8)
     one = _pulse(t, 2.0)
     with pytest.raises(StageError) as err:
-        sync.sync_abrupt_movement(t, one, t, two, search_s=(0.0, 5.0))
+        sync.sync_abrupt_movement(t, one, t, two, search_s=(0.0, 5.0), **ABRUPT)
     assert err.value.code == "sync-event-ambiguous"
     assert "ratio 0.97" in str(err.value)

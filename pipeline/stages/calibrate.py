@@ -46,7 +46,7 @@ def average_static_pose(
     *,
     max_position_dev_m: float,
     max_angle_dev_deg: float,
-    min_inlier_fraction: float = 0.5,
+    min_inlier_fraction: float,
     stream: str = "CAL",
 ) -> StaticPose:
     """Robust mean pose of a sensor held still.

@@ -28,11 +28,11 @@ from pipeline.stages.emg_segments import true_runs
 
 @dataclass(frozen=True)
 class ContractionSettings:
-    """Parameters of the contraction detector (protocol ``[mvc]``; values below are suggestions).
+    """Parameters of the contraction detector (protocol ``[mvc]``; no defaults in code).
 
     Attributes:
-        expected_count: contractions the protocol asks for (``[mvc] contractions``, 3).
-        expected_duration_s: length of each contraction, s (``[mvc] contraction_s``, 5).
+        expected_count: contractions the protocol asks for (``[mvc] contractions``).
+        expected_duration_s: length of each contraction, s (``[mvc] contraction_s``).
         rest_percentile: percentile of the envelope taken as the rest level (0-100).
         active_percentile: percentile taken as the contraction level (0-100).
         on_fraction: start threshold, fraction of the way from rest to contraction level.
@@ -45,16 +45,16 @@ class ContractionSettings:
             otherwise the trial holds no contraction (noise alone has a small contrast).
     """
 
-    expected_count: int = 3
-    expected_duration_s: float = 5.0
-    rest_percentile: float = 10.0
-    active_percentile: float = 99.0
-    on_fraction: float = 0.3
-    off_fraction: float = 0.15
-    min_duration_s: float = 1.0
-    merge_gap_s: float = 0.5
-    duration_tolerance: float = 0.5
-    min_contrast: float = 3.0
+    expected_count: int
+    expected_duration_s: float
+    rest_percentile: float
+    active_percentile: float
+    on_fraction: float
+    off_fraction: float
+    min_duration_s: float
+    merge_gap_s: float
+    duration_tolerance: float
+    min_contrast: float
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ SEVERITIES = ("info", "warning", "error")
 
 @dataclass(frozen=True)
 class EmgQcSettings:
-    """Thresholds of the EMG checks (suggested values; the protocol should state its own).
+    """Thresholds of the EMG checks (protocol ``[emg_qc]``; no defaults in code).
 
     Attributes:
         min_rms_v: a channel whose band-passed RMS is below this is detached or dead, V
@@ -40,15 +40,15 @@ class EmgQcSettings:
         peak_warn_pct: a task peak above this % MVC gets a warning.
     """
 
-    min_rms_v: float = 1e-6
-    saturation_level: float = 0.99
-    saturation_min_run: int = 3
-    saturation_error_fraction: float = 0.01
-    mains_half_width_hz: float = 1.0
-    mains_ratio_limit: float = 0.1
-    welch_segment_s: float = 1.0
-    dropped_error_fraction: float = 0.2
-    peak_warn_pct: float = 150.0
+    min_rms_v: float
+    saturation_level: float
+    saturation_min_run: int
+    saturation_error_fraction: float
+    mains_half_width_hz: float
+    mains_ratio_limit: float
+    welch_segment_s: float
+    dropped_error_fraction: float
+    peak_warn_pct: float
 
 
 def qc_record(severity: str, code: str, message: str, muscle: str | None) -> dict:

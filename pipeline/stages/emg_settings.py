@@ -1,8 +1,8 @@
 """Settings of the EMG chain (protocol table ``[emg]``) and their checks against a stream's rate.
 
-The field names match the keys of the protocol's ``[emg]`` table; the values written below are the
-reference study's (Pan et al. 2023, III-E-3) and only document what the protocol file is expected to say.
-The protocol loader builds this dataclass; stages never fall back on these values silently.
+The field names match the keys of the protocol's ``[emg]`` table; their values come only from the
+protocol file (``protocols/nesm-gamma.toml`` has the reference study's, Pan et al. IEEE TNSRE 2023
+III-E-3). The protocol loader builds this dataclass; no field has a default in code.
 """
 
 from __future__ import annotations
@@ -47,21 +47,18 @@ class EmgSettings:
             samples (see ``pipeline.stages.emg_filters.envelope_window_samples``).
         peak_top_fraction: the per-cycle peak is the mean of this fraction of the largest % MVC
             values of the cycle (0.05 = top 5 %).
-        cycle_points: number of points of a time-normalised cycle (101 = 0, 1, ..., 100 %).
         edge_exclusion_s: samples closer than this to a gap (dropped block) are marked invalid,
-            because forward-backward filters and the moving average are not settled there. Not a
-            key of the reference protocol (added by this stage; 0.1 s = one envelope window).
+            because forward-backward filters and the moving average are not settled there, s.
     """
 
-    bandpass_hz: tuple[float, float] = (20.0, 450.0)
-    bandpass_order: int = 2
-    notch_hz: float = 50.0
-    notch_q: float = 30.0
-    notch_harmonics: int = 0
-    envelope_window_s: float = 0.1
-    peak_top_fraction: float = 0.05
-    cycle_points: int = 101
-    edge_exclusion_s: float = 0.1
+    bandpass_hz: tuple[float, float]
+    bandpass_order: int
+    notch_hz: float
+    notch_q: float
+    notch_harmonics: int
+    envelope_window_s: float
+    peak_top_fraction: float
+    edge_exclusion_s: float
 
 
 def _fail(key: str, value, rule: str, rate_hz: float | None = None) -> EmgSettingsError:
@@ -142,8 +139,5 @@ def check_settings(settings: EmgSettings, rate_hz: float) -> None:
     check_window(settings.envelope_window_s, rate_hz)
     if not 0.0 < settings.peak_top_fraction <= 1.0:
         raise _fail("peak_top_fraction", settings.peak_top_fraction, "must be in (0, 1]")
-    cp = settings.cycle_points
-    if isinstance(cp, bool) or not isinstance(cp, int) or cp < 2:
-        raise _fail("cycle_points", cp, "must be an integer >= 2")
     if not (math.isfinite(settings.edge_exclusion_s) and settings.edge_exclusion_s >= 0):
         raise _fail("edge_exclusion_s", settings.edge_exclusion_s, "must be >= 0 s")

@@ -117,7 +117,7 @@ def fit_sphere(
     *,
     min_span_deg: float,
     min_minor_span_deg: float,
-    refine: bool = True,
+    refine: bool,
 ) -> SphereFit:
     """Centre and radius of the sphere through ``points (n, 3)`` (m), NaN rows ignored.
 

@@ -65,8 +65,8 @@ def segment_repetitions(
     period_s: float,
     n_expected: int,
     n_keep: int,
-    boundary: str = "min",
-    prominence_fraction: float = 0.5,
+    boundary: str,
+    prominence_fraction: float,
     start_s: float | None = None,
     stream: str = "limb angle",
 ) -> Segmentation:
@@ -198,7 +198,7 @@ def _edge_boundary(y, lo: int, hi: int, tol: float, from_end: bool) -> int:
     return lo + int(cand[-1] if from_end else cand[0])
 
 
-def time_normalise(time_s, signal, boundaries_s, n_points: int = 101) -> np.ndarray:
+def time_normalise(time_s, signal, boundaries_s, n_points: int) -> np.ndarray:
     """Resample each cycle ``[b_i, b_i+1]`` of ``signal`` at ``n_points`` evenly spaced times.
 
     time_s: ``(n,)`` s; signal: ``(n,)`` or ``(n, k)``; boundaries_s: ``(n_cycles + 1,)`` s in the

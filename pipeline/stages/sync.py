@@ -30,6 +30,7 @@ from scipy.signal import find_peaks
 
 from pipeline import rotations as rot
 from pipeline.errors import StageError
+from pipeline.stages.xcorr import parabolic_vertex
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,9 @@ def to_reference_time(result: SyncResult, t_target) -> np.ndarray:
 # Trigger
 
 
-def rising_edges(time_s, level, threshold: float = 0.5) -> np.ndarray:
-    """Times (s) of the rising edges of a sampled 0/1 stream ``level (n,)``.
+def rising_edges(time_s, level, threshold: float) -> np.ndarray:
+    """Times (s) of the rising edges of a sampled 0/1 stream ``level (n,)``: a sample at or above
+    ``threshold`` is high.
 
     The true edge lies between the last low and the first high sample; the midpoint of the two
     sample times is returned, so the error is at most half a sample interval.
@@ -117,14 +119,15 @@ def sync_trigger(
     target_time_s,
     target_level,
     *,
-    threshold: float = 0.5,
-    pair_tolerance_s: float = 0.005,
+    threshold: float,
+    pair_tolerance_s: float,
     fit_drift: bool = True,
 ) -> SyncResult:
     """Offset (and drift) of the EMG clock (target) against the robot clock (reference).
 
     reference_edges_s: ``(k,)`` device times (s, robot clock) of the robot's rising trigger edges.
     target_time_s, target_level: ``(n,)`` EMG digital-input sample times (s) and 0/1 levels.
+    threshold: level at or above which a digital-input sample is high.
     pair_tolerance_s: how far an edge pair may stray from a common offset (s); covers one sample
         plus the drift accumulated over the trial.
     fit_drift: fit ``drift_ppm`` when at least two edges pair (else 0).
@@ -253,11 +256,6 @@ def _find_event(name, t, x, search_s, grid_hz, smooth_s, min_snr, ambiguity_rati
     return _Event(float(grid[main]), height, float(snr), second)
 
 
-def _parabolic(y_m, y_0, y_p) -> float:
-    den = y_m - 2 * y_0 + y_p
-    return 0.0 if den == 0 else 0.5 * (y_m - y_p) / den
-
-
 def sync_abrupt_movement(
     reference_time_s,
     reference_signal,
@@ -265,15 +263,15 @@ def sync_abrupt_movement(
     target_signal,
     *,
     search_s: tuple[float, float],
-    grid_hz: float = 1000.0,
-    smooth_s: float = 0.025,
-    window_s: float = 1.0,
-    max_lag_s: float = 0.25,
-    delay_s: float = 0.0,
-    min_snr: float = 8.0,
-    ambiguity_ratio: float = 0.7,
-    separation_s: float = 0.5,
-    min_correlation: float = 0.5,
+    grid_hz: float,
+    smooth_s: float,
+    window_s: float,
+    max_lag_s: float,
+    delay_s: float,
+    min_snr: float,
+    ambiguity_ratio: float,
+    separation_s: float,
+    min_correlation: float,
 ) -> SyncResult:
     """Offset of a target clock from one abrupt event seen in two event signals.
 
@@ -327,7 +325,7 @@ def sync_abrupt_movement(
         corr[i] = np.mean(a * (b - b.mean())) / sd if sd > 0 else 0.0
     i_max = int(np.argmax(corr))
     rho = float(corr[i_max])
-    frac = _parabolic(*corr[i_max - 1 : i_max + 2]) if 0 < i_max < len(lags) - 1 else 0.0
+    frac = parabolic_vertex(*corr[i_max - 1 : i_max + 2])[0] if 0 < i_max < len(lags) - 1 else 0.0
     lag_s = (lags[i_max] + frac) * step
 
     others, _ = find_peaks(corr, distance=max(1, int(separation_s * grid_hz)))

@@ -1,7 +1,8 @@
 """Normalised cross-correlation between two equally sampled signals, with sub-sample lag.
 
 Shared by the arm-swing analysis (motor vs arm angle) and the CoR tracking stage
-(robot CoR vs P_GH, ``pipeline.stages.cor_tracking``).
+(robot CoR vs P_GH, ``pipeline.stages.cor_tracking``); the abrupt-movement sync
+(``pipeline.stages.sync``) refines its lag with the same ``parabolic_vertex``.
 
 Convention: ``r(L)`` is the Pearson correlation of x[k] with y[k + L] over a fixed window of x.
 Multi-channel signals ``(n, c)`` are correlated as one vector signal: the sums of products and

@@ -275,7 +275,7 @@ def task_trial(ctx: Context, task: str, condition: str, *, sensors: bool = True)
         e.rate_hz,
     )
     clean = subj.emg_gain_v[:, None] * act * carrier
-    env = truth.envelope(t_emg, clean.T, e.rate_hz, truth.emg_settings(p))
+    env = truth.envelope(t_emg, clean.T, e.rate_hz, p.emg)
     cycles_emg = emg_clock.from_true(analysed)
     td.emg_peaks = {
         m: truth.trial_peak(t_emg, env[:, i], 1.0, cycles_emg, p.emg.peak_top_fraction)
@@ -469,7 +469,7 @@ def mvc_trial(ctx: Context, muscle: str, *, sensors: bool = True) -> TrialData:
     )
     clean = subj.emg_gain_v[:, None] * act * carrier
     i = e.muscles.index(muscle)
-    env = truth.envelope(t_dev, clean[i][:, None], e.rate_hz, truth.emg_settings(p))[:, 0]
+    env = truth.envelope(t_dev, clean[i][:, None], e.rate_hz, p.emg)[:, 0]
     windows_dev = clock.from_true(np.array(windows))
     td.mvc = {muscle: truth.mvc_value(t_dev, env, windows_dev)}
     if not sensors:

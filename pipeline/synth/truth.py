@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.protocol import Protocol
 from pipeline.stages.emg_cycles import normalise_to_mvc, top_fraction_mean
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_settings import EmgSettings
@@ -105,21 +104,6 @@ def _row(subject, task, condition, metric, axis, value, unit) -> dict:
         "value": float(value),
         "unit": unit,
     }
-
-
-def emg_settings(protocol: Protocol) -> EmgSettings:
-    """The EMG stage settings from the protocol's [emg] table."""
-    e = protocol.emg
-    return EmgSettings(
-        bandpass_hz=e.bandpass_hz,
-        bandpass_order=e.bandpass_order,
-        notch_hz=e.notch_hz,
-        notch_q=e.notch_q,
-        notch_harmonics=e.notch_harmonics,
-        envelope_window_s=e.envelope_window_s,
-        peak_top_fraction=e.peak_top_fraction,
-        cycle_points=protocol.movement.cycle_points,
-    )
 
 
 def envelope(time_s: np.ndarray, clean: np.ndarray, rate_hz: float, settings: EmgSettings):
