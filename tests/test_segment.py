@@ -10,10 +10,17 @@ from pipeline.protocol import load_protocol
 from pipeline.stages import segment as seg
 
 MOVEMENT = load_protocol("nesm-gamma").movement  # the reference protocol's [movement] table
-PROM = MOVEMENT.prominence_fraction
 
 FS = 40.0
 PERIOD = seg.repetition_period_s(24.0, 1.0)  # one repetition per beat: 2.5 s
+
+
+def segment(t, angle, **kwargs):
+    """``segment_repetitions`` with 12 repetitions of PERIOD, the last 10 kept, minima as
+    boundaries and the reference protocol's prominence fraction, unless ``kwargs`` say otherwise."""
+    args = dict(period_s=PERIOD, n_expected=12, n_keep=10, boundary="min")
+    args["prominence_fraction"] = MOVEMENT.prominence_fraction
+    return seg.segment_repetitions(t, angle, **{**args, **kwargs})
 
 
 def _profile(n_reps=12, rest_s=3.0, noise_deg=0.0, seed=0, dwell_s=0.0, rom_deg=90.0):
@@ -40,9 +47,7 @@ def test_repetition_period():
 @pytest.mark.parametrize("noise_deg, dwell_s, tol_s", [(0.0, 0.0, 1 / FS), (0.3, 0.4, 0.1)])
 def test_boundaries_match_truth(noise_deg, dwell_s, tol_s):
     t, ang, truth = _profile(noise_deg=noise_deg, dwell_s=dwell_s)
-    s = seg.segment_repetitions(
-        t, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
-    )
+    s = segment(t, ang)
     assert s.n_cycles == 10 and len(s.all_boundaries_s) == 13
     if dwell_s == 0:
         np.testing.assert_allclose(s.all_boundaries_s, truth, atol=tol_s)
@@ -61,15 +66,7 @@ def test_boundaries_match_truth(noise_deg, dwell_s, tol_s):
 
 def test_boundary_max_for_inverted_profiles():
     t, ang, truth = _profile()
-    s = seg.segment_repetitions(
-        t,
-        90.0 - ang,
-        period_s=PERIOD,
-        n_expected=12,
-        n_keep=10,
-        boundary="max",
-        prominence_fraction=PROM,
-    )
+    s = segment(t, 90.0 - ang, boundary="max")
     np.testing.assert_allclose(s.all_boundaries_s, truth, atol=1 / FS)
 
 
@@ -77,37 +74,19 @@ def test_two_beats_per_repetition_still_found():
     # if the metronome paces half-repetitions the period is 5 s; segmenting with 2.5 s works
     t, ang, truth = _profile()
     t2 = t * 2  # the same profile, twice as slow
-    s = seg.segment_repetitions(
-        t2, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
-    )
+    s = segment(t2, ang)
     np.testing.assert_allclose(s.all_boundaries_s, 2 * truth, atol=2 / FS)
 
 
 def test_wrong_repetition_count():
     t, ang, _ = _profile(n_reps=11)
     with pytest.raises(StageError) as err:
-        seg.segment_repetitions(
-            t,
-            ang,
-            period_s=PERIOD,
-            n_expected=12,
-            n_keep=10,
-            boundary="min",
-            prominence_fraction=PROM,
-        )
+        segment(t, ang)
     assert err.value.code == "repetition-count"
     assert "found 11 repetitions, expected 12" in str(err.value)
     t, ang, _ = _profile(n_reps=13)
     with pytest.raises(StageError, match="found 13"):
-        seg.segment_repetitions(
-            t,
-            ang,
-            period_s=PERIOD,
-            n_expected=12,
-            n_keep=10,
-            boundary="min",
-            prominence_fraction=PROM,
-        )
+        segment(t, ang)
 
 
 def test_small_wiggles_and_sync_spike_are_not_repetitions():
@@ -115,26 +94,8 @@ def test_small_wiggles_and_sync_spike_are_not_repetitions():
     ang[(t > 1.0) & (t < 1.2)] += 60.0  # the abrupt sync movement, before start_s
     ang += 3 * np.sin(2 * np.pi * 3.1 * t)  # tremor-like wiggle, low prominence
     with pytest.raises(StageError, match="found 13"):
-        seg.segment_repetitions(
-            t,
-            ang,
-            period_s=PERIOD,
-            n_expected=12,
-            n_keep=10,
-            start_s=None,
-            boundary="min",
-            prominence_fraction=PROM,
-        )
-    s = seg.segment_repetitions(
-        t,
-        ang,
-        period_s=PERIOD,
-        n_expected=12,
-        n_keep=10,
-        start_s=2.0,
-        boundary="min",
-        prominence_fraction=PROM,
-    )
+        segment(t, ang, start_s=None)
+    s = segment(t, ang, start_s=2.0)
     assert abs(s.all_boundaries_s[-1] - truth[-1]) < 0.15
 
 
@@ -177,7 +138,5 @@ def test_noisy_turning_points_located_to_a_fraction_of_the_sampling(seed):
     (interior) and square-root (rest) fits are what bring the boundaries inside this bound.
     """
     t, ang, truth = _profile(noise_deg=0.2, seed=seed)
-    s = seg.segment_repetitions(
-        t, ang, period_s=PERIOD, n_expected=12, n_keep=10, boundary="min", prominence_fraction=PROM
-    )
+    s = segment(t, ang)
     assert np.abs(s.all_boundaries_s - truth).max() < 0.040
