@@ -22,7 +22,7 @@ import pandas as pd
 
 from pipeline.errors import StageError
 from pipeline.kinematics.model import cached_device_model
-from pipeline.kinematics.passive import PASSIVE_JOINTS, gh_point
+from pipeline.kinematics.passive import gh_point
 from pipeline.layout import TrialId
 from pipeline.protocol import Protocol
 from pipeline.recording.reader import load_recording
@@ -44,8 +44,6 @@ log = logging.getLogger("exocompat.analysis")  # debug: each stage's parameters 
 
 POSITION = slice(0, 3)
 QUATERNION = slice(3, 7)
-# Robot joints whose speed shows the abrupt sync movement (the active shoulder joints).
-SYNC_JOINTS = ("theta1", "theta2", "theta3")
 
 
 @dataclass(frozen=True)
@@ -123,21 +121,17 @@ def _open(source: Path | Recording, trial: TrialId, protocol: Protocol) -> Recor
     return rec
 
 
-# Topic (or topic prefix, ending "/") the analysis reads -> the protocol device whose rate_hz it
-# must run at. Other topics (an importer's extra /c3d/<point> or marker topics) are not checked.
-RATE_DEVICE = {
-    "/robot/joints": "robot",
-    "/aurora/": "aurora",
-    "/emg/raw": "emg",
-    "/emg/digital": "emg",
-}
-
-
-def _rate_device(topic: str) -> str | None:
-    for key, device in RATE_DEVICE.items():
-        if topic == key or (key.endswith("/") and topic.startswith(key)):
-            return device
-    return None
+def _rate_device(topic: str, protocol: Protocol) -> str | None:
+    """The protocol device whose ``rate_hz`` a topic the analysis reads must run at, or None
+    for other topics (an importer's extra /c3d/<point> or marker topics are not checked)."""
+    d = protocol.devices
+    if topic.startswith(d.aurora.topic_prefix):
+        return "aurora"
+    return {
+        d.robot.joints_topic: "robot",
+        d.emg.raw_topic: "emg",
+        d.emg.digital_topic: "emg",
+    }.get(topic)
 
 
 def check_rates(rec: Recording, protocol: Protocol) -> None:
@@ -146,7 +140,7 @@ def check_rates(rec: Recording, protocol: Protocol) -> None:
     ``gaps.rate_tolerance_pct``."""
     tolerance = protocol.gaps.rate_tolerance_pct / 100.0
     for topic, stream in sorted(rec.streams.items()):
-        device = _rate_device(topic)
+        device = _rate_device(topic, protocol)
         if device is None or stream.n_samples < 2:
             continue
         nominal = getattr(protocol.devices, device).rate_hz
@@ -167,8 +161,8 @@ def _window(stream: Stream, window_s: tuple[float, float]) -> np.ndarray:
     return (rel >= window_s[0]) & (rel <= window_s[1])
 
 
-def _sensor(rec: Recording, name: str) -> Stream:
-    return rec.stream(f"/aurora/{name}")
+def _sensor(rec: Recording, protocol: Protocol, name: str) -> Stream:
+    return rec.stream(protocol.devices.aurora.topic(name))
 
 
 def _trial_id(rec: Recording) -> TrialId:
@@ -185,7 +179,7 @@ def analyse_calib(source: Path | Recording, protocol: Protocol) -> Outcome:
     path = _source_path(source)
     trial = TrialId(path.name.split("_")[0], "calib")
     rec = _open(source, trial, protocol)
-    cal = _sensor(rec, protocol.devices.aurora.calibration_sensor)
+    cal = _sensor(rec, protocol, protocol.devices.aurora.calibration_sensor)
     c = protocol.calibration
     mask = _window(cal, c.static_window_s)
     static = calibrate.average_static_pose(
@@ -220,7 +214,7 @@ def analyse_cor(source: Path | Recording, protocol: Protocol) -> Outcome:
     trial = TrialId(path.name.split("_")[0], "cor")
     rec = _open(source, trial, protocol)
     a = protocol.devices.aurora
-    am, ua = _sensor(rec, a.acromion_sensor), _sensor(rec, a.arm_sensor)
+    am, ua = _sensor(rec, protocol, a.acromion_sensor), _sensor(rec, protocol, a.arm_sensor)
     n = min(am.n_samples, ua.n_samples)
     both = am.valid[:n] & ua.valid[:n]
     points = ghfit.ua_in_am(am.data[:n, POSITION], am.data[:n, QUATERNION], ua.data[:n, POSITION])
@@ -293,10 +287,10 @@ def analyse_mvc(source: Path | Recording, protocol: Protocol, muscle: str) -> Ou
     subject = path.name.split("_")[0]
     trial = TrialId(subject, f"mvc-{muscle}")
     rec = _open(source, trial, protocol)
-    emg = rec.stream("/emg/raw")
+    emg = rec.stream(protocol.devices.emg.raw_topic)
     col = emg.channels.index(muscle) if muscle in emg.channels else None
     if col is None:
-        raise StageError("emg-channel-missing", f"{path} [/emg/raw]: no channel {muscle!r}")
+        raise StageError("emg-channel-missing", f"{path} [{emg.topic}]: no channel {muscle!r}")
     env = _envelope(emg, protocol, [col])
     rows = _Rows(trial)
     single = Stream(
@@ -342,10 +336,10 @@ class _Tracker:
 
 def _tracker(rec: Recording, protocol: Protocol, rows: _Rows) -> _Tracker:
     a = protocol.devices.aurora
-    base = _sensor(rec, a.arm_sensor)
+    base = _sensor(rec, protocol, a.arm_sensor)
     position, quaternion, long_gaps = {}, {}, []
     for name in a.sensors:
-        s = _sensor(rec, name)
+        s = _sensor(rec, protocol, name)
         if s.n_samples != base.n_samples or not np.array_equal(s.time_s, base.time_s):
             raise StageError(
                 "tracker-clock", f"{rec.path} [{s.topic}]: samples not aligned with {base.topic}"
@@ -562,7 +556,7 @@ def analyse_task(
             f"{path}: not closed cleanly; {rec.recovered_messages} messages recovered",
         )
     tracker = _tracker(rec, protocol, rows)
-    raw = rec.stream("/emg/raw")
+    raw = rec.stream(protocol.devices.emg.raw_topic)
     env = _envelope(raw, protocol) if emg else None
     clocks = _task_clocks(rec, trial, protocol, tracker, raw, rows)
     means, bounds, keep, p_gh = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
@@ -609,7 +603,7 @@ def task_series(
     rec = _open(path, trial, protocol)
     rows = _Rows(trial)
     tracker = _tracker(rec, protocol, rows)
-    raw = rec.stream("/emg/raw")
+    raw = rec.stream(protocol.devices.emg.raw_topic)
     clocks = _task_clocks(rec, trial, protocol, tracker, raw, rows)
     _, bounds, keep, _ = _task_kinematics(path, protocol, calib, gh, tracker, clocks, rows)
     a = protocol.devices.aurora
@@ -633,7 +627,7 @@ def task_series(
         p_gh_m=p_gh,
         theta_t=clocks.theta_t,
         theta_rad=clocks.theta,
-        joints=rec.stream("/robot/joints") if robot else None,
+        joints=rec.stream(protocol.devices.robot.joints_topic) if robot else None,
         emg_t=clocks.emg_t,
         emg=raw,
         bounds_s=bounds,
@@ -655,14 +649,14 @@ def _task_clocks(
     links = {link.target: link for link in protocol.sync.links_for(trial.condition)}
     log.debug("sync %s: %s", trial.label, protocol.sync)
     if trial.condition in protocol.robot_conditions:
-        joints = rec.stream("/robot/joints")
+        joints = rec.stream(protocol.devices.robot.joints_topic)
         encoders = _encoders(rec.path, joints, protocol, rows)
         if links["emg"].method == "common-clock":
             emg_sync = _common_clock(rec, links["emg"], raw)
         else:
-            trig = rec.stream("/robot/trigger")
+            trig = rec.stream(protocol.devices.robot.trigger_topic)
             _trigger_qc(rows, trig, joints)
-            digital = rec.stream("/emg/digital")
+            digital = rec.stream(protocol.devices.emg.digital_topic)
             emg_sync = sync.sync_trigger(
                 # a repeated event is one edge
                 np.unique(trig.time_s[trig.data[:, 0] >= protocol.sync.trigger_threshold]),
@@ -672,9 +666,9 @@ def _task_clocks(
                 pair_tolerance_s=protocol.sync.pair_tolerance_s,
             )
         _sync_row(rows, "robot", "emg", emg_sync)
-        cols = [joints.channels.index(j) for j in SYNC_JOINTS]
+        cols = [joints.channels.index(j) for j in protocol.devices.robot.sync_joints]
         if links["aurora"].method == "common-clock":
-            trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, a.arm_sensor))
+            trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, protocol, a.arm_sensor))
         else:
             trk_sync = _abrupt(
                 protocol,
@@ -687,8 +681,10 @@ def _task_clocks(
             )
         _sync_row(rows, "robot", "aurora", trk_sync)
         enc = {
-            c: encoders.values[:, joints.channels.index(c)]
-            for c in ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
+            symbol: encoders.values[:, joints.channels.index(c)]
+            for symbol, c in zip(
+                angles.ENCODER_ANGLES, protocol.devices.robot.limb_angle_joints, strict=True
+            )
         }
         theta = angles.limb_angle_from_encoders(trial.task, **enc)
         trk_t = sync.to_reference_time(trk_sync, tracker.time_s)
@@ -702,7 +698,7 @@ def _task_clocks(
             encoders.long_gaps_s,
         )
     if links["aurora"].method == "common-clock":
-        trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, a.arm_sensor))
+        trk_sync = _common_clock(rec, links["aurora"], _sensor(rec, protocol, a.arm_sensor))
     else:
         burst_t, burst = _burst_signal(raw, protocol)
         trk_sync = _abrupt(
@@ -715,7 +711,7 @@ def _task_clocks(
             smooth_s=protocol.sync.emg_smooth_s,
         )
     _sync_row(rows, "emg", "aurora", trk_sync)
-    ua = _sensor(rec, a.arm_sensor)
+    ua = _sensor(rec, protocol, a.arm_sensor)
     q0 = angles.zero_pose(
         tracker.quaternion[a.arm_sensor][_window(ua, m.zero_pose_window_s)],
         max_angle_dev_deg=m.zero_pose_max_angle_dev_deg,
@@ -812,9 +808,11 @@ def _task_cor_tracking(rows: _Rows, rec: Recording, protocol: Protocol, p_gh, tr
     A fault here (encoder gaps over too many cycles, say) becomes a qc error for the CoR
     tracking of this trial only; its other results stand.
     """
-    joints = rec.stream("/robot/joints")
+    joints = rec.stream(protocol.devices.robot.joints_topic)
     model = cached_device_model(str(protocol.robot_model_path))
-    cor = gh_point(model, np.column_stack([joints.column(j) for j in PASSIVE_JOINTS]))
+    cor = gh_point(
+        model, np.column_stack([joints.column(j) for j in protocol.devices.robot.passive_joints])
+    )
     long_gaps = cor_tracking.encoder_long_gaps(
         joints.time_s, joints.valid, joints.nominal_rate_hz, protocol.gaps.max_fill_samples
     )

@@ -68,16 +68,16 @@ def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
     """The recording topics a trial needs for its analysis (docs/recording-format.md)."""
     if hasattr(protocol, "required_topics"):
         return protocol.required_topics(trial.task)
-    aurora = protocol.devices.aurora
+    aurora, emg, robot = protocol.devices.aurora, protocol.devices.emg, protocol.devices.robot
     if trial.task == "calib":
-        return (f"/aurora/{aurora.calibration_sensor}",)
+        return (aurora.topic(aurora.calibration_sensor),)
     if trial.task == "cor":
-        return (f"/aurora/{aurora.arm_sensor}", f"/aurora/{aurora.acromion_sensor}")
+        return (aurora.topic(aurora.arm_sensor), aurora.topic(aurora.acromion_sensor))
     if trial.task.startswith("mvc-"):
-        return ("/emg/raw",)
-    topics = tuple(f"/aurora/{s}" for s in aurora.sensors) + ("/emg/raw",)
+        return (emg.raw_topic,)
+    topics = tuple(aurora.topic(s) for s in aurora.sensors) + (emg.raw_topic,)
     if trial.condition in protocol.robot_conditions:
-        topics += ("/robot/joints", "/robot/trigger", "/emg/digital")
+        topics += (robot.joints_topic, robot.trigger_topic, emg.digital_topic)
     return topics
 
 

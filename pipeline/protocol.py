@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 from pipeline.errors import ProtocolError, StudyError
+from pipeline.protocol_keys import about
 from pipeline.stages.emg_mvc import ContractionSettings
 from pipeline.stages.emg_qc import EmgQcSettings
 from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_settings
@@ -36,71 +37,128 @@ KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
 SUBJECT_RE = re.compile(r"^sub-[A-Za-z0-9]+$")
 
 
-def _rng(lo: float | None = None, hi: float | None = None, *, lo_open=False, hi_open=False):
-    """Field metadata: numeric range rule, checked on every number of the field."""
-    return {"range": (lo, hi, lo_open, hi_open)}
-
-
 @dataclass(frozen=True)
 class ProtocolInfo:
-    name: str
-    version: str
-    kind: Literal["shoulder-compatibility", "armswing-induction"]
-    description: str
-    # Results a paper reports for this protocol (relative to the protocols folder), compared
-    # with a study's in replication.csv; "" for none.
-    reference_results: str
+    """The ``[protocol]`` table: what the file is."""
+
+    name: str = field(metadata=about("protocol name; recordings state it in their trial metadata"))
+    version: str = field(metadata=about("protocol version, written to the provenance"))
+    kind: Literal["shoulder-compatibility", "armswing-induction"] = field(
+        metadata=about("kind of study: selects the schema of the rest of the file")
+    )
+    description: str = field(metadata=about("one-line description, in the report and Parquet"))
+    reference_results: str = field(
+        metadata=about(
+            "results a paper reports for this protocol (path relative to the protocol file), "
+            'compared with a study\'s in replication.csv; "" for none'
+        )
+    )
 
 
 @dataclass(frozen=True)
 class RobotDevice:
-    model: str
-    rate_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    model_file: str
-    joints: tuple[str, ...]
-    units: tuple[str, ...]
+    """The exoskeleton's encoders (Pan et al. 2023 III-B)."""
+
+    model: str = field(metadata=about("device model, in the Methods text"))
+    rate_hz: float = field(metadata=about("nominal encoder rate", "Hz", 0, lo_open=True))
+    model_file: str = field(
+        metadata=about("DH model of the robot (path relative to the protocol file)")
+    )
+    joints: tuple[str, ...] = field(metadata=about("encoder channels, in stream order"))
+    units: tuple[str, ...] = field(metadata=about("unit of each joint channel (rad or m)"))
+    joints_topic: str = field(metadata=about("recording topic of the encoder stream"))
+    trigger_topic: str = field(
+        metadata=about("recording topic of the robot's trigger events (wired sync)")
+    )
+    sync_joints: tuple[str, ...] = field(
+        metadata=about("joints whose speed shows the abrupt sync movement")
+    )
+    limb_angle_joints: tuple[str, str, str, str, str] = field(
+        metadata=about("channels of theta_1, theta_2, theta_p2, theta_p3, theta_p4 (eq. 12)")
+    )
+    passive_joints: tuple[str, str, str, str] = field(
+        metadata=about("channels of the passive chain, in the DH model's order (robot CoR, eq. 5)")
+    )
 
 
 @dataclass(frozen=True)
 class TrackerDevice:
-    model: str
-    rate_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    sensors: tuple[str, ...]
-    calibration_sensor: str
-    trunk_sensor: str
-    arm_sensor: str
-    acromion_sensor: str
+    """The NDI Aurora electromagnetic tracker (Pan et al. 2023 III-B, III-C-1)."""
+
+    model: str = field(metadata=about("device model, in the Methods text"))
+    rate_hz: float = field(metadata=about("nominal tracker rate", "Hz", 0, lo_open=True))
+    sensors: tuple[str, ...] = field(metadata=about("sensors worn in the task trials"))
+    calibration_sensor: str = field(
+        metadata=about("sensor at the end B of the calibration link (calib trial)")
+    )
+    trunk_sensor: str = field(metadata=about("sensor on the sternum: P_Trk"))
+    arm_sensor: str = field(metadata=about("sensor on the upper arm: limb angle and sync event"))
+    acromion_sensor: str = field(metadata=about("sensor on the acromion: frame of P_GH"))
+    topic_prefix: str = field(metadata=about("sensor NAME streams on topic_prefix + NAME"))
+
+    def topic(self, sensor: str) -> str:
+        """The recording topic of one sensor's pose stream."""
+        return self.topic_prefix + sensor
 
 
 @dataclass(frozen=True)
 class EmgDevice:
-    model: str
-    rate_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    muscles: tuple[str, ...]
-    adc_limit_v: float = field(metadata=_rng(0, None, lo_open=True))
+    """The BTS FREEEMG surface EMG (Pan et al. 2023 III-B)."""
+
+    model: str = field(metadata=about("device model, in the Methods text"))
+    rate_hz: float = field(metadata=about("nominal EMG rate", "Hz", 0, lo_open=True))
+    muscles: tuple[str, ...] = field(metadata=about("EMG channels, one MVC trial each"))
+    adc_limit_v: float = field(
+        metadata=about("input range of the amplifier (saturation level)", "V", 0, lo_open=True)
+    )
+    raw_topic: str = field(metadata=about("recording topic of the raw EMG"))
+    digital_topic: str = field(
+        metadata=about("recording topic of the receiver's digital input (wired sync)")
+    )
 
 
 @dataclass(frozen=True)
 class Devices:
-    robot: RobotDevice
-    aurora: TrackerDevice
-    emg: EmgDevice
+    robot: RobotDevice = field(metadata=about("robot encoders"))
+    aurora: TrackerDevice = field(metadata=about("electromagnetic tracker"))
+    emg: EmgDevice = field(metadata=about("surface EMG"))
 
 
 @dataclass(frozen=True)
 class Movement:
     """Task trials (Pan et al. 2023 III-D): repetitions, pace, windows, segmentation."""
 
-    repetitions: int = field(metadata=_rng(1, None))
-    analysed_repetitions: int = field(metadata=_rng(1, None))
-    metronome_bpm: float = field(metadata=_rng(0, None, lo_open=True))
-    beats_per_repetition: int = field(metadata=_rng(1, None))
-    zero_pose_window_s: tuple[float, float] = field(metadata=_rng(0, None))
-    zero_pose_max_angle_dev_deg: float = field(metadata=_rng(0, None, lo_open=True))
-    sync_event_window_s: tuple[float, float] = field(metadata=_rng(0, None))
-    cycle_boundary: Literal["zero-pose", "min", "max"]
-    prominence_fraction: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    cycle_points: int = field(metadata=_rng(2, None))
+    repetitions: int = field(metadata=about("back-and-forth repetitions per trial", "", 1))
+    analysed_repetitions: int = field(
+        metadata=about("the last this many repetitions are analysed (III-E-2)", "", 1)
+    )
+    metronome_bpm: float = field(metadata=about("metronome pace", "1/min", 0, lo_open=True))
+    beats_per_repetition: int = field(metadata=about("metronome beats per repetition", "", 1))
+    zero_pose_window_s: tuple[float, float] = field(
+        metadata=about("zero-pose hold, from the stream's first sample", "s", 0)
+    )
+    zero_pose_max_angle_dev_deg: float = field(
+        metadata=about(
+            "zero-pose samples further from the medoid are outliers", "deg", 0, lo_open=True
+        )
+    )
+    sync_event_window_s: tuple[float, float] = field(
+        metadata=about("window holding the abrupt sync movement; repetitions come after", "s", 0)
+    )
+    cycle_boundary: Literal["zero-pose", "min", "max"] = field(
+        metadata=about("limb-angle turning point at which cycles start and end")
+    )
+    prominence_fraction: float = field(
+        metadata=about(
+            "a repetition's peak rises at least this fraction of the angle's range",
+            "",
+            0,
+            1,
+            lo_open=True,
+            hi_open=True,
+        )
+    )
+    cycle_points: int = field(metadata=about("points of a time-normalised cycle (0..100 %)", "", 2))
 
     @property
     def repetition_s(self) -> float:
@@ -112,17 +170,40 @@ class Movement:
 class Mvc:
     """MVC trials (Pan et al. 2023 III-C-2) and the contraction detector's parameters."""
 
-    contractions: int = field(metadata=_rng(1, None))
-    contraction_s: float = field(metadata=_rng(0, None, lo_open=True))
-    rest_s: float = field(metadata=_rng(0, None, lo_open=True))
-    rest_percentile: float = field(metadata=_rng(0, 100))
-    active_percentile: float = field(metadata=_rng(0, 100))
-    on_fraction: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    off_fraction: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    min_duration_s: float = field(metadata=_rng(0, None))
-    merge_gap_s: float = field(metadata=_rng(0, None))
-    duration_tolerance: float = field(metadata=_rng(0, None))
-    min_contrast: float = field(metadata=_rng(1, None))
+    contractions: int = field(metadata=about("MVCs per muscle", "", 1))
+    contraction_s: float = field(metadata=about("length of each MVC", "s", 0, lo_open=True))
+    rest_s: float = field(metadata=about("rest between MVCs", "s", 0, lo_open=True))
+    rest_percentile: float = field(
+        metadata=about("envelope percentile taken as the rest level", "%", 0, 100)
+    )
+    active_percentile: float = field(
+        metadata=about("envelope percentile taken as the contraction level", "%", 0, 100)
+    )
+    on_fraction: float = field(
+        metadata=about(
+            "start threshold, fraction of the way from rest to contraction level",
+            "",
+            0,
+            1,
+            lo_open=True,
+            hi_open=True,
+        )
+    )
+    off_fraction: float = field(
+        metadata=about(
+            "end threshold (hysteresis), below on_fraction", "", 0, 1, lo_open=True, hi_open=True
+        )
+    )
+    min_duration_s: float = field(metadata=about("shorter detections are discarded", "s", 0))
+    merge_gap_s: float = field(metadata=about("detections closer than this are one", "s", 0))
+    duration_tolerance: float = field(
+        metadata=about(
+            "a contraction this far (fraction) off contraction_s gets an info row", "", 0
+        )
+    )
+    min_contrast: float = field(
+        metadata=about("contraction level must be at least this multiple of the rest level", "", 1)
+    )
 
     def contraction_settings(self) -> ContractionSettings:
         """The detector settings of ``pipeline.stages.emg_mvc`` for these trials."""
@@ -142,29 +223,76 @@ class Mvc:
 
 @dataclass(frozen=True)
 class SyncLink:
-    conditions: tuple[str, ...]
-    reference: Literal["robot", "aurora", "emg"]
-    target: Literal["robot", "aurora", "emg"]
-    method: Literal["trigger", "abrupt-movement", "common-clock"]
+    """One clock mapping: ``target`` onto ``reference`` in trials of ``conditions``."""
+
+    conditions: tuple[str, ...] = field(metadata=about("conditions whose trials use this link"))
+    reference: Literal["robot", "aurora", "emg"] = field(
+        metadata=about("device whose clock is the reference")
+    )
+    target: Literal["robot", "aurora", "emg"] = field(
+        metadata=about("device mapped onto the reference clock")
+    )
+    method: Literal["trigger", "abrupt-movement", "common-clock"] = field(
+        metadata=about("how the offset is found (docs/method.md)")
+    )
 
 
 @dataclass(frozen=True)
 class SyncSettings:
     """Clock alignment (Pan et al. 2023 III-B); parameters of ``pipeline.stages.sync``."""
 
-    electromechanical_delay_s: float = field(metadata=_rng(0, 1))
-    trigger_threshold: float = field(metadata=_rng(0, 1, lo_open=True))
-    pair_tolerance_s: float = field(metadata=_rng(0, None, lo_open=True))
-    grid_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    smooth_s: float = field(metadata=_rng(0, None))
-    emg_smooth_s: float = field(metadata=_rng(0, None))
-    window_s: float = field(metadata=_rng(0, None, lo_open=True))
-    max_lag_s: float = field(metadata=_rng(0, None, lo_open=True))
-    min_snr: float = field(metadata=_rng(0, None, lo_open=True))
-    ambiguity_ratio: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    separation_s: float = field(metadata=_rng(0, None))
-    min_correlation: float = field(metadata=_rng(0, 1))
-    links: tuple[SyncLink, ...]
+    electromechanical_delay_s: float = field(
+        metadata=about("EMG burst lead over the movement it causes (robot-free trials)", "s", 0, 1)
+    )
+    trigger_threshold: float = field(
+        metadata=about(
+            "a trigger level (robot event, EMG digital sample) at or above this is high",
+            "",
+            0,
+            1,
+            lo_open=True,
+        )
+    )
+    pair_tolerance_s: float = field(
+        metadata=about(
+            "trigger edges further apart after alignment are unpaired", "s", 0, lo_open=True
+        )
+    )
+    grid_hz: float = field(
+        metadata=about(
+            "common grid of the abrupt-movement cross-correlation", "Hz", 0, lo_open=True
+        )
+    )
+    smooth_s: float = field(metadata=about("Gaussian SD applied to both event signals", "s", 0))
+    emg_smooth_s: float = field(
+        metadata=about("... when the reference is the EMG burst (noisier, broader)", "s", 0)
+    )
+    window_s: float = field(
+        metadata=about("half-width of the correlated window around the event", "s", 0, lo_open=True)
+    )
+    max_lag_s: float = field(
+        metadata=about("largest lag searched around the peak-to-peak offset", "s", 0, lo_open=True)
+    )
+    min_snr: float = field(
+        metadata=about(
+            "the event peak stands this many robust SDs above the median", "", 0, lo_open=True
+        )
+    )
+    ambiguity_ratio: float = field(
+        metadata=about(
+            "a second peak this fraction of the first makes the event ambiguous",
+            "",
+            0,
+            1,
+            lo_open=True,
+            hi_open=True,
+        )
+    )
+    separation_s: float = field(metadata=about("peaks closer than this are one event", "s", 0))
+    min_correlation: float = field(
+        metadata=about("lowest acceptable normalised cross-correlation", "", 0, 1)
+    )
+    links: tuple[SyncLink, ...] = field(metadata=about("the clock mappings, per condition"))
 
     def links_for(self, condition: str) -> tuple[SyncLink, ...]:
         """The sync links used in trials of ``condition``."""
@@ -175,59 +303,102 @@ class SyncSettings:
 class Calibration:
     """Tracker calibration (Pan et al. 2023 III-C-3, eq. 6-7)."""
 
-    T_B_O: tuple[tuple[float, ...], ...]
-    static_window_s: tuple[float, float] = field(metadata=_rng(0, None))
-    max_position_dev_m: float = field(metadata=_rng(0, None, lo_open=True))
-    max_angle_dev_deg: float = field(metadata=_rng(0, None, lo_open=True))
-    min_inlier_fraction: float = field(metadata=_rng(0, 1, lo_open=True))
+    T_B_O: tuple[tuple[float, ...], ...] = field(
+        metadata=about("pose of the calibration link's end B in the robot frame O (CAD), 4x4", "m")
+    )
+    static_window_s: tuple[float, float] = field(
+        metadata=about("CAL sensor still on the link, from the stream's first sample", "s", 0)
+    )
+    max_position_dev_m: float = field(
+        metadata=about("samples further from the medoid are outliers", "m", 0, lo_open=True)
+    )
+    max_angle_dev_deg: float = field(
+        metadata=about("... or turned further from it", "deg", 0, lo_open=True)
+    )
+    min_inlier_fraction: float = field(
+        metadata=about("fewer inliers than this: the link was not still", "", 0, 1, lo_open=True)
+    )
 
 
 @dataclass(frozen=True)
 class GhFit:
     """GH centre identification (Pan et al. 2023 III-C-4, eq. 8-9)."""
 
-    min_span_deg: float = field(metadata=_rng(0, 180, lo_open=True))
-    min_minor_span_deg: float = field(metadata=_rng(0, 180, lo_open=True))
-    refine: bool
+    min_span_deg: float = field(
+        metadata=about("a narrower sweep cannot locate the centre", "deg", 0, 180, lo_open=True)
+    )
+    min_minor_span_deg: float = field(
+        metadata=about("... nor a sweep this flat", "deg", 0, 180, lo_open=True)
+    )
+    refine: bool = field(metadata=about("geometric refinement after the algebraic fit"))
 
 
 @dataclass(frozen=True)
 class Gaps:
     """Tracker dropouts: short ones filled, long ones exclude the cycles they touch."""
 
-    max_fill_samples: int = field(metadata=_rng(0, None))
-    min_cycles: int = field(metadata=_rng(1, None))
-    rate_tolerance_pct: float = field(metadata=_rng(0, None, lo_open=True))
+    max_fill_samples: int = field(
+        metadata=about("longest dropout filled (linear / slerp); longer ones exclude cycles", "", 0)
+    )
+    min_cycles: int = field(metadata=about("fewer clean cycles left: trial excluded", "", 1))
+    rate_tolerance_pct: float = field(
+        metadata=about(
+            "a stream's rate this far from its device's rate_hz: trial excluded",
+            "%",
+            0,
+            lo_open=True,
+        )
+    )
 
 
 @dataclass(frozen=True)
 class CorTracking:
     """Robot CoR against P_GH (``pipeline.stages.cor_tracking``, docs/method.md)."""
 
-    max_lag_s: float = field(metadata=_rng(0, None, lo_open=True))  # lag searched, either sign
-    lag_min_sd_mm: float = field(metadata=_rng(0, None))  # axes moving less get no lag
-    subtract_noise: bool  # dynamic RMS corrected for white tracker noise (second differences)
+    max_lag_s: float = field(
+        metadata=about("lag searched either way, below half a repetition", "s", 0, lo_open=True)
+    )
+    lag_min_sd_mm: float = field(
+        metadata=about("axes whose CoR moves less (SD) get no lag", "mm", 0)
+    )
+    subtract_noise: bool = field(
+        metadata=about("dynamic RMS minus the tracker's white noise (second differences)")
+    )
 
 
 @dataclass(frozen=True)
 class SpmStatistics:
     """Waveform statistics (``pipeline.stats.spm``): SPM1D of the mean cycles at ``alpha``."""
 
-    enabled: bool
-    correction: Literal["bonferroni", "sidak"]  # over the three pairwise comparisons of a family
-    # of a non-parametric test; spm1d refuses more than 10000 without a force flag
-    permutations: int = field(metadata=_rng(100, 10000))
-    seed: int = field(metadata=_rng(0, 2**32 - 1))  # of the permutation draws
+    enabled: bool = field(metadata=about("run the SPM step"))
+    correction: Literal["bonferroni", "sidak"] = field(
+        metadata=about("over the three pairwise comparisons of a family")
+    )
+    # spm1d refuses more than 10000 without a force flag
+    permutations: int = field(
+        metadata=about("permutations of a non-parametric test (all when fewer)", "", 100, 10000)
+    )
+    seed: int = field(metadata=about("seed of the permutation draws", "", 0, 2**32 - 1))
 
 
 @dataclass(frozen=True)
 class Statistics:
-    alpha: float = field(metadata=_rng(0, 1, lo_open=True, hi_open=True))
-    kinematic_normality: Literal["differences", "conditions"]
-    emg_normality: Literal["conditions", "residuals"]
-    adjust: Literal["bonf", "holm"]
-    # Optional table: a protocol without [statistics.spm] runs no SPM step.
-    spm: SpmStatistics | None = field(default=None, metadata={"optional": True})
+    """Scalar statistics (Pan et al. 2023 III-F)."""
+
+    alpha: float = field(
+        metadata=about("significance level of every test", "", 0, 1, lo_open=True, hi_open=True)
+    )
+    kinematic_normality: Literal["differences", "conditions"] = field(
+        metadata=about("Shapiro-Wilk on the paired differences or on each condition (kinematics)")
+    )
+    emg_normality: Literal["conditions", "residuals"] = field(
+        metadata=about("Shapiro-Wilk on each condition or on the rANOVA residuals (EMG)")
+    )
+    adjust: Literal["bonf", "holm"] = field(metadata=about("post hoc p-value correction"))
+    # A protocol without [statistics.spm] runs no SPM step.
+    spm: SpmStatistics | None = field(
+        default=None, metadata=about("waveform statistics (optional table)", optional=True)
+    )
 
 
 @dataclass(frozen=True)
@@ -237,7 +408,7 @@ class ProtocolFile:
     ``path`` and ``sha256`` are filled by ``load_protocol``, never read from the file.
     """
 
-    protocol: ProtocolInfo
+    protocol: ProtocolInfo = field(metadata=about("what the file is"))
     path: Path = field(default=Path(), kw_only=True, metadata={"internal": True})
     sha256: str = field(default="", kw_only=True, metadata={"internal": True})
 
@@ -254,20 +425,22 @@ class ProtocolFile:
 class Protocol(ProtocolFile):
     """A validated study protocol. ``path`` and ``sha256`` identify the file it came from."""
 
-    conditions: tuple[str, ...]
-    tasks: tuple[str, ...]
-    robot_conditions: tuple[str, ...]
-    devices: Devices
-    movement: Movement
-    mvc: Mvc
-    emg: EmgSettings
-    emg_qc: EmgQcSettings
-    sync: SyncSettings
-    calibration: Calibration
-    gh_fit: GhFit
-    gaps: Gaps
-    statistics: Statistics
-    cor_tracking: CorTracking
+    conditions: tuple[str, ...] = field(metadata=about("conditions of every task (III)"))
+    tasks: tuple[str, ...] = field(metadata=about("shoulder tasks (III-D)"))
+    robot_conditions: tuple[str, ...] = field(
+        metadata=about("conditions in which the robot is worn (limb angle from its encoders)")
+    )
+    devices: Devices = field(metadata=about("the recording devices"))
+    movement: Movement = field(metadata=about("task trials"))
+    mvc: Mvc = field(metadata=about("MVC trials and contraction detector"))
+    emg: EmgSettings = field(metadata=about("EMG chain (III-E-3)"))
+    emg_qc: EmgQcSettings = field(metadata=about("EMG signal checks"))
+    sync: SyncSettings = field(metadata=about("clock alignment (III-B)"))
+    calibration: Calibration = field(metadata=about("tracker calibration (III-C-3)"))
+    gh_fit: GhFit = field(metadata=about("GH centre sphere fit (III-C-4)"))
+    gaps: Gaps = field(metadata=about("tracker and encoder dropouts"))
+    statistics: Statistics = field(metadata=about("statistics (III-F)"))
+    cor_tracking: CorTracking = field(metadata=about("robot CoR tracking of P_GH"))
 
     @property
     def reference_results_path(self) -> Path | None:
@@ -449,10 +622,29 @@ def _check_rules(p: Protocol, file: Path) -> None:
     r = p.devices.robot
     if len(r.joints) != len(r.units):
         fail("devices.robot.units", f"needs one unit per joint ({len(r.joints)})")
+    for key in ("sync_joints", "limb_angle_joints", "passive_joints"):
+        for i, j in enumerate(getattr(r, key)):
+            if j not in r.joints:
+                fail(f"devices.robot.{key}[{i}]", f"{j!r} is not one of devices.robot.joints")
     a = p.devices.aurora
     for key in ("trunk_sensor", "arm_sensor", "acromion_sensor"):
         if getattr(a, key) not in a.sensors:
             fail(f"devices.aurora.{key}", f"{getattr(a, key)!r} is not one of the sensors")
+    if not (a.topic_prefix.startswith("/") and a.topic_prefix.endswith("/")):
+        fail("devices.aurora.topic_prefix", f"must start and end with '/', got {a.topic_prefix!r}")
+    topics = {
+        "devices.robot.joints_topic": r.joints_topic,
+        "devices.robot.trigger_topic": r.trigger_topic,
+        "devices.emg.raw_topic": p.devices.emg.raw_topic,
+        "devices.emg.digital_topic": p.devices.emg.digital_topic,
+    }
+    for key, topic in topics.items():
+        if not topic.startswith("/"):
+            fail(key, f"must be a topic starting with '/', got {topic!r}")
+        elif topic.startswith(a.topic_prefix):
+            fail(key, f"must not start with devices.aurora.topic_prefix ({a.topic_prefix!r})")
+    if len(set(topics.values())) < len(topics):
+        fail("devices", f"topics must be distinct, got {sorted(topics.values())}")
 
     try:
         check_settings(p.emg, p.devices.emg.rate_hz)

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from pipeline.protocol import ProtocolFile, _fail, _rng
+from pipeline.protocol import ProtocolFile, _fail
+from pipeline.protocol_keys import about
 
 KNOWN_CONDITIONS = ("inplane", "outofplane")
 _TASK_RE = re.compile(r"^swing-(?P<int>[0-9]+)p(?P<frac>[0-9]{2})hz$")
@@ -29,64 +30,104 @@ _NAME_RE = re.compile(
 class ImuDevice:
     """The IMUs (Bloom et al. IV-A: Xsens, 60 Hz), one on the arm and one on the motor shaft."""
 
-    model: str
-    rate_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    arm_topic: str
-    motor_topic: str
-    arm_axis: tuple[float, float, float]  # swing axis in the arm IMU's own frame (unit vector)
-    motor_axis: tuple[float, float, float]  # shaft axis in the motor IMU's own frame
-    arm_sense: int = field(metadata=_rng(-1, 1))  # +1 / -1: arm IMU angle vs the arm's flexion
+    model: str = field(metadata=about("IMU model, in the recordings' device metadata"))
+    rate_hz: float = field(metadata=about("nominal IMU rate", "Hz", 0, lo_open=True))
+    arm_topic: str = field(metadata=about("recording topic of the arm IMU's pose stream"))
+    motor_topic: str = field(metadata=about("recording topic of the motor IMU's pose stream"))
+    arm_axis: tuple[float, float, float] = field(
+        metadata=about("swing axis in the arm IMU's own frame (unit vector)")
+    )
+    motor_axis: tuple[float, float, float] = field(
+        metadata=about("shaft axis in the motor IMU's own frame (unit vector)")
+    )
+    arm_sense: int = field(
+        metadata=about("+1 / -1: sense of the arm IMU's angle against the arm's flexion", "", -1, 1)
+    )
 
 
 @dataclass(frozen=True)
 class Devices:
-    imu: ImuDevice
+    imu: ImuDevice = field(metadata=about("the two IMUs"))
 
 
 @dataclass(frozen=True)
 class Induction:
     """What the motor does in each trial (Bloom et al. IV-A)."""
 
-    amplitude_deg: float = field(metadata=_rng(0, 90, lo_open=True))
-    frequencies_hz: tuple[float, ...] = field(metadata=_rng(0, 5, lo_open=True))
-    cycles: int = field(metadata=_rng(1, None))
-    conditions: tuple[str, ...]
+    amplitude_deg: float = field(
+        metadata=about("motor amplitude (half range)", "deg", 0, 90, lo_open=True)
+    )
+    frequencies_hz: tuple[float, ...] = field(
+        metadata=about("motor frequencies, one trial each (two decimals)", "Hz", 0, 5, lo_open=True)
+    )
+    cycles: int = field(metadata=about("full motor cycles analysed per trial", "", 1))
+    conditions: tuple[str, ...] = field(metadata=about("arm conditions: inplane, outofplane"))
 
 
 @dataclass(frozen=True)
 class Arm:
     """The passive arm as a one-DOF pendulum about the shoulder axis."""
 
-    mass_kg: float = field(metadata=_rng(0, None, lo_open=True))
-    com_distance_m: float = field(metadata=_rng(0, None, lo_open=True))
-    inertia_kgm2: float = field(metadata=_rng(0, None, lo_open=True))
-    source: str
+    mass_kg: float = field(metadata=about("mass of the arm", "kg", 0, lo_open=True))
+    com_distance_m: float = field(
+        metadata=about("centre of mass from the shoulder axis", "m", 0, lo_open=True)
+    )
+    inertia_kgm2: float = field(
+        metadata=about("moment of inertia about the shoulder axis", "kg m^2", 0, lo_open=True)
+    )
+    source: str = field(metadata=about("where the values come from, in the report"))
 
 
 @dataclass(frozen=True)
 class Analysis:
     """Parameters of the analysis (docs/armswing.md)."""
 
-    rest_window_s: tuple[float, float] = field(metadata=_rng(0, None))
-    min_cycle_amplitude_fraction: float = field(metadata=_rng(0, 1, lo_open=True))
-    max_frequency_error: float = field(metadata=_rng(0, 1, lo_open=True))
-    max_lag_s: float = field(metadata=_rng(0, None, lo_open=True))
-    derivative: Literal["butterworth", "savgol"]
-    lowpass_hz: float = field(metadata=_rng(0, None, lo_open=True))
-    lowpass_order: int = field(metadata=_rng(1, 8))
-    savgol_window: int = field(metadata=_rng(3, None))
-    savgol_polyorder: int = field(metadata=_rng(2, None))
-    max_invalid_fraction: float = field(metadata=_rng(0, 1))
+    rest_window_s: tuple[float, float] = field(
+        metadata=about("arm hanging still before the motor starts: the zero angle", "s", 0)
+    )
+    min_cycle_amplitude_fraction: float = field(
+        metadata=about(
+            "a motor cycle is full when its half range reaches this of the amplitude",
+            "",
+            0,
+            1,
+            lo_open=True,
+        )
+    )
+    max_frequency_error: float = field(
+        metadata=about(
+            "measured vs nominal motor frequency (fraction) before a warning",
+            "",
+            0,
+            1,
+            lo_open=True,
+        )
+    )
+    max_lag_s: float = field(
+        metadata=about("cross-correlation lags searched, either way", "s", 0, lo_open=True)
+    )
+    derivative: Literal["butterworth", "savgol"] = field(
+        metadata=about("angular acceleration by low-pass + differences or Savitzky-Golay")
+    )
+    lowpass_hz: float = field(metadata=about("Butterworth cut-off", "Hz", 0, lo_open=True))
+    lowpass_order: int = field(
+        metadata=about("Butterworth order (applied forward and backward)", "", 1, 8)
+    )
+    savgol_window: int = field(metadata=about("Savitzky-Golay window (odd), samples", "", 3))
+    savgol_polyorder: int = field(metadata=about("Savitzky-Golay polynomial order", "", 2))
+    max_invalid_fraction: float = field(
+        metadata=about("more IMU samples flagged invalid than this excludes a trial", "", 0, 1)
+    )
 
 
 @dataclass(frozen=True)
 class ArmswingProtocol(ProtocolFile):
     """A validated arm-swing induction protocol. ``path`` and ``sha256`` name its file."""
 
-    devices: Devices
-    induction: Induction
-    arm: Arm
-    analysis: Analysis
+    devices: Devices = field(metadata=about("the recording devices"))
+    induction: Induction = field(metadata=about("the motor's induction"))
+    arm: Arm = field(metadata=about("the passive arm"))
+    analysis: Analysis = field(metadata=about("analysis parameters"))
 
     def trials(self, subject: str) -> list[SwingTrial]:
         """Every trial the protocol asks of one subject (bench arm), condition-major."""

@@ -68,6 +68,11 @@ def limb_angle_from_tracker(task: str, quaternion, q0) -> np.ndarray:
     return d if task == "flex-horizontal" else np.pi / 2 - d
 
 
+#: The keyword arguments of ``limb_angle_from_encoders``: the joint angles of eq. 12, in the
+#: order of the protocol's ``devices.robot.limb_angle_joints``.
+ENCODER_ANGLES = ("theta1", "theta2", "theta_p2", "theta_p3", "theta_p4")
+
+
 def limb_angle_from_encoders(
     task: str, *, theta1=None, theta2=None, theta_p2=None, theta_p3=None, theta_p4=None
 ) -> np.ndarray:

@@ -12,11 +12,12 @@ far above MVC (the normalisation may be unreliable).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import welch
 
+from pipeline.protocol_keys import about
 from pipeline.stages.emg_segments import as_gap_array, true_runs
 
 SEVERITIES = ("info", "warning", "error")
@@ -24,31 +25,30 @@ SEVERITIES = ("info", "warning", "error")
 
 @dataclass(frozen=True)
 class EmgQcSettings:
-    """Thresholds of the EMG checks (protocol ``[emg_qc]``; no defaults in code).
+    """Thresholds of the EMG checks (protocol ``[emg_qc]``; no defaults in code). Each field's
+    meaning and unit are in its metadata (docs/protocol.md)."""
 
-    Attributes:
-        min_rms_v: a channel whose band-passed RMS is below this is detached or dead, V
-            (an attached surface electrode at rest shows a few microvolts).
-        saturation_level: fraction of the ADC limit at or above which ``|x|`` counts as clipped.
-        saturation_min_run: consecutive clipped samples that make a saturation run.
-        saturation_error_fraction: fraction of samples in runs above which the channel is unusable.
-        mains_half_width_hz: half width of the band around the mains frequency, Hz.
-        mains_ratio_limit: mains-band power / EMG-band power above this is reported.
-        welch_segment_s: Welch segment length, s (1 s gives 1 Hz resolution).
-        dropped_error_fraction: fraction of the trial lost in gaps above which the trial's EMG is
-            unusable.
-        peak_warn_pct: a task peak above this % MVC gets a warning.
-    """
-
-    min_rms_v: float
-    saturation_level: float
-    saturation_min_run: int
-    saturation_error_fraction: float
-    mains_half_width_hz: float
-    mains_ratio_limit: float
-    welch_segment_s: float
-    dropped_error_fraction: float
-    peak_warn_pct: float
+    min_rms_v: float = field(
+        metadata=about("band-passed RMS below this: detached or dead electrode", "V")
+    )
+    saturation_level: float = field(
+        metadata=about("|x| at or above this fraction of adc_limit_v counts as clipped")
+    )
+    saturation_min_run: int = field(metadata=about("consecutive clipped samples that make a run"))
+    saturation_error_fraction: float = field(
+        metadata=about("more samples in runs than this fraction: channel unusable")
+    )
+    mains_half_width_hz: float = field(
+        metadata=about("half width of the band around the mains frequency", "Hz")
+    )
+    mains_ratio_limit: float = field(
+        metadata=about("mains-band / EMG-band power above this is reported")
+    )
+    welch_segment_s: float = field(metadata=about("Welch segment length (1 s: 1 Hz bins)", "s"))
+    dropped_error_fraction: float = field(
+        metadata=about("more of the trial lost in gaps than this fraction: EMG unusable")
+    )
+    peak_warn_pct: float = field(metadata=about("task peak above this gets a warning", "% MVC"))
 
 
 def qc_record(severity: str, code: str, message: str, muscle: str | None) -> dict:

@@ -8,9 +8,10 @@ III-E-3). The protocol loader builds this dataclass; no field has a default in c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pipeline.errors import ProtocolError
+from pipeline.protocol_keys import about
 
 
 class EmgSettingsError(ProtocolError, ValueError):
@@ -31,34 +32,35 @@ class EmgSettingsError(ProtocolError, ValueError):
 class EmgSettings:
     """Parameters of the EMG chain: band-pass, notch, rectification, envelope, cycle peaks.
 
-    Attributes:
-        bandpass_hz: (low, high) cut-off frequencies of the Butterworth band-pass, Hz. They are the
-            single-pass -3 dB points; after forward-backward filtering they are -6 dB points.
-        bandpass_order: Butterworth design order (per pass). A band-pass of design order N has a
-            2N-order transfer function (N sections of second order); forward-backward filtering
-            squares the magnitude response (doubles the attenuation in dB, zero phase), so the
-            effective order is 4N (N = 2 in the reference study: 4th order per pass, 8th overall).
-        notch_hz: mains frequency, Hz (50 Hz in Europe).
-        notch_q: quality factor of the second-order IIR notch, Q = notch_hz / (-3 dB bandwidth).
-            Q = 30 gives a 1.67 Hz single-pass -3 dB bandwidth at 50 Hz (the paper gives no Q).
-        notch_harmonics: number of extra notches at 2, 3, ... times ``notch_hz`` (0 = fundamental
-            only). Each must lie below the Nyquist frequency.
-        envelope_window_s: length of the centred moving average, s. Converted to an odd number of
-            samples (see ``pipeline.stages.emg_filters.envelope_window_samples``).
-        peak_top_fraction: the per-cycle peak is the mean of this fraction of the largest % MVC
-            values of the cycle (0.05 = top 5 %).
-        edge_exclusion_s: samples closer than this to a gap (dropped block) are marked invalid,
-            because forward-backward filters and the moving average are not settled there, s.
+    Each field's meaning and unit are in its metadata (docs/protocol.md). The band edges are the
+    single-pass -3 dB points; after forward-backward filtering they are -6 dB points. A band-pass
+    of design order N has a 2N-order transfer function (N second-order sections); filtering
+    forward and backward squares the magnitude response, so the effective order is 4N (N = 2 in
+    the reference study: 4th order per pass, 8th overall). Q = 30 gives a 1.67 Hz single-pass
+    -3 dB notch bandwidth at 50 Hz (the paper gives no Q). The envelope window is converted to an
+    odd number of samples (``pipeline.stages.emg_filters.envelope_window_samples``). Samples
+    near a gap are excluded because forward-backward filters and the moving average are not
+    settled there.
     """
 
-    bandpass_hz: tuple[float, float]
-    bandpass_order: int
-    notch_hz: float
-    notch_q: float
-    notch_harmonics: int
-    envelope_window_s: float
-    peak_top_fraction: float
-    edge_exclusion_s: float
+    bandpass_hz: tuple[float, float] = field(
+        metadata=about("Butterworth band-pass (low, high), zero-lag", "Hz")
+    )
+    bandpass_order: int = field(
+        metadata=about("design order per pass (forward-backward doubles it)")
+    )
+    notch_hz: float = field(metadata=about("mains notch, second order, zero-lag", "Hz"))
+    notch_q: float = field(metadata=about("quality factor of the notch: notch_hz / bandwidth"))
+    notch_harmonics: int = field(
+        metadata=about("extra notches at 2, 3, ... x notch_hz (0: fundamental only)")
+    )
+    envelope_window_s: float = field(metadata=about("centred moving-average window", "s"))
+    peak_top_fraction: float = field(
+        metadata=about("cycle peak = mean of this top fraction of its % MVC values")
+    )
+    edge_exclusion_s: float = field(
+        metadata=about("samples this close to a dropped block are not used", "s")
+    )
 
 
 def _fail(key: str, value, rule: str, rate_hz: float | None = None) -> EmgSettingsError:
