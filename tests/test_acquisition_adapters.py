@@ -25,7 +25,14 @@ from pipeline.acquisition.device import (
 )
 from pipeline.acquisition.ndi import AuroraDevice, parse_tools, pose_row
 from pipeline.acquisition.recorder import Recorder
+from pipeline.protocol import load_protocol
 from pipeline.recording import load_recording
+
+# Rate and model of each device, from the reference protocol as the recorder passes them.
+DEVICES = load_protocol("nesm-gamma").devices
+ROBOT = dict(rate_hz=DEVICES.robot.rate_hz, model=DEVICES.robot.model)
+AURORA = dict(rate_hz=DEVICES.aurora.rate_hz, model=DEVICES.aurora.model)
+EMG = dict(rate_hz=DEVICES.emg.rate_hz, model=DEVICES.emg.model)
 
 TRIAL = {
     "subject": "sub-01",
@@ -60,7 +67,7 @@ def test_udp_packet_layout_is_the_documented_one():
 
 
 def test_udp_robot_on_loopback(tmp_path):
-    dev = udp.RobotUdpDevice(0, "127.0.0.1", rate_hz=100.0, model="NESM-gamma", serial="R-1")
+    dev = udp.RobotUdpDevice(0, "127.0.0.1", **ROBOT, serial="R-1")
     info = dev.open()
     port = dev.port
     assert [s.topic for s in info.streams] == ["/robot/joints", "/robot/trigger"]
@@ -101,7 +108,7 @@ def test_udp_port_in_use_names_the_port():
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", 0))
     try:
-        dev = udp.RobotUdpDevice(busy.getsockname()[1], "127.0.0.1")
+        dev = udp.RobotUdpDevice(busy.getsockname()[1], "127.0.0.1", **ROBOT)
         with pytest.raises(DeviceConnectionError, match="cannot listen on UDP 127.0.0.1"):
             dev.open()
     finally:
@@ -159,7 +166,7 @@ def test_aurora_dedups_frames_and_flags_missing_tools():
 
     dev = AuroraDevice(
         "/dev/ttyUSB9", ("SC", "UA", "AM"), tools={"SC": 11, "UA": 10, "AM": 12},
-        rate_hz=40.0, block_s=0.1, tracker_factory=factory,
+        **AURORA, block_s=0.1, tracker_factory=factory,
     )  # fmt: skip
     info = dev.open()
     cfg = made[0].config
@@ -194,11 +201,13 @@ def test_aurora_dedups_frames_and_flags_missing_tools():
 
 
 def test_aurora_tool_map_errors():
-    dev = AuroraDevice(None, ("SC", "UA", "AM"), tracker_factory=FakeTracker, tools={"SC": 10})
+    dev = AuroraDevice(
+        None, ("SC", "UA", "AM"), tracker_factory=FakeTracker, tools={"SC": 10}, **AURORA
+    )
     with pytest.raises(DeviceConfigError, match="no port handle given for UA, AM"):
         dev.open()
     dev = AuroraDevice(
-        None, ("SC", "UA", "AM", "CAL"), tracker_factory=FakeTracker
+        None, ("SC", "UA", "AM", "CAL"), tracker_factory=FakeTracker, **AURORA
     )  # four sensors, three tools
     with pytest.raises(DeviceConfigError, match="3 tool.* 4 sensors needed"):
         dev.open()
@@ -209,12 +218,14 @@ def test_aurora_tool_map_errors():
 
 def test_aurora_with_the_librarys_dummy_tracker(tmp_path):
     pytest.importorskip("sksurgerynditracker", reason="scikit-surgerynditracker not installed")
-    dev = AuroraDevice(None, ("CAL",), tracker_type="dummy")
+    dev = AuroraDevice(None, ("CAL",), tracker_type="dummy", **AURORA)
     with pytest.raises(DeviceConfigError, match="0 tool"):
         dev.open()  # the dummy has no tool without ROM files
     rom = tmp_path / "tool.rom"
     rom.write_bytes(b"\0")
-    dev = AuroraDevice(None, ("CAL",), tracker_type="dummy", extra_config={"romfiles": [str(rom)]})
+    dev = AuroraDevice(
+        None, ("CAL",), tracker_type="dummy", extra_config={"romfiles": [str(rom)]}, **AURORA
+    )
     with dev:
         dev.start()
         blocks = dev.read(0.0) + dev.read(0.0) + dev.drain()  # frame 0 twice: one sample
@@ -268,7 +279,7 @@ def fake_ndicapy(monkeypatch):
 
 
 def test_aurora_through_the_real_library_on_a_fake_ndicapy(fake_ndicapy):
-    dev = AuroraDevice("/dev/ttyFAKE", ("SC", "UA", "AM"), rate_hz=40.0)
+    dev = AuroraDevice("/dev/ttyFAKE", ("SC", "UA", "AM"), **AURORA)
     info = dev.open()
     assert info.extra["port_handles"] == {"SC": 10, "UA": 11, "AM": 12}
     assert info.extra["firmware"] == "AURORA Rev 010"
@@ -291,13 +302,13 @@ def test_aurora_through_the_real_library_on_a_fake_ndicapy(fake_ndicapy):
 def test_aurora_probe_failure_says_what_to_check(fake_ndicapy):
     fake_ndicapy["probe_ok"] = False
     with pytest.raises(DeviceConnectionError, match=r"/dev/ttyFAKE.*check: serial port name"):
-        AuroraDevice("/dev/ttyFAKE", ("SC",)).open()
+        AuroraDevice("/dev/ttyFAKE", ("SC",), **AURORA).open()
 
 
 def test_aurora_without_the_library_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "sksurgerynditracker.nditracker", None)
     with pytest.raises(DriverMissingError, match=r"exocompat\[ndi\]"):
-        AuroraDevice("/dev/ttyUSB0", ("SC",)).open()
+        AuroraDevice("/dev/ttyUSB0", ("SC",), **AURORA).open()
 
 
 # -- BTS FREEEMG (fake BioDAQ SDK) -----------------------------------------------------------
@@ -389,7 +400,7 @@ MUSCLES = ("TD", "MD", "AD", "PD", "PM")
 
 
 def test_freeemg_channels_trigger_and_sample_clock():
-    dev = FreeEmgDevice(MUSCLES, sdk=fake_biodaq(), scale_to_v=1.0)
+    dev = FreeEmgDevice(MUSCLES, sdk=fake_biodaq(), scale_to_v=1.0, **EMG)
     info = dev.open()
     assert info.serial == "FE-1234" and dev.digital_channel == 5
     dev.start()
@@ -413,7 +424,7 @@ def test_freeemg_channels_trigger_and_sample_clock():
 
 def test_freeemg_channel_map_and_errors():
     dev = FreeEmgDevice(("TD", "MD"), channels={"TD": 3, "MD": 1}, digital_channel=5,
-                        sdk=fake_biodaq())  # fmt: skip
+                        sdk=fake_biodaq(), **EMG)  # fmt: skip
     dev.open()
     dev.start()
     blocks = []
@@ -422,11 +433,13 @@ def test_freeemg_channel_map_and_errors():
     dev.close()
     first = next(b for b in blocks if b.topic == "/emg/raw")
     assert first.data[0].tolist() == [np.float32(4e-3), np.float32(2e-3)]
-    off = FreeEmgDevice(MUSCLES, sdk=fake_biodaq(connected=[True, True, False, True, True, True]))
+    off = FreeEmgDevice(
+        MUSCLES, sdk=fake_biodaq(connected=[True, True, False, True, True, True]), **EMG
+    )
     with pytest.raises(DeviceConfigError, match="probe.* for AD not connected"):
         off.open()
     with pytest.raises(DeviceConnectionError, match=r"Attach failed.*check: receiver USB"):
-        FreeEmgDevice(MUSCLES, sdk=fake_biodaq(attach_ok=False)).open()
+        FreeEmgDevice(MUSCLES, sdk=fake_biodaq(attach_ok=False), **EMG).open()
 
 
 def test_biodaq_loader_goes_through_pythonnet(monkeypatch, tmp_path):
@@ -452,7 +465,7 @@ def test_biodaq_loader_goes_through_pythonnet(monkeypatch, tmp_path):
 
 def test_freeemg_recorded_to_a_file(tmp_path):
     path = tmp_path / "emg.mcap"
-    dev = FreeEmgDevice(MUSCLES, sdk=fake_biodaq())
+    dev = FreeEmgDevice(MUSCLES, sdk=fake_biodaq(), **EMG)
     rec = Recorder(path, [dev], trial=TRIAL, duration_s=0.6).run(handle_sigint=False)
     assert rec.finished
     r = load_recording(path)

@@ -95,8 +95,8 @@ class RobotUdpDevice(Device):
         port: int,
         host: str = "0.0.0.0",
         *,
-        rate_hz: float = 100.0,
-        model: str = "robot",
+        rate_hz: float,
+        model: str,
         serial: str = "",
         block_s: float = 0.1,
     ):
