@@ -1,8 +1,9 @@
-"""The study runner: discover trials, run the stages per subject in worker processes, write tables.
+"""The study runner: discover trials, run the study's plan of trial tasks, write tables.
 
-Per subject, in order: the calib trial (tracker calibration), the cor trial (GH centre), one MVC
-trial per muscle, then every task trial (sync, kinematics, segmentation, EMG), then the subject's
-metrics against baseline. Subjects run in parallel (``jobs`` worker processes). A trial that
+The plan (``pipeline.kinds.shoulder.plan``) has per subject the calib trial (tracker
+calibration), the cor trial (GH centre), one MVC trial per muscle, then every task trial (sync,
+kinematics, segmentation, EMG), then the subject's metrics against baseline. Subjects run in
+parallel (``jobs`` worker processes, ``pipeline.runner.plan.run_local``). A trial that
 cannot be processed becomes ``error`` rows in qc.csv and the rest of the study goes on.
 Each per-trial result is cached (``pipeline.cache``) by the hashes of the files it depends on.
 """
@@ -13,10 +14,7 @@ import hashlib
 import importlib
 import json
 import os
-import traceback
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -24,11 +22,14 @@ import pandas as pd
 from pipeline import analysis, manifest
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import ExocompatError, UsageError
-from pipeline.layout import TrialId, check_out_dir, discover_trials
+from pipeline.errors import UsageError
+from pipeline.kinds import shoulder
+from pipeline.layout import check_out_dir, discover_trials
 from pipeline.preflight import reference_claims
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.runner.plan import run_local
+from pipeline.runner.trial import corrupt_rows
 from pipeline.stats.replication import build_replication
 from pipeline.tables import make_table, qc_row
 from pipeline.wide import wide_tables
@@ -49,21 +50,6 @@ SUBJECT_TABLES = (
     "cor_tracking.csv",
     "qc.csv",
 )
-
-
-@dataclass
-class SubjectOutput:
-    """Everything one subject contributes: table rows, tracebacks, cache statistics."""
-
-    subject: str
-    rows: dict[str, list[dict]] = field(default_factory=lambda: {t: [] for t in SUBJECT_TABLES})
-    tracebacks: list[str] = field(default_factory=list)  # unexpected errors, for errors.log
-    cache_hits: int = 0
-    cache_misses: int = 0
-
-    def add(self, rows: dict[str, list[dict]]) -> None:
-        for table, table_rows in rows.items():
-            self.rows[table].extend(table_rows)
 
 
 @dataclass(frozen=True)
@@ -88,130 +74,12 @@ class RunResult:
         return run_html(self)
 
 
-def _guard(
-    out: SubjectOutput, trial: TrialId, path: Path, stage: str, fn: Callable[[], analysis.Outcome]
-):
-    """Run one trial's analysis; an expected fault becomes an error row instead of a crash."""
-    try:
-        outcome = fn()
-    except ExocompatError as exc:
-        code = getattr(exc, "code", "unreadable")
-        message = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
-        out.rows["qc.csv"].append(
-            qc_row(trial.subject, trial.task, trial.condition, stage, "error", code, message)
-        )
-        return None
-    except Exception as exc:  # a bug met on this trial's data: keep the rest of the study going
-        out.tracebacks.append(f"{path} ({stage}):\n{traceback.format_exc()}")
-        message = (
-            f"{path}: internal error {type(exc).__name__}: {exc} (a defect of exocompat, not of "
-            "the recording; the traceback is in errors.log beside the tables - please report it)"
-        )
-        out.rows["qc.csv"].append(
-            qc_row(
-                trial.subject,
-                trial.task,
-                trial.condition,
-                stage,
-                "error",
-                "internal-error",
-                message,
-            )
-        )
-        return None
-    out.add(outcome.rows)
-    return outcome.payload
-
-
-def process_subject(
-    subject: str,
-    trials: dict[TrialId, Path],
-    protocol: Protocol,
-    cache_root: Path | None,
-    file_hashes: dict[str, str],
-) -> SubjectOutput:
-    """Run every stage of one subject's trials (``trials`` maps each found trial to its file).
-
-    ``file_hashes`` maps each file (str path) to its sha256, hashed once by the caller.
-    """
-    out = SubjectOutput(subject)
-    cache = Cache(cache_root, protocol.sha256)
-    hashes = {t: file_hashes[str(p)] for t, p in trials.items()}
-
-    def cached(trial: TrialId, kind: str, deps: list[TrialId], fn) -> analysis.Outcome:
-        # The file name is part of the key: identical bytes filed as another trial (a copied
-        # calib) must be checked as that trial, not answered with the original's result.
-        keys = [trials[trial].name, hashes[trial]] + [hashes.get(d, "absent") for d in deps]
-        return cache.get_or_compute(kind, keys, fn)
-
-    def one(trial: TrialId, kind: str, deps: list[TrialId], fn):
-        if trial not in trials:
-            return None
-        return _guard(out, trial, trials[trial], kind, lambda: cached(trial, kind, deps, fn))
-
-    calib_t, cor_t = TrialId(subject, "calib"), TrialId(subject, "cor")
-    calib = one(calib_t, "calibrate", [], lambda: analysis.analyse_calib(trials[calib_t], protocol))
-    gh = one(cor_t, "ghfit", [], lambda: analysis.analyse_cor(trials[cor_t], protocol))
-
-    mvc: dict[str, analysis.MvcResult] = {}
-    mvc_trials = [TrialId(subject, t) for t in protocol.mvc_tasks()]
-    for trial, muscle in zip(mvc_trials, protocol.devices.emg.muscles, strict=True):
-        result = one(
-            trial, "mvc", [], lambda t=trial, m=muscle: analysis.analyse_mvc(trials[t], protocol, m)
-        )
-        if result is not None:
-            mvc[muscle] = result
-
-    summaries: dict[tuple[str, str], analysis.TaskSummary] = {}
-    deps = [calib_t, cor_t, *mvc_trials]
-    for task in protocol.tasks:
-        for condition in protocol.conditions:
-            trial = TrialId(subject, task, condition)
-            if trial not in trials:
-                continue
-            if calib is None or gh is None:
-                missing = "calib" if calib is None else "cor"
-                out.rows["qc.csv"].append(
-                    qc_row(
-                        subject,
-                        task,
-                        condition,
-                        "kinematics",
-                        "error",
-                        "no-calibration",
-                        f"excluded: the subject's {missing} trial is missing or failed",
-                    )
-                )
-                continue
-            summary = one(
-                trial,
-                "task",
-                deps,
-                lambda t=trial: analysis.analyse_task(trials[t], t, protocol, calib, gh, mvc),
-            )
-            if summary is not None:
-                summaries[(task, condition)] = summary
-    metrics = analysis.subject_metrics(subject, summaries, protocol)
-    out.add(metrics.rows)
-    out.rows["qc.csv"] += _corrupt_rows(cache, subject)
-    out.cache_hits, out.cache_misses = cache.hits, cache.misses
-    return out
-
-
 def _trial_sha256(path: Path) -> str:
     """A trial file's sha256; a file that cannot be opened gets a marker and fails when read."""
     try:
         return file_sha256(path)
     except OSError as exc:
         return f"unreadable: {exc.strerror or exc}"
-
-
-def _corrupt_rows(cache: Cache, subject: str) -> list[dict]:
-    """One qc ``info`` row per damaged cache entry the run met (each was recomputed)."""
-    return [
-        qc_row(subject, "", "", "cache", "info", "cache-entry-corrupt", message)
-        for message in cache.corrupt
-    ]
 
 
 def _default_jobs() -> int:
@@ -306,27 +174,19 @@ def run_study(
         s: {t: p for t, p in disc.found.items() if t.subject == s} for s in study.subjects
     }
     jobs = max(1, jobs or _default_jobs())
-    outputs: list[SubjectOutput] = []
+    tasks = [
+        task
+        for s in study.subjects
+        for task in shoulder.plan(protocol, s, by_subject[s], file_hashes, cache_root)
+    ]
     progress.start("subjects", len(study.subjects))
-    if jobs == 1 or len(study.subjects) <= 1:
-        for s in study.subjects:
-            outputs.append(process_subject(s, by_subject[s], protocol, cache_root, file_hashes))
-            progress.advance(s)
-    else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(study.subjects))) as pool:
-            futures = {
-                s: pool.submit(process_subject, s, by_subject[s], protocol, cache_root, file_hashes)
-                for s in study.subjects
-            }
-            for s in study.subjects:
-                outputs.append(futures[s].result())
-                progress.advance(s)
+    results = [*run_local(tasks, jobs=jobs, on_subject_done=progress.advance).values()]
     progress.finish()
 
     rows: dict[str, list[dict]] = {t: [] for t in SUBJECT_TABLES}
     rows["qc.csv"] += qc
-    for o in outputs:
-        for table, table_rows in o.rows.items():
+    for r in results:
+        for table, table_rows in r.rows.items():
             rows[table].extend(table_rows)
     tables = {name: make_table(name, rows[name]) for name in SUBJECT_TABLES}
 
@@ -350,7 +210,7 @@ def run_study(
     progress.advance("statistics")
     progress.finish()
     tables.update(stats_tables)
-    stats_qc = [*stats_qc, *_corrupt_rows(stats_cache, "")]
+    stats_qc = [*stats_qc, *corrupt_rows(stats_cache, "")]
     if stats_qc:
         tables["qc.csv"] = make_table(
             "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(stats_qc)])
@@ -362,7 +222,7 @@ def run_study(
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
 
-    tracebacks = [tb for o in outputs for tb in o.tracebacks]
+    tracebacks = [tb for r in results for tb in r.tracebacks]
     log = out_dir / "tables" / "errors.log"
     if tracebacks:
         write_text(log, "\n".join(tracebacks))
@@ -384,8 +244,8 @@ def run_study(
         protocol=protocol,
         tables=tables,
         input_sha256=dict(sorted(file_hashes.items())),
-        cache_hits=sum(o.cache_hits for o in outputs),
-        cache_misses=sum(o.cache_misses for o in outputs),
+        cache_hits=sum(r.cache_hits for r in results),
+        cache_misses=sum(r.cache_misses for r in results),
     )
     if report:
         progress.start("report", 1)

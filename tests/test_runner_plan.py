@@ -53,3 +53,29 @@ def test_local_pool_refuses_cross_subject_dependencies():
     tasks = [Task("x/a", "x", add, (1,)), Task("y/b", "y", add, (1,), ("x/a",))]
     with pytest.raises(ValueError, match="another subject"):
         run_local(tasks, jobs=2)
+
+
+def test_shoulder_plan_has_the_real_dependencies(tmp_path):
+    """Task trials need calib, cor and every MVC; metrics need the task trials; a missing
+    trial has no task and its dependents go without it."""
+    from pipeline.kinds import shoulder
+    from pipeline.layout import expected_trials
+    from pipeline.protocol import load_protocol
+
+    protocol = load_protocol("nesm-gamma")
+    trials = {t: tmp_path / t.filename for t in expected_trials(protocol, "sub-01")}
+    del trials[next(t for t in trials if t.task == f"mvc-{protocol.devices.emg.muscles[0]}")]
+    hashes = {str(p): "0" * 64 for p in trials.values()}
+    tasks = shoulder.plan(protocol, "sub-01", trials, hashes, None)
+    check_plan(tasks)
+    by_key = {t.key: t for t in tasks}
+    n_mvc = len(protocol.devices.emg.muscles) - 1
+    n_task = len(protocol.tasks) * len(protocol.conditions)
+    assert len(tasks) == 2 + n_mvc + n_task + 1
+    prep = ("sub-01/sub-01_task-calib", "sub-01/sub-01_task-cor")
+    task_trials = [t for t in tasks if t.fn is shoulder.task_trial]
+    assert len(task_trials) == n_task
+    for t in task_trials:
+        assert t.deps[:2] == prep and len(t.deps) == 2 + n_mvc
+        assert t.args[0].keys[4] == "absent"  # file, sha256, calib, cor, then the MVCs
+    assert by_key["sub-01/metrics"].deps == tuple(t.key for t in task_trials)
