@@ -52,33 +52,17 @@ def parse_trial_filename(name: str) -> TrialId | None:
 
 
 def expected_trials(protocol: Protocol, subject: str) -> list[TrialId]:
-    """Every trial the protocol asks of one subject: calib, cor, one MVC per muscle, the tasks.
+    """Every trial the protocol asks of one subject, as its study kind lists them."""
+    from pipeline import kinds
 
-    A protocol of another kind lists its own trials (``protocol.trials(subject)``).
-    """
-    if hasattr(protocol, "trials"):
-        return [TrialId(subject, t.task, t.condition) for t in protocol.trials(subject)]
-    trials = [TrialId(subject, "calib"), TrialId(subject, "cor")]
-    trials += [TrialId(subject, t) for t in protocol.mvc_tasks()]
-    trials += [TrialId(subject, t, c) for c in protocol.conditions for t in protocol.tasks]
-    return trials
+    return kinds.of(protocol).expected_trials(protocol, subject)
 
 
 def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
     """The recording topics a trial needs for its analysis (docs/recording-format.md)."""
-    if hasattr(protocol, "required_topics"):
-        return protocol.required_topics(trial.task)
-    aurora = protocol.devices.aurora
-    if trial.task == "calib":
-        return (f"/aurora/{aurora.calibration_sensor}",)
-    if trial.task == "cor":
-        return (f"/aurora/{aurora.arm_sensor}", f"/aurora/{aurora.acromion_sensor}")
-    if trial.task.startswith("mvc-"):
-        return ("/emg/raw",)
-    topics = tuple(f"/aurora/{s}" for s in aurora.sensors) + ("/emg/raw",)
-    if trial.condition in protocol.robot_conditions:
-        topics += ("/robot/joints", "/robot/trigger", "/emg/digital")
-    return topics
+    from pipeline import kinds
+
+    return kinds.of(protocol).required_topics(protocol, trial)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,6 @@ band edge below Nyquist, ...) are checked after the structure.
 from __future__ import annotations
 
 import hashlib
-import importlib
 import math
 import re
 import tomllib
@@ -28,9 +27,6 @@ from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_se
 
 PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
 
-# Protocol kinds other than the reference study's, and the module that defines each.
-OTHER_KINDS = {"armswing-induction": "pipeline.armswing.protocol"}
-
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
 SUBJECT_RE = re.compile(r"^sub-[A-Za-z0-9]+$")
@@ -45,7 +41,7 @@ def _rng(lo: float | None = None, hi: float | None = None, *, lo_open=False, hi_
 class ProtocolInfo:
     name: str
     version: str
-    kind: Literal["shoulder-compatibility", "armswing-induction"]
+    kind: str  # a registered study kind (pipeline.kinds), e.g. "shoulder-compatibility"
     description: str
     # Results a paper reports for this protocol (relative to the protocols folder), compared
     # with a study's in replication.csv; "" for none.
@@ -553,19 +549,31 @@ def load_protocol(name_or_path: str | Path, base: Path | None = None) -> Protoco
             f"{path}: no such protocol file (protocols shipped: {', '.join(known)})"
         )
     table, raw = _read_toml(path)
+    proto = _study_kind(path, table).load_protocol(path, table)
+    return replace(proto, path=path.resolve(), sha256=hashlib.sha256(raw).hexdigest())
+
+
+def _study_kind(path: Path, table: dict):
+    """The study kind named by ``[protocol] kind``; without a usable name the reference kind,
+    whose schema then reports the missing or mistyped key."""
+    from pipeline import kinds
+
     info = table.get("protocol")
     kind = info.get("kind") if isinstance(info, dict) else None
-    if kind in OTHER_KINDS:
-        # Another kind of study: its module defines the schema (a dataclass with ``path`` and
-        # ``sha256`` fields) and ``check_rules(protocol, file)``.
-        module = importlib.import_module(OTHER_KINDS[kind])
-        proto = build(path, table, module.SCHEMA)
-        module.check_rules(proto, path)
-    else:
-        proto = _build(path, "", table, Protocol)
-        proto = replace(proto, emg=replace(proto.emg, cycle_points=proto.movement.cycle_points))
-        _check_rules(proto, path)
-    return replace(proto, path=path.resolve(), sha256=hashlib.sha256(raw).hexdigest())
+    if not isinstance(kind, str):
+        return kinds.get(kinds.DEFAULT)
+    if kind not in kinds.names():
+        known = ", ".join(repr(k) for k in kinds.names())
+        _fail(path, "protocol.kind", f"must be one of {known}, got {kind!r}")
+    return kinds.get(kind)
+
+
+def build_reference(file: Path, table: dict) -> Protocol:
+    """The shoulder-compatibility protocol from a parsed TOML document, rules checked."""
+    proto = _build(file, "", table, Protocol)
+    proto = replace(proto, emg=replace(proto.emg, cycle_points=proto.movement.cycle_points))
+    _check_rules(proto, file)
+    return proto
 
 
 def build(file: Path, table: dict, cls: type) -> Any:

@@ -40,7 +40,7 @@ def run_out(bench, tmp_path_factory) -> Path:
 @pytest.fixture
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
-    monkeypatch.setattr("pipeline.armswing.study.pdf_report", lambda html: b"%PDF-")
+    monkeypatch.setattr("pipeline.kinds.armswing.pdf_report", lambda html: b"%PDF-")
 
 
 def _joined(run_out: Path, bench: Path, name: str) -> pd.DataFrame:

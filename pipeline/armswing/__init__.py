@@ -4,6 +4,6 @@ Modules: ``protocol`` (schema of protocols/armswing-induction.toml, trial names)
 (forward model of the bench), ``synth`` (synthetic bench generator), ``angles`` (IMU quaternion
 to swing angle), ``pendulum`` (filtered derivatives and
 the one-DOF pendulum torque), ``cycles`` (steady cycles from the motor angle), ``analysis`` (one
-trial, cross-correlation by ``pipeline.stages.xcorr``), ``study`` (runner), ``report`` (HTML +
-PDF). See docs/armswing.md.
+trial, cross-correlation by ``pipeline.stages.xcorr``), ``report`` (HTML + PDF). The study
+runs through the one runner as the kind ``pipeline.kinds.armswing``. See docs/armswing.md.
 """

@@ -102,32 +102,15 @@ def table_formats(text: str) -> tuple[str, ...]:
 
 def summary_lines(result, out: Path, elapsed_s: float, with_report: bool = True) -> list[str]:
     """The five-line summary printed at the end of a run."""
-    tables = result.tables
-    alpha = getattr(getattr(result.protocol, "statistics", None), "alpha", 0.05)
-    qc = tables["qc.csv"]
+    from pipeline import kinds
+
+    qc = result.tables["qc.csv"]
     lines = [
         f"{result.study.name}: {len(result.study.subjects)} subjects, protocol "
         f"{result.protocol.name} {result.protocol.version}; {len(result.input_sha256)} recordings "
         f"({result.cache_hits} cached results reused) in {elapsed_s:.1f} s"
     ]
-    kin = tables.get("stats_kinematics.csv")
-    if kin is not None and len(kin):
-        sig = kin[kin["p"] < alpha]
-        best = kin.loc[kin["p"].idxmin()]
-        lines.append(
-            f"kinematics: {len(sig)} of {len(kin)} unlocked-vs-locked comparisons significant "
-            f"(alpha {alpha:g}); strongest: {best['task']} {best['metric']} {best['axis']} "
-            f"{best['median_unlocked']:.1f} -> {best['median_locked']:.1f} (p = {best['p']:.2g})"
-        )
-    emg = tables.get("stats_emg.csv")
-    if emg is not None and len(emg):
-        post = emg[emg["comparison"] != "omnibus"]
-        omni = emg[emg["comparison"] == "omnibus"]
-        lines.append(
-            f"EMG: {int((omni['p'] < alpha).sum())} of {len(omni)} task x muscle omnibus tests "
-            f"and {int((post['p_adj'] < alpha).sum())} of {len(post)} adjusted post hoc pairs "
-            "significant"
-        )
+    lines += kinds.of(result.protocol).summary(result)
     lines.append(
         f"qc: {result.n_errors} error(s) (trials, cycles or channels excluded), "
         f"{int((qc['severity'] == 'warning').sum())} warning(s)"

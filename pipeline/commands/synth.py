@@ -10,8 +10,8 @@ import os
 import sys
 import time
 
+from pipeline import kinds
 from pipeline.errors import UsageError
-from pipeline.synth.cohort import generate_study
 
 HELP = "generate a synthetic study (recordings + ground truth) from a cohort spec"
 
@@ -28,7 +28,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pipeline.synth.spec import check_known_keys, load_cohort_spec
+    from pipeline.synth.spec import load_cohort_spec
 
     for name in ("seed", "jobs"):
         if getattr(args, name) < (0 if name == "seed" else 1):
@@ -42,19 +42,23 @@ def run(args) -> int:
     def progress(line: str) -> None:
         print(f"synth: {line}", file=sys.stderr, flush=True)
 
-    # A spec whose [cohort] kind is "armswing-induction" describes the arm-swing bench.
-    from pipeline.armswing.synth import generate_bench, is_armswing_spec
-
-    if not is_armswing_spec(spec):
-        check_known_keys(spec)
-    if is_armswing_spec(spec):
-        generate_bench(spec.path, n, args.seed, args.out, force=args.force, progress=progress)
-    else:
-        generate_study(
-            spec.path, n, args.seed, args.out, force=args.force, jobs=args.jobs, progress=progress
-        )
+    kind = study_kind(spec)
+    kind.generate(spec, n, args.seed, args.out, force=args.force, jobs=args.jobs, progress=progress)
     print(
         f"synth: wrote {n} subjects to {args.out} in {time.perf_counter() - t0:.1f} s",
         file=sys.stderr,
     )
     return 0
+
+
+def study_kind(spec):
+    """The study kind a cohort spec's ``[cohort] kind`` names (default: the reference study's),
+    when that kind has a generator; UsageError otherwise."""
+    name = spec.get("cohort", "kind", default=kinds.DEFAULT)
+    try:
+        kind = kinds.get(name)
+    except KeyError as exc:
+        raise UsageError(f"{spec.path}:cohort.kind: {exc.args[0]}") from None
+    if kind.generate is None:
+        raise UsageError(f"{spec.path}:cohort.kind: study kind {name!r} has no generator")
+    return kind

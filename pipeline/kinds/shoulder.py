@@ -1,6 +1,6 @@
-"""The shoulder-compatibility study (Pan et al., IEEE TNSRE 2023) as a plan of trial tasks.
+"""The shoulder-compatibility study kind: the NESM-gamma study (Pan et al., IEEE TNSRE 2023).
 
-Per subject: the calib trial (tracker calibration), the cor trial (GH centre) and one MVC trial
+Its plan, per subject: the calib trial (tracker calibration), the cor trial (GH centre) and one MVC trial
 per muscle; then every task trial, which needs all of them (sync, kinematics, segmentation,
 EMG in % MVC); then the subject's metrics against baseline, which need the task trials. Each
 trial task is cached by its file name, its sha256 and the sha256s of the trials it depends on.
@@ -8,15 +8,69 @@ trial task is cached by its file name, its sha256 and the sha256s of the trials 
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
-from pipeline import analysis
+import pandas as pd
+
+from pipeline import analysis, tables
+from pipeline.atomic import csv_text, write_text
+from pipeline.cache import code_fingerprint
+from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import TrialId
-from pipeline.protocol import Protocol
+from pipeline.preflight import reference_claims
+from pipeline.protocol import Protocol, build_reference
 from pipeline.runner.plan import Task, TaskResult
-from pipeline.runner.trial import TrialInput, error_row, run_trial
+from pipeline.runner.trial import TrialInput, error_row, run_trial, task_key
+from pipeline.stats.replication import build_replication
+
+# The tables the trial tasks fill, in the order they are written.
+SUBJECT_TABLES = (
+    "sync.csv",
+    "calibration.csv",
+    "kinematics.csv",
+    "emg_peaks.csv",
+    "emg_mvc.csv",
+    "emg_profiles.csv",
+    "cycles.csv",
+    "trajectories.csv",
+    "cor_tracking.csv",
+    "qc.csv",
+)
+COHORT_TABLES = (
+    "stats_kinematics.csv",
+    "stats_emg.csv",
+    "stats_cor_tracking.csv",
+    "spm_clusters.csv",
+    "spm_curves.csv",
+    "replication.csv",
+)
+
+
+def expected_trials(protocol: Protocol, subject: str) -> list[TrialId]:
+    """Every trial the protocol asks of one subject: calib, cor, one MVC per muscle, the tasks."""
+    trials = [TrialId(subject, "calib"), TrialId(subject, "cor")]
+    trials += [TrialId(subject, t) for t in protocol.mvc_tasks()]
+    trials += [TrialId(subject, t, c) for c in protocol.conditions for t in protocol.tasks]
+    return trials
+
+
+def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
+    """The recording topics a trial needs for its analysis (docs/recording-format.md)."""
+    aurora = protocol.devices.aurora
+    if trial.task == "calib":
+        return (f"/aurora/{aurora.calibration_sensor}",)
+    if trial.task == "cor":
+        return (f"/aurora/{aurora.arm_sensor}", f"/aurora/{aurora.acromion_sensor}")
+    if trial.task.startswith("mvc-"):
+        return ("/emg/raw",)
+    topics = tuple(f"/aurora/{s}" for s in aurora.sensors) + ("/emg/raw",)
+    if trial.condition in protocol.robot_conditions:
+        topics += ("/robot/joints", "/robot/trigger", "/emg/digital")
+    return topics
 
 
 def plan(
@@ -42,28 +96,18 @@ def plan(
     calib_t, cor_t = TrialId(subject, "calib"), TrialId(subject, "cor")
     mvc_trials = [TrialId(subject, t) for t in protocol.mvc_tasks()]
     muscles = protocol.devices.emg.muscles
+    # (trial, stage, fn, extra args, role of its payload for the task trials)
+    prep = [(calib_t, "calibrate", calib_task, (), "calib"), (cor_t, "ghfit", cor_task, (), "cor")]
+    prep += [
+        (t, "mvc", mvc_task, (m,), f"mvc:{m}") for t, m in zip(mvc_trials, muscles, strict=True)
+    ]
     tasks: list[Task] = []
-    roles: dict[str, str] = {}  # task key -> the role its payload plays for a task trial
-    if calib_t in trials:
-        tasks.append(
-            Task(
-                _key(calib_t),
-                subject,
-                calib_task,
-                (trial_input(calib_t, "calibrate", []), protocol),
-            )
-        )
-        roles[_key(calib_t)] = "calib"
-    if cor_t in trials:
-        tasks.append(
-            Task(_key(cor_t), subject, cor_task, (trial_input(cor_t, "ghfit", []), protocol))
-        )
-        roles[_key(cor_t)] = "cor"
-    for trial, muscle in zip(mvc_trials, muscles, strict=True):
+    roles: dict[str, str] = {}  # task key -> role
+    for trial, stage, fn, extra, role in prep:
         if trial in trials:
-            inp = trial_input(trial, "mvc", [])
-            tasks.append(Task(_key(trial), subject, mvc_task, (inp, protocol, muscle)))
-            roles[_key(trial)] = f"mvc:{muscle}"
+            args = (trial_input(trial, stage, []), protocol, *extra)
+            tasks.append(Task(task_key(trial), subject, fn, args))
+            roles[task_key(trial)] = role
     deps = [calib_t, cor_t, *mvc_trials]
     done: list[tuple[str, str]] = []  # (task, condition) of each task trial, in plan order
     for task in protocol.tasks:
@@ -71,16 +115,12 @@ def plan(
             trial = TrialId(subject, task, condition)
             if trial in trials:
                 args = (trial_input(trial, "task", deps), protocol, tuple(roles.values()))
-                tasks.append(Task(_key(trial), subject, task_trial, args, tuple(roles)))
+                tasks.append(Task(task_key(trial), subject, task_trial, args, tuple(roles)))
                 done.append((task, condition))
-    summaries = tuple(_key(TrialId(subject, t, c)) for t, c in done)
+    summaries = tuple(task_key(TrialId(subject, t, c)) for t, c in done)
     args = (subject, protocol, tuple(done))
     tasks.append(Task(f"{subject}/metrics", subject, metrics_task, args, summaries))
     return tasks
-
-
-def _key(trial: TrialId) -> str:
-    return f"{trial.subject}/{trial.filename.removesuffix('.mcap')}"
 
 
 def calib_task(inp: TrialInput, protocol: Protocol) -> TaskResult:
@@ -123,3 +163,186 @@ def metrics_task(
     """The subject's metrics against baseline from its task trials' summaries (``None``: failed)."""
     by_trial = {tc: s for tc, s in zip(done, summaries, strict=True) if s is not None}
     return TaskResult(rows=analysis.subject_metrics(subject, by_trial, protocol).rows)
+
+
+def cohort(
+    tables: dict[str, pd.DataFrame], protocol: Protocol, inputs: CohortInputs
+) -> tuple[dict[str, pd.DataFrame], list[dict]]:
+    """The statistics (Shapiro-Wilk, then paired or rank tests; SPM when enabled) and the
+    replication table; each part cached by the tables it reads."""
+    new, qc = inputs.cached(
+        "statistics",
+        ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv"),
+        partial(analysis.cohort_statistics, tables, protocol),
+    )
+    spm = protocol.statistics.spm
+    if spm is not None and spm.enabled:
+        spm_tables, spm_qc = inputs.cached(
+            "spm",
+            ("trajectories.csv", "emg_profiles.csv"),
+            partial(analysis.cohort_spm, tables, protocol),
+        )
+        new, qc = {**new, **spm_tables}, [*qc, *spm_qc]
+    replication = _replication(inputs.study_root, protocol, {**tables, **new})
+    if replication is not None:
+        new = {**new, "replication.csv": replication}
+    return new, qc
+
+
+def _replication(study_root: Path, protocol: Protocol, tables: dict[str, pd.DataFrame]):
+    """replication.csv: the paper's reported comparisons beside this study's (and the truth's).
+
+    Written when the protocol names the paper's results; a synthetic study's ground truth (same
+    table names under ``STUDY/ground_truth/``) fills the truth column.
+    """
+    claims = reference_claims(protocol)
+    if claims is None:
+        return None
+    truth = study_root / "ground_truth"
+
+    def read_truth(name: str):
+        f = truth / name
+        return pd.read_csv(f, keep_default_na=False, na_values=[""]) if f.is_file() else None
+
+    return build_replication(
+        claims,
+        alpha=protocol.statistics.alpha,
+        kinematics=tables["kinematics.csv"],
+        emg_peaks=tables["emg_peaks.csv"],
+        stats_kinematics=tables["stats_kinematics.csv"],
+        stats_emg=tables["stats_emg.csv"],
+        truth_kinematics=read_truth("kinematics.csv"),
+        truth_emg_peaks=read_truth("emg_peaks.csv"),
+    )
+
+
+def report(
+    tables: dict[str, pd.DataFrame], protocol: Protocol, out_dir: Path, inputs: ReportInputs
+) -> None:
+    """The study report (docs/report.md), skipped when up to date."""
+    del tables, protocol  # both are in inputs.result, which the provenance needs whole
+    write_report(
+        inputs.result,
+        out_dir,
+        representative=inputs.representative,
+        command=inputs.command,
+        use_cache=inputs.use_cache,
+        jobs=inputs.jobs,
+    )
+
+
+def write_report(
+    result,
+    out_dir: Path,
+    *,
+    representative: str | None = None,
+    command: list[str] | None = None,
+    use_cache: bool = True,
+    table_texts: dict[str, str] | None = None,
+    jobs: int = 1,
+) -> bool:
+    """Write OUT/report.html and OUT/report.pdf; return False when skipped as up to date.
+
+    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``).
+
+    The report is a pure function of the tables, the provenance and the representative subject;
+    when none of them changed since the last run (the command line aside), the files on disk
+    are already this report and rendering is skipped.
+    """
+    from pipeline.provenance import run_provenance
+    from pipeline.report.build import build_report
+
+    provenance = run_provenance(result, command)
+    key_parts = [
+        code_fingerprint(),
+        representative or "",
+        json.dumps(
+            {k: v for k, v in provenance.items() if k != "command"}, sort_keys=True, default=str
+        ),
+    ]
+    texts = table_texts or {n: csv_text(t) for n, t in result.tables.items()}
+    key_parts += [f"{n}\n{texts[n]}" for n in sorted(texts)]
+    key = hashlib.sha256("\n".join(key_parts).encode()).hexdigest()
+    stamp = out_dir / "cache" / "report.sha256"
+    html, pdf = out_dir / "report.html", out_dir / "report.pdf"
+    if use_cache and html.is_file() and pdf.is_file() and stamp.is_file():
+        if stamp.read_text().strip() == key:
+            return False
+    build_report(
+        result.tables,
+        result.protocol,
+        study_name=result.study.name,
+        subjects=list(result.study.subjects),
+        out_dir=out_dir,
+        provenance=provenance,
+        representative=representative,
+        jobs=jobs,
+    )
+    write_text(stamp, key + "\n")
+    return True
+
+
+def input_files(protocol: Protocol) -> dict[str, Path]:
+    """The robot model and the paper's reported results, when the protocol names them."""
+    files = {}
+    if protocol.reference_results_path is not None:
+        files["reference_results"] = protocol.reference_results_path
+    files["robot_model"] = protocol.robot_model_path
+    return files
+
+
+def summary(result) -> list[str]:
+    """The run summary's lines on the kinematic and EMG statistics."""
+    alpha = result.protocol.statistics.alpha
+    lines = []
+    kin = result.tables.get("stats_kinematics.csv")
+    if kin is not None and len(kin):
+        sig = kin[kin["p"] < alpha]
+        best = kin.loc[kin["p"].idxmin()]
+        lines.append(
+            f"kinematics: {len(sig)} of {len(kin)} unlocked-vs-locked comparisons significant "
+            f"(alpha {alpha:g}); strongest: {best['task']} {best['metric']} {best['axis']} "
+            f"{best['median_unlocked']:.1f} -> {best['median_locked']:.1f} (p = {best['p']:.2g})"
+        )
+    emg = result.tables.get("stats_emg.csv")
+    if emg is not None and len(emg):
+        post = emg[emg["comparison"] != "omnibus"]
+        omni = emg[emg["comparison"] == "omnibus"]
+        lines.append(
+            f"EMG: {int((omni['p'] < alpha).sum())} of {len(omni)} task x muscle omnibus tests "
+            f"and {int((post['p_adj'] < alpha).sum())} of {len(post)} adjusted post hoc pairs "
+            "significant"
+        )
+    return lines
+
+
+def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, progress) -> None:
+    """A synthetic cohort with its ground truth (pipeline.synth, data/synthetic/*.toml)."""
+    from pipeline.synth.cohort import generate_study
+    from pipeline.synth.spec import check_known_keys
+
+    check_known_keys(spec)
+    generate_study(spec.path, n_subjects, seed, out, force=force, jobs=jobs, progress=progress)
+
+
+def check(protocol: Protocol) -> None:
+    """Before any trial runs: the paper's results file the protocol names must be usable."""
+    reference_claims(protocol)
+
+
+KIND = StudyKind(
+    name="shoulder-compatibility",
+    load_protocol=build_reference,
+    expected_trials=expected_trials,
+    required_topics=required_topics,
+    plan=plan,
+    tables=SUBJECT_TABLES,
+    make_table=tables.make_table,
+    cohort=cohort,
+    cohort_tables=COHORT_TABLES,
+    report=report,
+    input_files=input_files,
+    summary=summary,
+    generate=generate,
+    check=check,
+)

@@ -38,6 +38,11 @@ class TrialInput:
     protocol_sha256: str
 
 
+def task_key(trial: TrialId) -> str:
+    """A trial task's key in the plan, unique in the study: ``sub-01/sub-01_task-calib``."""
+    return f"{trial.subject}/{trial.filename.removesuffix('.mcap')}"
+
+
 def run_trial(inp: TrialInput, compute: Callable[[], object]) -> TaskResult:
     """The trial's result (``compute()`` returns an object with ``rows`` and ``payload``)."""
     cache = Cache(inp.cache_root, inp.protocol_sha256)

@@ -17,7 +17,7 @@ import pytest
 from pipeline import codec, manifest
 from pipeline.cache import Cache, CorruptEntry, Store, file_sha256
 from pipeline.protocol import load_protocol, load_study
-from pipeline.study import _manifest_key
+from pipeline.runner.study import _manifest_key
 
 
 def test_every_stored_result_of_a_run_round_trips_bit_exactly(base) -> None:

@@ -1,0 +1,98 @@
+"""The ``StudyKind`` interface: everything the one runner needs to know about a kind of study.
+
+A kind is a small dataclass of functions. The runner (``pipeline.runner.study``) does the rest
+for every kind alike: discovery, hashing, the manifest, the executor, the error guard and the
+cache (``pipeline.runner.trial``), atomic writing and Parquet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from pipeline.runner.plan import Task
+
+
+@dataclass(frozen=True)
+class CohortInputs:
+    """What a cohort step may use besides the tables: a cached call and the study folder.
+
+    ``cached(name, table_names, fn)`` returns ``fn()`` or its stored result, keyed by the CSV
+    text of the named tables (so an unchanged input reuses the statistics).
+    """
+
+    study_root: Path
+    cached: Callable[[str, tuple[str, ...], Callable[[], Any]], Any]
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    """What a report may use besides the tables and protocol.
+
+    ``result`` is the run's ``RunResult`` (study, inputs' sha256); ``payloads`` the plan's task
+    payloads by task key (``None`` for a failed task); the rest are the run's options.
+    """
+
+    result: Any
+    payloads: dict[str, Any]
+    representative: str | None = None
+    command: list[str] | None = None
+    use_cache: bool = True
+    jobs: int = 1
+
+
+def _no_inputs(protocol) -> dict[str, Path]:
+    return {}
+
+
+def _no_check(protocol) -> None:
+    return None
+
+
+def _no_summary(result) -> list[str]:
+    return []
+
+
+@dataclass(frozen=True)
+class StudyKind:
+    """One kind of study, named by a protocol's ``[protocol] kind``.
+
+    - ``load_protocol(file, table)``: the validated protocol dataclass built from the parsed
+      TOML (schema and cross-field rules; ``ProtocolError`` naming ``file:key``).
+    - ``expected_trials(protocol, subject) -> [TrialId]`` and ``required_topics(protocol,
+      trial) -> (topic, ...)``: what a study folder must hold.
+    - ``plan(protocol, subject, trials, file_hashes, cache_root) -> [Task]``: one subject's
+      trial tasks and subject steps (``pipeline.runner.plan``); ``trials`` maps each found
+      trial to its file, ``file_hashes`` each file (str) to its sha256.
+    - ``tables``: the tables its tasks' rows fill, always written (``qc.csv`` among them);
+      ``make_table(name, rows) -> DataFrame`` builds one with its columns and row order.
+    - ``cohort(tables, protocol, CohortInputs) -> (new tables, qc rows)``: the statistics;
+      ``cohort_tables`` the names it may add.
+    - ``report(tables, protocol, out_dir, ReportInputs)``: writes OUT/report.html and .pdf.
+    - ``input_files(protocol) -> {label: path}``: files besides the recordings and the
+      protocol that the outputs depend on (recorded in the manifest).
+    - ``check(protocol)``: raises ``ProtocolError`` before any trial runs when a file the
+      protocol names cannot be used.
+    - ``summary(result) -> [line]``: the kind's lines of the run summary.
+    - ``generate(spec, n_subjects, seed, out, *, force, jobs, progress)``: optional synthetic
+      study generator (``exocompat synth``), ``None`` when the kind has none.
+    """
+
+    name: str
+    load_protocol: Callable[[Path, dict], Any]
+    expected_trials: Callable[..., list]
+    required_topics: Callable[..., tuple[str, ...]]
+    plan: Callable[..., list[Task]]
+    tables: tuple[str, ...]
+    make_table: Callable[[str, list[dict]], pd.DataFrame]
+    cohort: Callable[..., tuple[dict[str, pd.DataFrame], list[dict]]]
+    report: Callable[..., None]
+    cohort_tables: tuple[str, ...] = ()
+    input_files: Callable[[Any], dict[str, Path]] = _no_inputs
+    check: Callable[[Any], None] = _no_check
+    summary: Callable[[Any], list[str]] = _no_summary
+    generate: Callable[..., Any] | None = None

@@ -1,0 +1,357 @@
+"""The one study runner: every kind of study (``pipeline.kinds``) runs through these steps.
+
+``run_study``: open the study and its protocol (the protocol's kind decides the rest) ->
+discover the trials (missing and unexpected files become qc rows) -> hash them -> reuse the last
+run when its manifest verifies -> plan the kind's trial tasks -> run them (``--jobs`` worker
+processes) -> assemble the tables in plan order -> the kind's cohort step (statistics, cached)
+-> wide tables -> write the tables atomically (CSV, optionally Parquet) -> the kind's report ->
+the manifest, written last.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from pipeline import kinds, manifest
+from pipeline.atomic import csv_text, write_text
+from pipeline.cache import Cache, code_fingerprint, file_sha256
+from pipeline.errors import UsageError
+from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
+from pipeline.layout import Discovery, check_out_dir, discover_trials
+from pipeline.progress import Progress
+from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.runner.plan import Task, TaskResult, by_subject, run_local
+from pipeline.runner.trial import corrupt_rows
+from pipeline.tables import qc_row
+from pipeline.wide import wide_tables
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What ``run_study`` produced: the tables, the excluded count and provenance."""
+
+    study: Study
+    protocol: Protocol
+    tables: dict[str, pd.DataFrame]
+    input_sha256: dict[str, str]
+    cache_hits: int
+    cache_misses: int
+
+    @property
+    def n_errors(self) -> int:
+        qc = self.tables["qc.csv"]
+        return int((qc["severity"] == "error").sum())
+
+    def _repr_html_(self) -> str:
+        from pipeline.notebook import run_html
+
+        return run_html(self)
+
+
+def run_study(
+    study_root: Path,
+    out_dir: Path,
+    *,
+    jobs: int | None = None,
+    use_cache: bool = True,
+    progress: Progress | None = None,
+    report: bool = True,
+    representative: str | None = None,
+    command: list[str] | None = None,
+    formats: tuple[str, ...] = ("csv",),
+) -> RunResult:
+    """Run the study in ``study_root``; write ``out_dir/tables/*.csv`` and the report.
+
+    ``report=False`` writes the tables only. ``formats`` containing ``parquet`` also writes
+    ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the
+    command line recorded in the report's provenance (default: this process's ``sys.argv``).
+
+    Raises ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
+    per-trial fault is a qc row instead.
+    """
+    study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
+    progress = progress or Progress(quiet=True)
+    disc = discover_trials(study.root, protocol, study.subjects)
+    study_qc = discovery_rows(study, protocol, disc)
+    file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
+    inputs, options = _manifest_key(
+        study, protocol, file_hashes, study_qc, report, representative, formats
+    )
+    if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
+        n = len(file_hashes)
+        return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
+    manifest.remove(out_dir)
+    cache_root = out_dir / "cache" if use_cache else None
+    jobs = max(1, jobs or _default_jobs())
+    tasks = plan_study(kind, study, protocol, disc, file_hashes, cache_root)
+    results = execute(tasks, jobs, progress)
+    tables = assemble(kind, results, study_qc)
+    texts = {name: csv_text(table) for name, table in tables.items()}
+    tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress)
+    wide = wide_tables(tables)
+    tables.update({name: table for name, (table, _) in wide.items()})
+    write_tables(out_dir, tables, texts, {n: u for n, (_, u) in wide.items()}, formats)
+    write_errors_log(out_dir, [tb for r in results.values() for tb in r.tracebacks])
+    result = RunResult(
+        study=study,
+        protocol=protocol,
+        tables=tables,
+        input_sha256=dict(sorted(file_hashes.items())),
+        cache_hits=sum(r.cache_hits for r in results.values()),
+        cache_misses=sum(r.cache_misses for r in results.values()),
+    )
+    if report:
+        payloads = {key: r.payload for key, r in results.items()}
+        options_ = ReportInputs(result, payloads, representative, command, use_cache, jobs)
+        report_step(kind, result, out_dir, options_, progress)
+    manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
+    return result
+
+
+def open_study(
+    study_root: Path, out_dir: Path, representative: str | None
+) -> tuple[Study, Protocol, StudyKind, Path]:
+    """The study, its protocol and kind, and the output folder (created); exit-2 errors."""
+    study = load_study(study_root)
+    protocol = load_protocol(study.protocol_ref, base=study.root)
+    out_dir = check_out_dir(study.root, out_dir)
+    if representative is not None and representative not in study.subjects:
+        raise UsageError(
+            f"--representative {representative}: not a subject of the study "
+            f"({', '.join(study.subjects) or 'none accepted'})"
+        )
+    kind = kinds.of(protocol)
+    kind.check(protocol)
+    return study, protocol, kind, out_dir
+
+
+def discovery_rows(study: Study, protocol: Protocol, disc: Discovery) -> list[dict]:
+    """qc rows of the study folder: rejected subject labels, missing trials, unexpected files."""
+    qc = [
+        qc_row(label, "", "", "study", "error", "bad-subject-label", why)
+        for label, why in study.rejected_subjects
+    ]
+    qc += [
+        qc_row(
+            t.subject,
+            t.task,
+            t.condition,
+            "study",
+            "error",
+            "missing-trial",
+            f"{t.path(study.root)}: missing (expected by protocol {protocol.name})",
+        )
+        for t in disc.missing
+    ]
+    qc += [
+        qc_row(
+            "",
+            "",
+            "",
+            "study",
+            "warning",
+            "unexpected-file",
+            f"{p}: not a trial of protocol {protocol.name}; ignored",
+        )
+        for p in disc.unexpected
+    ]
+    return qc
+
+
+def plan_study(
+    kind: StudyKind,
+    study: Study,
+    protocol: Protocol,
+    disc: Discovery,
+    file_hashes: dict[str, str],
+    cache_root: Path | None,
+) -> list[Task]:
+    """The whole study's plan: each subject's tasks (``kind.plan``), subject after subject."""
+    tasks: list[Task] = []
+    for s in study.subjects:
+        found = {t: p for t, p in disc.found.items() if t.subject == s}
+        tasks += kind.plan(protocol, s, found, file_hashes, cache_root)
+    return tasks
+
+
+def execute(tasks: list[Task], jobs: int, progress: Progress) -> dict[str, TaskResult]:
+    """Every task's result by key, in plan order (``jobs`` worker processes)."""
+    progress.start("subjects", len(by_subject(tasks)))
+    results = run_local(tasks, jobs=jobs, on_subject_done=progress.advance)
+    progress.finish()
+    return {t.key: results[t.key] for t in tasks}
+
+
+def assemble(
+    kind: StudyKind, results: dict[str, TaskResult], study_qc: list[dict]
+) -> dict[str, pd.DataFrame]:
+    """The kind's tables from the study qc rows and the tasks' rows, in plan order."""
+    rows: dict[str, list[dict]] = {name: [] for name in kind.tables}
+    rows["qc.csv"] += study_qc
+    for r in results.values():
+        for table, table_rows in r.rows.items():
+            if table not in rows:
+                raise ValueError(
+                    f"{kind.name}: a task wrote rows of {table}, not one of its tables"
+                )
+            rows[table].extend(table_rows)
+    return {name: kind.make_table(name, rows[name]) for name in kind.tables}
+
+
+def cohort_step(
+    kind: StudyKind,
+    tables: dict[str, pd.DataFrame],
+    texts: dict[str, str],
+    protocol: Protocol,
+    study: Study,
+    cache_root: Path | None,
+    progress: Progress,
+) -> dict[str, pd.DataFrame]:
+    """The tables with the kind's cohort tables added and its qc rows in qc.csv.
+
+    Each cached part of the step depends only on the CSV text of the tables it names and the
+    protocol, so a rerun whose inputs did not change reuses it.
+    """
+    cache = Cache(cache_root, protocol.sha256)
+
+    def cached(name, table_names, fn):
+        return cache.get_or_compute(name, _text_hashes(texts, table_names), fn)
+
+    progress.start("statistics", 1)
+    new, qc = kind.cohort(tables, protocol, CohortInputs(study.root, cached))
+    progress.advance("statistics")
+    progress.finish()
+    undeclared = sorted(set(new) - set(kind.cohort_tables))
+    if undeclared:
+        raise ValueError(f"{kind.name}: the cohort step wrote undeclared tables {undeclared}")
+    qc = [*qc, *corrupt_rows(cache, "")]
+    tables = {**tables, **new}
+    if qc:
+        tables["qc.csv"] = kind.make_table(
+            "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(qc)])
+        )
+    return tables
+
+
+def write_tables(
+    out_dir: Path,
+    tables: dict[str, pd.DataFrame],
+    texts: dict[str, str],
+    units: dict[str, dict],
+    formats: tuple[str, ...],
+) -> None:
+    """OUT/tables/NAME.csv for every table (and NAME.parquet with ``parquet`` in ``formats``).
+
+    ``texts`` holds the CSV text of the tables as assembled; qc.csv, which the cohort step may
+    extend, and the tables it added are rendered here. ``units``: column units of the tables
+    the data dictionary does not describe (the wide tables).
+    """
+    for name, table in tables.items():
+        if name == "qc.csv" or name not in texts:
+            texts[name] = csv_text(table)
+        write_text(out_dir / "tables" / name, texts[name])
+    if "parquet" in formats:
+        from pipeline.parquet import write_parquet_tables
+
+        write_parquet_tables(out_dir / "tables", tables, units)
+    else:  # no stale Parquet from an earlier run beside these CSVs
+        for name in tables:
+            (out_dir / "tables" / _parquet_name(name)).unlink(missing_ok=True)
+
+
+def write_errors_log(out_dir: Path, tracebacks: list[str]) -> None:
+    """OUT/tables/errors.log with the unexpected errors met, or none when there were none."""
+    log = out_dir / "tables" / "errors.log"
+    if tracebacks:
+        write_text(log, "\n".join(tracebacks))
+    elif log.exists():
+        log.unlink()
+
+
+def report_step(
+    kind: StudyKind, result: RunResult, out_dir: Path, inputs: ReportInputs, progress: Progress
+) -> None:
+    """The kind's report: OUT/report.html and OUT/report.pdf."""
+    progress.start("report", 1)
+    kind.report(result.tables, result.protocol, out_dir, inputs)
+    progress.advance("report.html + report.pdf")
+    progress.finish()
+
+
+def written_files(
+    out_dir: Path, tables: dict[str, pd.DataFrame], formats: tuple[str, ...], report: bool
+) -> list[str]:
+    """The outputs the manifest vouches for, relative to ``out_dir``."""
+    written = [f"tables/{name}" for name in sorted(tables)]
+    if "parquet" in formats:
+        written += [f"tables/{_parquet_name(name)}" for name in sorted(tables)]
+    if report:
+        written += ["report.html", "report.pdf"]
+        written += [f"figures/{f.name}" for f in sorted((out_dir / "figures").glob("*"))]
+    return written
+
+
+def _trial_sha256(path: Path) -> str:
+    """A trial file's sha256; a file that cannot be opened gets a marker and fails when read."""
+    try:
+        return file_sha256(path)
+    except OSError as exc:
+        return f"unreadable: {exc.strerror or exc}"
+
+
+def _default_jobs() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _text_hashes(texts: dict[str, str], names: tuple[str, ...]) -> list[str]:
+    """sha256 of each named table's CSV text: the inputs of a cached cohort step."""
+    return [hashlib.sha256(texts[n].encode()).hexdigest() for n in names]
+
+
+def _parquet_name(csv_name: str) -> str:
+    return csv_name.removesuffix(".csv") + ".parquet"
+
+
+def _manifest_key(study, protocol, file_hashes, study_qc, report, representative, formats=("csv",)):
+    """(inputs, options) of a run for its manifest: every file read, by sha256, and the
+    code, options and study-level qc rows (discovery) its outputs depend on."""
+    files = {"study.toml": study.root / "study.toml", "protocol": protocol.path}
+    files.update(kinds.of(protocol).input_files(protocol))
+    files.update(manifest.folder_files(study.root / "ground_truth", "ground_truth"))
+    inputs = manifest.input_hashes(files)
+    inputs.update(
+        {f"recording/{Path(p).relative_to(study.root)}": h for p, h in file_hashes.items()}
+    )
+    qc_text = "\n".join(json.dumps(row, sort_keys=True) for row in study_qc)
+    options = {
+        "code": code_fingerprint(),
+        "report": report,
+        "representative": representative or "",
+        "formats": sorted(formats),
+        "study_qc_sha256": hashlib.sha256(qc_text.encode()).hexdigest(),
+    }
+    return dict(sorted(inputs.items())), options
+
+
+def _previous_run(out_dir: Path, inputs: dict, options: dict) -> dict[str, pd.DataFrame] | None:
+    """The tables of the last run into ``out_dir`` when its manifest verifies, else None."""
+    names = manifest.reusable_outputs(out_dir, inputs, options)
+    if names is None:
+        return None
+    tables = {}
+    for name in names:
+        if name.startswith("tables/") and name.endswith(".csv") and name.count("/") == 1:
+            try:
+                table = pd.read_csv(out_dir / name, keep_default_na=False, na_values=[""])
+            except (OSError, ValueError, pd.errors.ParserError):
+                return None  # EmptyDataError is a ValueError
+            tables[name.removeprefix("tables/")] = table.fillna(
+                {c: "" for c in ("subject", "task", "condition", "axis", "muscle")}
+            )
+    return tables if "qc.csv" in tables else None
