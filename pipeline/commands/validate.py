@@ -14,7 +14,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.analysis import check_rates
+from pipeline import kinds
 from pipeline.errors import RecordingError, StageError
 from pipeline.layout import TrialId, discover_trials, required_topics
 from pipeline.preflight import reference_claims
@@ -46,11 +46,10 @@ def check_recording(path: Path, trial: TrialId, protocol: Protocol) -> list[Find
         Finding("error", where, f"recording-corrupt-chunk: chunk at byte {b} fails its CRC")
         for b in rec.corrupt_chunks
     ]
-    if hasattr(protocol, "gaps"):  # the reference protocol's rate rule, as run applies it
-        try:
-            check_rates(rec, protocol)
-        except StageError as exc:
-            found.append(Finding("error", where, f"{exc.code}: {exc}"))
+    try:  # the kind's own rule on a whole recording (the reference study's rates), as run applies it
+        kinds.of(protocol).check_recording(rec, protocol)
+    except StageError as exc:
+        found.append(Finding("error", where, f"{exc.code}: {exc}"))
     meta = rec.trial
     expect = {
         "subject": trial.subject,

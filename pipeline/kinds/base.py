@@ -57,6 +57,10 @@ def _no_summary(result) -> list[str]:
     return []
 
 
+def _no_recording_check(recording, protocol) -> None:
+    return None
+
+
 @dataclass(frozen=True)
 class StudyKind:
     """One kind of study, named by a protocol's ``[protocol] kind``.
@@ -77,6 +81,8 @@ class StudyKind:
       protocol that the outputs depend on (recorded in the manifest).
     - ``check(protocol)``: raises ``ProtocolError`` before any trial runs when a file the
       protocol names cannot be used.
+    - ``check_recording(recording, protocol)``: raises ``StageError`` for a loaded recording
+      its analysis will refuse (``exocompat validate`` reports it before a run).
     - ``summary(result) -> [line]``: the kind's lines of the run summary.
     - ``generate(spec, n_subjects, seed, out, *, force, jobs, progress)``: optional synthetic
       study generator (``exocompat synth``), ``None`` when the kind has none.
@@ -94,5 +100,6 @@ class StudyKind:
     cohort_tables: tuple[str, ...] = ()
     input_files: Callable[[Any], dict[str, Path]] = _no_inputs
     check: Callable[[Any], None] = _no_check
+    check_recording: Callable[[Any, Any], None] = _no_recording_check
     summary: Callable[[Any], list[str]] = _no_summary
     generate: Callable[..., Any] | None = None

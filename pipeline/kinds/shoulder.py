@@ -345,4 +345,5 @@ KIND = StudyKind(
     summary=summary,
     generate=generate,
     check=check,
+    check_recording=analysis.check_rates,
 )

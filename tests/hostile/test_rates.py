@@ -41,3 +41,19 @@ def test_rate_tolerance_of_the_protocol_is_applied(base, tmp_path) -> None:
     with pytest.raises(StageError):
         check_rates(rec, _with_tolerance(protocol, 2.9))
     check_rates(load_recording(study / TRIAL), protocol)  # the untouched trial passes
+
+
+def test_validate_applies_the_kinds_rate_rule(base, tmp_path) -> None:
+    """``exocompat validate`` reports the trial ``run`` would exclude, through its study kind."""
+    from pipeline.commands.validate import check_recording
+    from pipeline.layout import parse_trial_filename
+
+    study, _ = base
+    path = tmp_path / TRIAL.split("/")[1]
+    path.write_bytes((study / TRIAL).read_bytes())
+    trial = parse_trial_filename(path.name)
+    protocol = load_protocol("nesm-gamma")
+    assert not [f for f in check_recording(path, trial, protocol) if f.severity == "error"]
+    rewrite(path, streams=lambda topic, t, d, v: (t * 1.05 if topic == "/emg/raw" else t, d, v))
+    errors = [f.message for f in check_recording(path, trial, protocol) if f.severity == "error"]
+    assert len(errors) == 1 and errors[0].startswith("stream-rate-mismatch: ")
