@@ -23,6 +23,7 @@ from pipeline.runner.trial import TrialInput, run_trial
 from pipeline.study import run_study
 from pipeline.tables import make_table
 
+META = {"condition": "", "run": "1", "protocol": "toy", "protocol_version": "0.1"}
 LEVELS = {"sub-01": {"ref": 0.5, "a": 1.5, "b": 2.25}, "sub-02": {"ref": 1.0, "a": 1.25, "b": 4.0}}
 
 
@@ -69,11 +70,8 @@ def plan(protocol, subject, trials, file_hashes, cache_root):
 
 
 def cohort(tables, protocol, inputs):
-    return {
-        "summary.csv": inputs.cached(
-            "toy-summary", ("levels.csv",), partial(summarise, tables, protocol)
-        )
-    }, []
+    summary = inputs.cached("toy-summary", ("levels.csv",), partial(summarise, tables, protocol))
+    return {"summary.csv": summary}, []
 
 
 def summarise(tables, protocol):
@@ -92,9 +90,8 @@ def report(tables, protocol, out_dir, inputs):
 def toy_table(name, rows):
     if name == "qc.csv":
         return make_table(name, rows)
-    return pd.DataFrame(rows, columns=["subject", "task", "level"]).sort_values(
-        ["subject", "task"], ignore_index=True
-    )
+    frame = pd.DataFrame(rows, columns=["subject", "task", "level"])
+    return frame.sort_values(["subject", "task"], ignore_index=True)
 
 
 TOY = StudyKind(
@@ -130,14 +127,7 @@ def toy_study(tmp_path):
         (study / subject).mkdir(parents=True)
         for task, level in levels.items():
             path = study / subject / f"{subject}_task-{task}.mcap"
-            meta = dict(
-                subject=subject,
-                task=task,
-                condition="",
-                run="1",
-                protocol="toy",
-                protocol_version="0.1",
-            )
+            meta = {"subject": subject, "task": task, **META}
             with RecordingWriter(path, trial=meta, devices={}) as w:
                 w.add_stream(
                     "/toy/signal", kind="emg", channels=("x",), units=("V",), nominal_rate_hz=100.0
