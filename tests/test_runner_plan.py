@@ -1,5 +1,7 @@
 """The plan seam: executors equal the serial reference; bad plans are refused."""
 
+import pickle
+
 import pytest
 
 from pipeline.runner.plan import Task, TaskResult, check_plan, run_local, run_serial
@@ -79,3 +81,4 @@ def test_shoulder_plan_has_the_real_dependencies(tmp_path):
         assert t.deps[:2] == prep and len(t.deps) == 2 + n_mvc
         assert t.args[0].keys[4] == "absent"  # file, sha256, calib, cor, then the MVCs
     assert by_key["sub-01/metrics"].deps == tuple(t.key for t in task_trials)
+    assert pickle.loads(pickle.dumps(tasks)) == tasks  # worker processes and Dask ship them
