@@ -33,7 +33,7 @@ from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial
 from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is_usable
 from pipeline.stats.cor_tracking import compare_cor_tracking
-from pipeline.stats.emg import compare_emg
+from pipeline.stats.emg import compare_emg, emg_changes
 from pipeline.stats.kinematic import compare_kinematics
 from pipeline.stats.spm import SpmSettings, spm_tables
 from pipeline.tables import qc_row
@@ -960,15 +960,21 @@ def subject_metrics(
 def cohort_statistics(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """stats_kinematics.csv, stats_emg.csv and stats_cor_tracking.csv from the per-subject
-    tables, plus qc rows."""
+    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv and stats_cor_tracking.csv from the
+    per-subject tables, plus qc rows."""
     st = protocol.statistics
     kin, qc_k = compare_kinematics(tables["kinematics.csv"], alpha=st.alpha)
     emg, qc_e = compare_emg(
         tables["emg_peaks.csv"], alpha=st.alpha, adjust=st.adjust, normality=st.emg_normality
     )
     cor, qc_c = compare_cor_tracking(tables["cor_tracking.csv"], alpha=st.alpha)
-    out = {"stats_kinematics.csv": kin, "stats_emg.csv": emg, "stats_cor_tracking.csv": cor}
+    changes = emg_changes(tables["emg_peaks.csv"])
+    out = {
+        "stats_kinematics.csv": kin,
+        "stats_emg.csv": emg,
+        "emg_changes.csv": changes,
+        "stats_cor_tracking.csv": cor,
+    }
     return out, [*qc_k, *qc_e, *qc_c]
 
 

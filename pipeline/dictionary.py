@@ -108,6 +108,14 @@ _TABLES: dict[str, dict[str, Field]] = {
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),
         "p_adj": Field("number", "", "p adjusted over the three pairs"),
     },
+    "emg_changes.csv": {
+        "comparison": Field("string", "", "a pair <first>-<second>"),
+        "n": Field("integer", "", "subjects with both conditions of the pair"),
+        "median_first": Field("number", "% MVC", "median peak of the first condition"),
+        "median_second": Field("number", "% MVC", "median peak of the second condition"),
+        "change": Field("number", "% MVC", "median_second - median_first"),
+        "change_pct": Field("number", "%", "100 change / median_first"),
+    },
     "spm_clusters.csv": {
         "quantity": Field("string", "", "limb_angle, delta_gh, delta_trunk or emg"),
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),
@@ -126,6 +134,13 @@ _TABLES: dict[str, dict[str, Field]] = {
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),
         "test": Field("string", "", "spm-paired-t, spm-anova1rm, snpm-paired-t or snpm-anova1rm"),
         "statistic": Field("number", "", "t or F at this cycle point; empty at an untested point"),
+    },
+    "swing_traces.csv": {
+        "condition": Field("string", "", "inplane or outofplane (arm-swing induction)"),
+        "frequency_hz": Field("number", "Hz", "motor frequency the trial is named by"),
+        "t_s": Field("number", "s", "time from the start of the first analysed cycle"),
+        "motor_deg": Field("number", "deg", "motor angle as its IMU measures it"),
+        "arm_deg": Field("number", "deg", "arm angle as its IMU measures it"),
     },
     "qc.csv": {
         "stage": Field("string", "", "pipeline stage that wrote the row"),

@@ -11,11 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.armswing.analysis import analyse_trial
+from pipeline.armswing.analysis import SWING_TRACES_COLUMNS, TRACE_CYCLES, analyse_trial
 from pipeline.armswing.protocol import parse_filename, task_frequency, task_label
+from pipeline.armswing.report import armswing_report
 from pipeline.cli import main
 from pipeline.errors import ProtocolError
 from pipeline.protocol import load_protocol
+from pipeline.report.builder import draw_figures
 
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOL = REPO / "protocols" / "armswing-induction.toml"
@@ -40,7 +42,7 @@ def run_out(bench, tmp_path_factory) -> Path:
 @pytest.fixture
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
-    monkeypatch.setattr("pipeline.armswing.study.pdf_report", lambda html: b"%PDF-")
+    monkeypatch.setattr("pipeline.report.builder.render_pdf", lambda html, figures=(): b"%PDF-")
 
 
 def _joined(run_out: Path, bench: Path, name: str) -> pd.DataFrame:
@@ -129,8 +131,34 @@ def test_run_recovers_the_truth(bench, run_out):
         g = g.sort_values("frequency_hz")
         assert np.all(np.diff(g["rom_deg"]) > 0) and np.all(np.diff(g["peak_torque_nm"]) > 0)
     html = (run_out / "report.html").read_text("utf-8")
-    assert "Table II" in html and "Table III" in html and "data:image/png;base64" in html
+    assert "Table II" in html and "Table III" in html and "data:image/svg+xml;base64" in html
     assert "69.6" in html  # the paper's value beside ours
+    assert {p.suffix for p in (run_out / "figures").glob("fig-9.*")} == {
+        ".svg",
+        ".pdf",
+        ".png",
+        ".txt",
+    }
+
+
+def test_swing_traces_table_and_a_report_drawn_from_the_tables_alone(bench, run_out):
+    traces = pd.read_csv(run_out / "tables" / "swing_traces.csv")
+    assert tuple(traces.columns) == SWING_TRACES_COLUMNS
+    p = load_protocol("armswing-induction")
+    for (_, _, f), g in traces.groupby(KEYS):
+        # the first TRACE_CYCLES analysed cycles from the window's start, the motor at ±25°
+        dt = 1 / p.devices.imu.rate_hz
+        assert 0 <= g["t_s"].iloc[0] < dt and np.all(np.diff(g["t_s"]) > 0)
+        assert g["t_s"].iloc[-1] == pytest.approx(TRACE_CYCLES / f, abs=2 * dt)
+        assert g["motor_deg"].abs().max() == pytest.approx(p.induction.amplitude_deg, rel=0.05)
+    assert len(traces.groupby(KEYS)) == 6
+    tables = {
+        name: pd.read_csv(run_out / "tables" / name, keep_default_na=False, na_values=[""])
+        for name in ("xcorr.csv", "rom_torque.csv", "swing_traces.csv", "qc.csv")
+    }
+    report = armswing_report(tables, p, study_name="bench", subjects=["sub-01"], provenance={})
+    [figure] = draw_figures(report)
+    assert figure.svg == (run_out / "figures" / "fig-9.svg").read_bytes()
 
 
 @pytest.mark.slow

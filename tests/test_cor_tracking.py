@@ -308,7 +308,8 @@ def test_stats_follow_the_paired_rule_and_skip_the_lag():
         ref = ttest_rel(w["locked"], w["unlocked"])
         assert row["p"] == pytest.approx(ref.pvalue, rel=1e-9)
     assert row["median_locked"] == pytest.approx(np.median(w["locked"]))
-    view = cor_tracking_view(table, stats, ("abd-frontal",), ("baseline", "unlocked", "locked"))
+    conditions = ("baseline", "unlocked", "locked")
+    view = cor_tracking_view(table, stats, ("abd-frontal",), conditions, 0.05)
     assert view.columns[1] == "quantity" and "unlocked median [IQR]" in view.columns
     assert "baseline median [IQR]" not in view.columns
     lag = [r for r in view.rows if r[1] == "lag"]

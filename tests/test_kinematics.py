@@ -443,5 +443,8 @@ def test_cli_analysis_writes_tables(tmp_path):
     assert set(area["region"]) >= {"GH", "GH+SC"}
     man = pd.read_csv(out / "tables" / "manipulability.csv")
     assert list(man.columns) == ["device", "measure", "min", "median", "max"]
-    assert (out / "report.html").read_text().count("data:image/png;base64") >= 1
+    assert (out / "report.html").read_text().count("data:image/svg+xml;base64") >= 1
+    for fig_id in ("workspace-manipulability",):
+        for suffix in (".svg", ".pdf", ".png", ".txt"):
+            assert (out / "figures" / f"{fig_id}{suffix}").is_file(), (fig_id, suffix)
     assert (out / "report.pdf").read_bytes().startswith(b"%PDF")

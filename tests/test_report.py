@@ -28,6 +28,7 @@ from pipeline.report.representative import choose_representative
 from pipeline.report.results import emg_view, kinematics_view
 from pipeline.report.views import fmt_p, median_iqr
 from pipeline.stats.descriptives import summary
+from pipeline.stats.emg import emg_changes
 from pipeline.tables import make_table
 
 TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
@@ -492,17 +493,37 @@ def test_representative_prefers_complete_trajectories(tables):
 
 
 def test_significance_stars_and_p_format():
-    assert [figures.stars(p) for p in (0.05, 0.0501, 0.01, 0.0011, 0.001, math.nan)] == [
-        "*",
-        "",
-        "**",
-        "**",
-        "***",
-        "",
-    ]
-    assert fmt_p(0.0282) == "0.0282 *"
-    assert fmt_p(0.0004) == "<0.001 ***"
-    assert fmt_p(float("nan")) == "–"
+    ps = (0.05, 0.0501, 0.01, 0.0011, 0.001, math.nan)
+    assert [figures.stars(p, 0.05) for p in ps] == ["*", "", "**", "**", "***", ""]
+    # the marks scale with the protocol's alpha: * <= alpha, ** <= alpha/5, *** <= alpha/50
+    assert [figures.stars(p, 0.01) for p in ps] == ["", "", "*", "**", "**", ""]
+    assert figures.stars_legend(0.01) == "* p ≤ 0.01, ** p ≤ 0.002, *** p ≤ 0.0002"
+    assert fmt_p(0.0282, 0.05) == "0.0282 *"
+    assert fmt_p(0.0282, 0.01) == "0.0282"
+    assert fmt_p(0.0004, 0.05) == "<0.001 ***"
+    assert fmt_p(float("nan"), 0.05) == "–"
+
+
+def _marks_drawn(fig) -> list[str]:
+    return [t.get_text() for ax in fig.axes for t in ax.texts if set(t.get_text()) == {"*"}]
+
+
+def test_protocol_alpha_decides_the_marks(protocol, tables, no_figures):
+    # abd-frontal RMSE ΔP_GH z has p = 0.03: significant at alpha 0.05, not at 0.01
+    strict = replace(protocol, statistics=replace(protocol.statistics, alpha=0.01))
+    html = {
+        a: render_html(tables, p, study_name="s", subjects=SUBJECTS, provenance={})
+        for a, p in ((0.05, protocol), (0.01, strict))
+    }
+    assert "<td>0.0300 *</td>" in html[0.05] and "<td>0.0300</td>" in html[0.01]
+    assert "Rows with p ≤ 0.01 are highlighted" in html[0.01]
+    assert html[0.05].count('<tr class="sig">') > html[0.01].count('<tr class="sig">')
+
+
+def test_protocol_alpha_decides_the_figure_marks(tables):
+    args = (tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS[:1])
+    lenient, strict_fig = (figures.rmse_boxes(*args, a) for a in (0.05, 0.01))
+    assert "*" in _marks_drawn(lenient) and "*" not in _marks_drawn(strict_fig)
 
 
 def test_median_iqr_uses_linear_quartiles():
@@ -513,7 +534,7 @@ def test_median_iqr_uses_linear_quartiles():
 
 def test_kinematics_view_joins_medians_and_test(tables):
     view = kinematics_view(
-        tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS, CONDITIONS
+        tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS, CONDITIONS, 0.05
     )
     rows = {(r[0], r[1], r[2]): r for r in view.rows}
     cols = view.columns
@@ -532,7 +553,10 @@ def test_kinematics_view_joins_medians_and_test(tables):
 
 
 def test_emg_view_rows_per_comparison(tables):
-    view = emg_view(tables["emg_peaks.csv"], tables["stats_emg.csv"], TASKS, MUSCLES, CONDITIONS)
+    changes = emg_changes(tables["emg_peaks.csv"])  # the cohort step's emg_changes.csv
+    view = emg_view(
+        tables["emg_peaks.csv"], tables["stats_emg.csv"], changes, TASKS, MUSCLES, CONDITIONS, 0.05
+    )
     cols = view.columns
     td = [r for r in view.rows if r[0] == "abd-frontal" and r[1] == "TD"]
     assert [r[2] for r in td] == [
@@ -597,7 +621,7 @@ def test_figures_none_without_data():
 
 def test_same_tables_same_figure_bytes(tables):
     # the strip-plot jitter is seeded per panel, and no file carries a date or version
-    args = (tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS[:1])
+    args = (tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS[:1], 0.05)
     figure = ReportFigure("fig-9", "9", "t", "c", partial(figures.rmse_boxes, *args))
     first, second = render(figure), render(figure)
     assert first.png.startswith(b"\x89PNG") and first.pdf.startswith(b"%PDF-")

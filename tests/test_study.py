@@ -40,9 +40,9 @@ def paper(paper_study, paper_run):
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
     report test checks it on the shared run)."""
-    from pipeline.report import build
+    from pipeline.report import builder
 
-    monkeypatch.setattr(build, "render_pdf", lambda html, figures=(): b"%PDF-")
+    monkeypatch.setattr(builder, "render_pdf", lambda html, figures=(): b"%PDF-")
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,8 @@
 5. θ = arm_sense × arm angle (the arm's flexion sense, rad from hanging); θ, θ̈ filtered
    (``pendulum.derivatives``); ROM = mean over cycles of each cycle's range of the filtered θ;
    peak torque = mean over cycles of each cycle's max |I θ̈ + m g l sin θ|.
+6. The first ``TRACE_CYCLES`` analysed cycles of both angles are kept for the report's figure
+   (``swing_traces_table``: swing_traces.csv).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from scipy.interpolate import CubicSpline
 
 from pipeline.armswing.angles import rest_orientation, swing_angle
@@ -28,9 +31,11 @@ from pipeline.errors import StageError
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Stream
 from pipeline.stages.xcorr import cross_correlation
-from pipeline.tables import qc_row
+from pipeline.tables import COLUMNS, qc_row
 
 TRACE_CYCLES = 3  # cycles of motor and arm angle kept for the report's Fig. 9 analogue
+#: swing_traces.csv (docs/results-tables.md): the first TRACE_CYCLES analysed cycles per trial.
+SWING_TRACES_COLUMNS = COLUMNS["swing_traces.csv"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,38 @@ class TrialResult:
             "rom_deg": self.rom_deg,
             "peak_torque_nm": self.peak_torque_nm,
         }
+
+
+def trace_rows(result: TrialResult) -> list[dict]:
+    """The rows of swing_traces.csv of one trial: its trace, one row per motor IMU sample."""
+    t = result.trial
+    return [
+        {
+            "subject": t.subject,
+            "condition": t.condition,
+            "frequency_hz": f"{t.frequency_hz:.2f}",
+            "t_s": float(ts),
+            "motor_deg": float(m),
+            "arm_deg": float(a),
+        }
+        for ts, m, a in zip(
+            result.trace_t_s, result.trace_motor_deg, result.trace_arm_deg, strict=True
+        )
+    ]
+
+
+def swing_traces_table(results: list[TrialResult]) -> pd.DataFrame:
+    """swing_traces.csv: every trial's trace, sorted by subject, condition, frequency, time.
+
+    Columns ``SWING_TRACES_COLUMNS``: t_s from the analysed window's start (s); motor_deg and
+    arm_deg as each IMU measures them (deg), as Bloom et al. Fig. 9 plots them.
+    """
+    frame = pd.DataFrame(
+        [row for r in results for row in trace_rows(r)], columns=list(SWING_TRACES_COLUMNS)
+    )
+    order = frame.assign(_f=frame["frequency_hz"].astype(float))
+    order = order.sort_values(["subject", "condition", "_f", "t_s"], kind="mergesort")
+    return order.drop(columns="_f").reset_index(drop=True)
 
 
 def _imu_angle(

@@ -4,7 +4,8 @@
 ``armswing-induction``. It analyses each expected trial (``analysis.analyse_trial``); a missing
 or unusable trial becomes an ``error`` row of qc.csv and the rest goes on. Trials are cheap
 (two 60 Hz streams of under a minute), so they run in this process and are not cached.
-Writes ``OUT/tables/{xcorr,rom_torque,qc}.csv``, ``OUT/report.html`` and ``OUT/report.pdf``.
+Writes ``OUT/tables/{xcorr,rom_torque,swing_traces,qc}.csv``, ``OUT/report.html``,
+``OUT/report.pdf`` and ``OUT/figures/`` (the report: ``pipeline.armswing.report``, from the tables).
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline import __version__
-from pipeline.armswing.analysis import TRACE_CYCLES, TrialResult, analyse_trial
+from pipeline.armswing.analysis import TrialResult, analyse_trial, swing_traces_table
 from pipeline.armswing.protocol import ArmswingProtocol, parse_filename
-from pipeline.armswing.report import html_report, pdf_report
-from pipeline.atomic import write_bytes, write_csv, write_text
+from pipeline.armswing.report import build_armswing_report
+from pipeline.atomic import write_csv
 from pipeline.cache import file_sha256
 from pipeline.errors import ExocompatError, StudyError
 from pipeline.progress import Progress
@@ -127,32 +128,20 @@ def run_study(
         "rom_torque.csv": make_result_table(
             "rom_torque.csv", [r.rom_torque_row() for r in results]
         ),
+        "swing_traces.csv": swing_traces_table(results),
         "qc.csv": make_table("qc.csv", qc),
     }
     for name, table in tables.items():
         write_csv(out_dir / "tables" / name, table)
 
-    fig_subject = results[0].trial.subject if results else ""
-    traces = {
-        (r.trial.condition, r.trial.frequency_hz): r
-        for r in results
-        if r.trial.subject == fig_subject
-    }
-    html = html_report(
+    build_armswing_report(
+        tables,
+        protocol,
+        out_dir,
         study_name=study.name,
-        protocol=protocol,
-        xcorr=tables["xcorr.csv"],
-        rom_torque=tables["rom_torque.csv"],
-        qc=tables["qc.csv"],
-        traces=traces,
-        fig_subject=fig_subject,
-        n_subjects=len(study.subjects),
-        inputs=hashes,
-        exocompat_version=__version__,
-        trace_cycles=TRACE_CYCLES,
+        subjects=study.subjects,
+        provenance={"versions": {"exocompat": __version__}, "inputs_sha256": hashes},
     )
-    write_text(out_dir / "report.html", html)
-    write_bytes(out_dir / "report.pdf", pdf_report(html))
     return RunResult(
         study=study,
         protocol=protocol,

@@ -71,20 +71,15 @@ def run(args) -> int:
     if samples < 10:
         raise UsageError(f"--samples must be at least 10, got {samples}")
 
-    from pipeline.atomic import write_bytes, write_csv, write_text
+    from pipeline.atomic import write_csv
     from pipeline.kinematics.analysis import analyse
-    from pipeline.kinematics.report import figures, html_report, pdf_report
+    from pipeline.kinematics.report import build_device_report
 
     result = analyse(model, samples=samples, seed=args.seed)
     out = Path(args.out)
     write_csv(out / "tables" / "rom_coverage.csv", result.rom)
     write_csv(out / "tables" / "workspace_area.csv", result.areas)
     write_csv(out / "tables" / "manipulability.csv", result.manipulability)
-    figs = figures(result)
-    for name, png in figs.items():
-        write_bytes(out / "figures" / name, png)
-    page = html_report(result, figs, samples=samples, seed=args.seed)
-    write_text(out / "report.html", page)
-    write_bytes(out / "report.pdf", pdf_report(page))
+    build_device_report(result, out, samples=samples, seed=args.seed)
     print(f"exocompat kinematics: {model.name}: {samples} samples -> {out}")
     return 0

@@ -1,11 +1,11 @@
-"""The study report: one self-contained HTML file and a PDF made from the same HTML.
+"""The study report: the NESM-γ study's tables as a ``builder.Report`` (HTML + PDF).
 
-``build_report`` renders ``templates/report.html.j2`` with Jinja2 (autoescape on: subject labels
-and qc messages are data, not markup), embeds the figures (every source registered in
-``figure_registry``, drawn once by ``figure_output``) as SVG and the stylesheet inline,
-prints the same HTML to PDF with WeasyPrint, and writes both atomically. Sections: summary (what
-was excluded first), methods generated from the protocol, figures (Figs. 8-10 of Pan et al. first), group results
-tables, QC, provenance.
+``study_report`` turns the tables into sections: summary (what was excluded first), methods
+generated from the protocol, figures (every source registered in ``figure_registry``; Figs.
+8-10 of Pan et al., IEEE TNSRE 2023, first), group results tables, QC and provenance.
+``build_report`` writes it with ``builder.write_report``. The report is a pure function of the
+tables, the protocol and the provenance: it computes no statistic (medians, tests and changes
+come from the cohort step's tables) and marks significance at the protocol's α.
 
 Robust to missing pieces: a table absent from ``tables`` (or lacking columns) is taken as empty
 with the contract's columns, so an empty study still gives a report that says so.
@@ -14,38 +14,37 @@ with the contract's columns, so an empty study still gives a report that says so
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
-import jinja2
 import pandas as pd
-from markupsafe import Markup
 
-from pipeline import __version__ as _pkg_version
-from pipeline.atomic import write_bytes, write_text
 from pipeline.protocol import Protocol
-from pipeline.report import cor_tracking, qc, results
-from pipeline.report.figure_output import RenderedFigure, render_all, write_figure_files
-from pipeline.report.figure_registry import FigureContext, ReportFigure, report_figures
+from pipeline.report import builder, cor_tracking, qc, results
+from pipeline.report.builder import (
+    Callout,
+    Empty,
+    Facts,
+    FigureRef,
+    Heading,
+    KeyValues,
+    Note,
+    Paragraphs,
+    Report,
+    ReportPaths,
+    Section,
+    Table,
+)
+from pipeline.report.figure_output import RenderedFigure
+from pipeline.report.figure_registry import FigureContext, report_figures
 from pipeline.report.methods import methods_paragraphs
 from pipeline.report.pdf_figures import render_pdf
+from pipeline.report.provenance_view import MANIFEST, inputs_view
 from pipeline.report.provenance_view import facts as provenance_facts
-from pipeline.report.provenance_view import inputs_view
 from pipeline.report.representative import choose_representative
 from pipeline.report.spm import spm_paragraph, spm_view
 from pipeline.tables import COLUMNS
 
-TEMPLATE = "report.html.j2"
-STYLESHEET = "report.css"
-
-
-@dataclass(frozen=True)
-class ReportPaths:
-    """Where the report was written."""
-
-    html: Path
-    pdf: Path
+__all__ = ["ReportPaths", "build_report", "draw_figures", "render_html", "render_pdf"]
 
 
 def _table(tables: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
@@ -61,35 +60,152 @@ def _table(tables: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
     return frame
 
 
-def _environment() -> jinja2.Environment:
-    return jinja2.Environment(
-        loader=jinja2.PackageLoader("pipeline.report", "templates"),
-        autoescape=True,  # every value is data; only the stylesheet is marked safe
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
+def _summary(t, protocol: Protocol, subjects: list[str], rep, study_name: str) -> Section:
+    exclusions = qc.exclusions_view(t["qc.csv"])
+    counts = qc.qc_counts(t["qc.csv"])
+    if exclusions.empty:
+        lead = [Callout("good", "Nothing was excluded:", "qc.csv has no error rows.", "excluded")]
+    else:
+        lead = [
+            Callout(
+                "bad",
+                f"Excluded: {len(exclusions.rows)} item(s).",
+                "Each row below is a trial, cycles or a channel left out of the results, with "
+                "the reason.",
+                "excluded",
+            ),
+            Table(exclusions),
+        ]
+    description = protocol.protocol.description
+    facts = (
+        ("Study", study_name, ""),
+        (
+            "Protocol",
+            f"{protocol.name} version {protocol.version}"
+            + (f" ({description})" if description else ""),
+            "",
+        ),
+        ("Protocol sha256", protocol.sha256 or "–", "code"),
+        (f"Subjects ({len(subjects)})", ", ".join(subjects) if subjects else "none", ""),
+        ("Conditions", ", ".join(protocol.conditions), ""),
+        ("Tasks", ", ".join(protocol.tasks), ""),
+        ("Muscles", ", ".join(protocol.devices.emg.muscles), ""),
+        ("Representative subject", f"{rep.subject or 'none'} ({rep.reason})", ""),
+        (
+            "QC rows",
+            f"{counts['error']} error(s), {counts['warning']} warning(s), {counts['info']} info",
+            "",
+        ),
+    )
+    return Section("summary", "Summary", (*lead, Facts(facts)))
+
+
+def _results(t, tables: Mapping[str, pd.DataFrame], protocol: Protocol) -> Section:
+    alpha = protocol.statistics.alpha
+    tasks, conditions = protocol.tasks, protocol.conditions
+    blocks = [
+        Heading("Kinematics"),
+        Table(
+            results.kinematics_view(
+                t["kinematics.csv"], t["stats_kinematics.csv"], tasks, conditions, alpha
+            )
+        ),
+        Heading("EMG"),
+        Table(
+            results.emg_view(
+                t["emg_peaks.csv"],
+                t["stats_emg.csv"],
+                t["emg_changes.csv"],
+                tasks,
+                protocol.devices.emg.muscles,
+                conditions,
+                alpha,
+            )
+        ),
+        Heading("CoR tracking"),
+        Table(
+            cor_tracking.cor_tracking_view(
+                t["cor_tracking.csv"], t["stats_cor_tracking.csv"], tasks, conditions, alpha
+            )
+        ),
+    ]
+    if "spm_clusters.csv" in tables:
+        blocks += [Heading("Waveform statistics"), Table(spm_view(t["spm_clusters.csv"]))]
+    replication = results.replication_view(tables.get("replication.csv"))
+    if replication is not None:
+        blocks += [Heading("Replication"), Table(replication)]
+    return Section("tables", "Tables", tuple(blocks), "new-page")
+
+
+def _quality(t, protocol: Protocol, subjects: list[str]) -> Section:
+    return Section(
+        "qc",
+        "Quality control",
+        (
+            Heading("Synchronisation"),
+            Table(qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions)),
+            Heading("Calibration and GH-centre fit"),
+            Table(qc.calibration_view(t["calibration.csv"], subjects)),
+            Heading("Warnings and errors"),
+            Table(qc.qc_view(t["qc.csv"])),
+        ),
+        "new-page",
     )
 
 
-def _stylesheet() -> Markup:
-    text = resources.files("pipeline.report.templates").joinpath(STYLESHEET).read_text("utf-8")
-    return Markup(text)  # our own file, inlined in <style>: not data
+def provenance_section(provenance: Mapping, manifest: str | None = MANIFEST) -> Section:
+    """The run's facts and one compact table of its input files, linking ``manifest`` (the
+    file beside the report with every full hash; None: there is none)."""
+    inputs = inputs_view(provenance, manifest)
+    facts = provenance_facts(provenance)
+    if not facts and inputs.empty:
+        blocks = (Empty("No provenance was given.", "table-provenance"),)
+    else:
+        blocks = (
+            KeyValues("table-provenance", "How this report was produced", tuple(facts)),
+            Table(inputs),
+        )
+        if manifest:
+            note = Note(
+                "Every input's full sha256 and the run's outputs:", manifest, " beside this report."
+            )
+            blocks += (note,)
+    return Section("provenance", "Provenance", blocks)
 
 
-def _figures(
-    t: Mapping[str, pd.DataFrame], protocol: Protocol, subjects: list[str], rep
-) -> list[ReportFigure]:
-    context = FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason)
-    return report_figures(context)
-
-
-def _prepare(tables: Mapping[str, pd.DataFrame], subjects: list[str], representative):
-    """(tables with every contract column, the representative subject's choice)."""
+def study_report(
+    tables: Mapping[str, pd.DataFrame],
+    protocol: Protocol,
+    *,
+    study_name: str,
+    subjects: Sequence[str],
+    provenance: Mapping,
+    representative: str | None = None,
+) -> Report:
+    """The study report of ``tables`` (docs/results-tables.md) as a ``builder.Report``."""
+    subjects = list(subjects)
     t = {name: _table(tables, name) for name in COLUMNS}
     rep = choose_representative(
-        list(subjects), t["kinematics.csv"], t["trajectories.csv"], representative
+        subjects, t["kinematics.csv"], t["trajectories.csv"], representative
     )
-    return t, rep
+    figures = report_figures(FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason))
+    methods = [*methods_paragraphs(protocol), *filter(None, [spm_paragraph(protocol)])]
+    sections = (
+        _summary(t, protocol, subjects, rep, study_name),
+        Section("methods", "Methods", (Paragraphs(tuple(methods)),), "methods"),
+        Section("figures", "Figures", tuple(FigureRef(f.fig_id) for f in figures), "figures"),
+        _results(t, tables, protocol),
+        _quality(t, protocol, subjects),
+        provenance_section(provenance),
+    )
+    return Report(
+        title=f"{study_name}: kinematic compatibility study report",
+        meta=f"Protocol {protocol.name} {protocol.version} · {len(subjects)} subject(s) · "
+        f"generated by {builder.GENERATOR}",
+        sections=sections,
+        figures=tuple(figures),
+        footer="exocompat study report",
+    )
 
 
 def draw_figures(
@@ -100,95 +216,42 @@ def draw_figures(
     representative: str | None = None,
     jobs: int = 1,
 ) -> list[RenderedFigure]:
-    """Every registered report figure, drawn once (SVG, PDF, PNG), in ``jobs`` processes."""
-    t, rep = _prepare(tables, subjects, representative)
-    return render_all(_figures(t, protocol, subjects, rep), jobs)
+    """Every figure of the study report, drawn once (SVG, PDF, PNG), in ``jobs`` processes."""
+    report = study_report(
+        tables,
+        protocol,
+        study_name="",
+        subjects=subjects,
+        provenance={},
+        representative=representative,
+    )
+    return builder.draw_figures(report, jobs)
 
 
 def render_html(
     tables: Mapping[str, pd.DataFrame],
     protocol: Protocol,
     *,
-    study_name: str,
-    subjects: list[str],
-    provenance: Mapping,
-    representative: str | None = None,
     figures: Sequence[RenderedFigure] | None = None,
+    **report_args,
 ) -> str:
-    """The report as one self-contained HTML document (figures as SVG and CSS inline).
+    """The study report as one self-contained HTML document (``builder.render_html``).
 
-    ``figures``: the drawn figures (``draw_figures``) when they are also written to files;
-    None draws them here.
+    ``report_args``: the keyword arguments of ``study_report``; ``figures``: the drawn figures
+    (``draw_figures``), None draws them here.
     """
-    t, rep = _prepare(tables, subjects, representative)
-    if figures is None:
-        figures = render_all(_figures(t, protocol, subjects, rep))
-    replication = tables.get("replication.csv")
-    qc_table = t["qc.csv"]
-    context = {
-        "study_name": study_name,
-        "protocol": protocol,
-        "subjects": list(subjects),
-        "representative": rep,
-        "qc_counts": qc.qc_counts(qc_table),
-        "exclusions": qc.exclusions_view(qc_table),
-        "methods": [*methods_paragraphs(protocol), *filter(None, [spm_paragraph(protocol)])],
-        "figures": figures,
-        "kinematics": results.kinematics_view(
-            t["kinematics.csv"], t["stats_kinematics.csv"], protocol.tasks, protocol.conditions
-        ),
-        "emg": results.emg_view(
-            t["emg_peaks.csv"],
-            t["stats_emg.csv"],
-            protocol.tasks,
-            protocol.devices.emg.muscles,
-            protocol.conditions,
-        ),
-        "cor_tracking": cor_tracking.cor_tracking_view(
-            t["cor_tracking.csv"], t["stats_cor_tracking.csv"], protocol.tasks, protocol.conditions
-        ),
-        "replication": results.replication_view(replication),
-        "spm": spm_view(t["spm_clusters.csv"]) if "spm_clusters.csv" in tables else None,
-        "sync": qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions),
-        "calibration": qc.calibration_view(t["calibration.csv"], list(subjects)),
-        "qc": qc.qc_view(qc_table),
-        "provenance": provenance_facts(provenance),
-        "inputs": inputs_view(provenance),
-        "generator": f"exocompat {_pkg_version}",
-        "css": _stylesheet(),
-    }
-    return _environment().get_template(TEMPLATE).render(**context)
+    return builder.render_html(study_report(tables, protocol, **report_args), figures)
 
 
 def build_report(
     tables: Mapping[str, pd.DataFrame],
     protocol: Protocol,
     *,
-    study_name: str,
-    subjects: list[str],
     out_dir: Path,
-    provenance: Mapping,
-    representative: str | None = None,
     jobs: int = 1,
+    **report_args,
 ) -> ReportPaths:
-    """Render and write ``out_dir/report.html``, ``out_dir/report.pdf`` and every figure as
-    ``out_dir/figures/<id>.svg|.pdf|.png|.txt`` (atomically), each figure drawn once."""
-    drawn = draw_figures(
-        tables, protocol, subjects=subjects, representative=representative, jobs=jobs
-    )
-    html = render_html(
-        tables,
-        protocol,
-        study_name=study_name,
-        subjects=subjects,
-        provenance=provenance,
-        representative=representative,
-        figures=drawn,
-    )
-    pdf = render_pdf(html, drawn)
-    out_dir = Path(out_dir)
-    paths = ReportPaths(html=out_dir / "report.html", pdf=out_dir / "report.pdf")
-    write_figure_files(out_dir / "figures", drawn)
-    write_text(paths.html, html)
-    write_bytes(paths.pdf, pdf)
-    return paths
+    """Write ``out_dir/report.html``, ``report.pdf`` and ``figures/`` (``builder.write_report``);
+    ``report_args``: the keyword arguments of ``study_report``."""
+    report = study_report(tables, protocol, **report_args)
+    return builder.write_report(report, out_dir, jobs=jobs)

@@ -100,9 +100,14 @@ def cor_tracking_figure(
 
 
 def cor_tracking_view(
-    cor: pd.DataFrame, stats: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str]
+    cor: pd.DataFrame,
+    stats: pd.DataFrame,
+    tasks: Sequence[str],
+    conditions: Sequence[str],
+    alpha: float,
 ) -> TableView:
-    """Group table: median [IQR] per robot condition, unlocked-vs-locked test per row."""
+    """Group table: median [IQR] per robot condition, unlocked-vs-locked test per row (marks
+    at significance level ``alpha``)."""
     robot = [c for c in conditions if c in ROBOT_CONDITIONS]
     shown = cor.rename(columns={"quantity": "metric"})
     lag = shown["metric"] == "lag_s"  # tens of ms: shown in ms, not as 0.1 s
@@ -113,6 +118,7 @@ def cor_tracking_view(
         stats.rename(columns={"quantity": "metric"}),
         tasks,
         robot,
+        alpha,
     )
     return dataclasses.replace(
         view,

@@ -10,7 +10,8 @@ Sized for a journal page: every figure is the double-column width of IEEE Transa
 (titles) at that size, the smallest size journals accept. Missing conditions, subjects or NaN values leave a panel partly or wholly empty
 ("no data") instead of failing.
 
-Significance marks follow the paper: ``*`` p <= 0.05, ``**`` p <= 0.01, ``***`` p <= 0.001.
+Significance marks scale the paper's with the protocol's α (``statistics.alpha``): ``*`` p <= α,
+``**`` p <= α/5, ``***`` p <= α/50, which at α = 0.05 are the paper's 0.05, 0.01 and 0.001.
 """
 
 from __future__ import annotations
@@ -48,17 +49,28 @@ JOURNAL_WIDTH_IN = 7.16  # IEEE Transactions double column (182 mm); single colu
 _PANEL_H = 1.3  # inches per panel row
 
 
-def stars(p: float) -> str:
-    """Significance mark of the paper's Fig. 10: ``***`` <= 0.001, ``**`` <= 0.01, ``*`` <= 0.05."""
+#: α divided by these gives the levels of ``*``, ``**`` and ``***`` (Pan et al. Fig. 10 at
+#: α = 0.05: 0.05, 0.01, 0.001).
+STAR_DIVISORS = (1, 5, 50)
+
+
+def star_thresholds(alpha: float) -> tuple[float, ...]:
+    """The p thresholds of ``*``, ``**`` and ``***`` at significance level ``alpha``."""
+    return tuple(alpha / d for d in STAR_DIVISORS)
+
+
+def stars(p: float, alpha: float) -> str:
+    """Significance mark of p at level ``alpha``: one ``*`` per threshold it is at or below."""
     if p is None or not np.isfinite(p):
         return ""
-    if p <= 0.001:
-        return "***"
-    if p <= 0.01:
-        return "**"
-    if p <= 0.05:
-        return "*"
-    return ""
+    return "*" * sum(p <= level for level in star_thresholds(alpha))
+
+
+def stars_legend(alpha: float) -> str:
+    """``* p ≤ 0.05, ** p ≤ 0.01, *** p ≤ 0.001`` for ``alpha`` (captions and notes)."""
+    return ", ".join(
+        f"{'*' * (i + 1)} p ≤ {level:.3g}" for i, level in enumerate(star_thresholds(alpha))
+    )
 
 
 def _text(s: str) -> str:
@@ -225,25 +237,27 @@ def _bracket(ax, a: int, b: int, y: float, mark: str, height: float) -> None:
     ax.text((a + b) / 2, y + height, mark, ha="center", va="bottom", fontsize=7)
 
 
-def _marks(ax, tops: list[float], pairs: list[tuple[int, int, float]]) -> None:
-    """Draw a bracket with stars over each significant (a, b, p) pair, stacked upwards."""
+def _marks(ax, tops: list[float], pairs: list[tuple[int, int, float]], alpha: float) -> None:
+    """Draw a bracket with stars over each (a, b, p) pair significant at ``alpha``, stacked
+    upwards."""
     finite = [t for t in tops if np.isfinite(t)]
-    sig = [(a, b, p) for a, b, p in pairs if stars(p)]
+    sig = [(a, b, p) for a, b, p in pairs if stars(p, alpha)]
     if not finite or not sig:
         return
     lo, hi = ax.get_ylim()
     step = 0.08 * (hi - lo if hi > lo else 1.0)
     y = max(finite) + step * 0.5
     for a, b, p in sorted(sig, key=lambda t: t[1] - t[0]):
-        _bracket(ax, a, b, y, stars(p), step * 0.3)
+        _bracket(ax, a, b, y, stars(p, alpha), step * 0.3)
         y += step * 1.3
     ax.set_ylim(lo, max(hi, y + step))
 
 
 def rmse_boxes(
-    kinematics: pd.DataFrame, stats_kinematics: pd.DataFrame, tasks: Sequence[str]
+    kinematics: pd.DataFrame, stats_kinematics: pd.DataFrame, tasks: Sequence[str], alpha: float
 ) -> Figure | None:
-    """Fig. 9: RMSE vs baseline per task and axis across subjects, unlocked vs locked."""
+    """Fig. 9: RMSE vs baseline per task and axis across subjects, unlocked vs locked; marks at
+    significance level ``alpha``."""
     if kinematics.empty or not tasks:
         return None
     k = _norm_axis(kinematics)
@@ -257,7 +271,7 @@ def rmse_boxes(
             sub = k[(k["task"] == task) & (k["metric"] == metric) & (k["axis"] == axis)]
             groups = [sub.loc[sub["condition"] == c, "value"].to_numpy(float) for c in conds]
             tops = _boxes(ax, groups, conds, f"{task}{metric}{axis}")
-            _marks(ax, tops, [(0, 1, p_of.get((task, metric, axis), float("nan")))])
+            _marks(ax, tops, [(0, 1, p_of.get((task, metric, axis), float("nan")))], alpha)
             if i == 0:
                 ax.set_title(title, fontsize=7)
         _row_label(axes[i, 0], task)
@@ -291,9 +305,15 @@ def representative_emg(
 
 
 def emg_peak_boxes(
-    peaks: pd.DataFrame, stats_emg: pd.DataFrame, tasks: Sequence[str], muscles, conditions
+    peaks: pd.DataFrame,
+    stats_emg: pd.DataFrame,
+    tasks: Sequence[str],
+    muscles,
+    conditions,
+    alpha: float,
 ) -> Figure | None:
-    """Fig. 10b: peak % MVC across subjects per task x muscle x condition, post hoc marks."""
+    """Fig. 10b: peak % MVC across subjects per task x muscle x condition, post hoc marks at
+    significance level ``alpha``."""
     if peaks.empty or not tasks or not muscles:
         return None
     e = peaks.copy()
@@ -314,7 +334,7 @@ def emg_peak_boxes(
                 for b in range(a + 1, len(conditions)):
                     key = (task, muscle, f"{conditions[a]}-{conditions[b]}")
                     pairs.append((a, b, p_of.get(key, float("nan"))))
-            _marks(ax, tops, pairs)
+            _marks(ax, tops, pairs, alpha)
             if i == 0:
                 ax.set_title(f"{muscle} peak\n(% MVC)", fontsize=7)
         _row_label(axes[i, 0], task)

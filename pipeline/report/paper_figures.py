@@ -17,6 +17,8 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
     t, protocol, subject = context.tables, context.protocol, context.representative
     tasks, conds, muscles = protocol.tasks, protocol.conditions, protocol.devices.emg.muscles
     who = f"subject {subject}" if subject else "no subject"
+    alpha = protocol.statistics.alpha
+    marks = figures.stars_legend(alpha)
     return [
         ReportFigure(
             "fig-8",
@@ -35,9 +37,10 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
             "RMSE against baseline across subjects",
             "RMSE of each HIL condition's mean trajectory against the baseline's, for θ_lb and "
             "each axis of ΔP_GH and ΔP_Trk: box (median, IQR, whiskers to 1.5 IQR) and one dot "
-            "per subject. Unlocked vs locked test (stats_kinematics): * p ≤ 0.05, ** p ≤ 0.01, "
-            "*** p ≤ 0.001.",
-            partial(figures.rmse_boxes, t["kinematics.csv"], t["stats_kinematics.csv"], tasks),
+            f"per subject. Unlocked vs locked test (stats_kinematics): {marks}.",
+            partial(
+                figures.rmse_boxes, t["kinematics.csv"], t["stats_kinematics.csv"], tasks, alpha
+            ),
         ),
         ReportFigure(
             "fig-10a",
@@ -55,7 +58,7 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
             "EMG peaks across subjects",
             "Peak % MVC (mean over the analysed cycles of the top-fraction mean) per muscle, task "
             "and condition, one dot per subject. Brackets: post hoc pairs with adjusted p "
-            "(stats_emg p_adj): * ≤ 0.05, ** ≤ 0.01, *** ≤ 0.001.",
+            f"(stats_emg p_adj): {marks}.",
             partial(
                 figures.emg_peak_boxes,
                 t["emg_peaks.csv"],
@@ -63,6 +66,7 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
                 tasks,
                 muscles,
                 conds,
+                alpha,
             ),
         ),
     ]

@@ -33,8 +33,9 @@ def _size(folder: str | None, name: str) -> str:
     return f"{n / 1e6:.2f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
 
 
-def inputs_view(provenance: Mapping) -> TableView:
-    """The input files as (file, sha256 prefix, size) triples, ``FILES_PER_ROW`` to a row."""
+def inputs_view(provenance: Mapping, manifest: str | None = MANIFEST) -> TableView:
+    """The input files as (file, sha256 prefix, size) triples, ``FILES_PER_ROW`` to a row;
+    the caption names ``manifest``, the file with the full hashes (None: there is none)."""
     inputs = provenance.get(INPUTS_KEY) or {}
     study = provenance.get("study")
     folder = study.get("folder") if isinstance(study, Mapping) else None
@@ -47,7 +48,8 @@ def inputs_view(provenance: Mapping) -> TableView:
         chunk += [("", "", "")] * (FILES_PER_ROW - len(chunk))
         rows.append([c for triple in chunk for c in triple])
     return make_view(
-        f"Input files ({len(cells)}): sha256 prefix and size; full hashes in {MANIFEST}",
+        f"Input files ({len(cells)}): sha256 prefix and size"
+        + (f"; full hashes in {manifest}" if manifest else ""),
         ("file", "sha256", "size") * FILES_PER_ROW,
         rows,
         table_id="table-inputs",

@@ -2,7 +2,9 @@
 
 Medians and IQRs describe each condition on every subject that has a value for it
 (``pipeline.stats.descriptives.summary``: numpy "linear" quartiles); the test columns, n and the
-change of medians come from the statistics tables (complete cases, the subjects actually tested).
+change of medians come from the statistics tables (complete cases, the subjects actually tested:
+stats_kinematics.csv, stats_emg.csv and emg_changes.csv). Rows significant at the protocol's α
+are highlighted.
 A group with values but no statistics row (fewer than 3 subjects, say) is listed with its medians
 and "no test".
 """
@@ -13,6 +15,7 @@ from collections.abc import Sequence
 
 import pandas as pd
 
+from pipeline.report.figures import stars_legend
 from pipeline.report.views import (
     MISSING,
     TableView,
@@ -67,8 +70,10 @@ def kinematics_view(
     stats: pd.DataFrame,
     tasks: Sequence[str],
     conditions: Sequence[str],
+    alpha: float,
 ) -> TableView:
-    """One row per task x metric x axis: median [IQR] per condition, test unlocked vs locked."""
+    """One row per task x metric x axis: median [IQR] per condition, test unlocked vs locked;
+    rows with p <= ``alpha`` highlighted."""
     k = _axis_str(kinematics) if not kinematics.empty else kinematics
     s = _axis_str(stats) if not stats.empty else stats
     summ = _summaries(k, ["task", "metric", "axis"], "value")
@@ -95,7 +100,7 @@ def kinematics_view(
                     test_cells = [
                         fmt_text(st.test),
                         fmt_num(st.statistic),
-                        fmt_p(st.p),
+                        fmt_p(st.p, alpha),
                         fmt_effect(st.effect_size, st.effect_size_name),
                         fmt_num(st.change_pct, 1),
                         fmt_num(st.normality_p, 3),
@@ -112,7 +117,7 @@ def kinematics_view(
                         *test_cells,
                     ]
                 )
-                sig = st is not None and not is_missing(st.p) and float(st.p) <= 0.05
+                sig = st is not None and not is_missing(st.p) and float(st.p) <= alpha
                 classes.append("sig" if sig else "")
     columns = [
         "task",
@@ -135,45 +140,36 @@ def kinematics_view(
         row_classes=classes,
         table_id="table-kinematics",
         note="n: subjects in the test (complete cases); Δ median: 100 × (locked − unlocked) / "
-        "unlocked median of the tested subjects. Rows with p ≤ 0.05 are highlighted.",
+        f"unlocked median of the tested subjects. Rows with p ≤ {alpha:g} are highlighted; "
+        f"{stars_legend(alpha)}.",
     )
 
 
-def _emg_changes(peaks: pd.DataFrame) -> dict[tuple[str, str, str], float]:
-    """change_pct of the medians per task x muscle x pair, on complete cases."""
-    out: dict[tuple[str, str, str], float] = {}
-    if peaks.empty:
-        return out
-    for comparison in EMG_COMPARISONS[1:]:
-        first, second = comparison.split("-")
-        for (task, muscle), g in peaks.groupby(["task", "muscle"], sort=False):
-            wide = g.pivot_table(
-                index="subject", columns="condition", values="peak_pct_mvc", aggfunc="first"
-            )
-            if first not in wide or second not in wide:
-                continue
-            both = wide[[first, second]].dropna()
-            if both.empty:
-                continue
-            out[(str(task), str(muscle), comparison)] = descriptives.change_pct(
-                float(both[first].median()), float(both[second].median())
-            )
-    return out
+def _emg_changes(changes: pd.DataFrame) -> dict[tuple[str, str, str], float]:
+    """change_pct per task x muscle x pair from emg_changes.csv."""
+    return {
+        (str(r.task), str(r.muscle), str(r.comparison)): r.change_pct
+        for r in changes.itertuples(index=False)
+    }
 
 
 def emg_view(
     peaks: pd.DataFrame,
     stats: pd.DataFrame,
+    changes: pd.DataFrame,
     tasks: Sequence[str],
     muscles: Sequence[str],
     conditions: Sequence[str],
+    alpha: float,
 ) -> TableView:
-    """One row per task x muscle x comparison: medians of the conditions compared, the test."""
+    """One row per task x muscle x comparison: medians of the conditions compared, the test
+    (stats_emg.csv) and the change of medians (emg_changes.csv); the omnibus p or adjusted post
+    hoc p <= ``alpha`` highlighted."""
     p = peaks.copy()
     if not p.empty:
         p["peak_pct_mvc"] = pd.to_numeric(p["peak_pct_mvc"], errors="coerce")
     summ = _summaries(p, ["task", "muscle"], "peak_pct_mvc")
-    changes = _emg_changes(p)
+    change_of = _emg_changes(changes)
     by_group: dict[tuple[str, str], list] = {}
     for r in stats.itertuples(index=False):
         by_group.setdefault((str(r.task), str(r.muscle)), []).append(r)
@@ -203,7 +199,7 @@ def emg_view(
                     set(conditions) if st.comparison == "omnibus" else set(st.comparison.split("-"))
                 )
                 cells = [med[c] if c in involved else "" for c in conditions]
-                change = changes.get((task, muscle, st.comparison), float("nan"))
+                change = change_of.get((task, muscle, st.comparison), float("nan"))
                 rows.append(
                     [
                         task,
@@ -213,14 +209,14 @@ def emg_view(
                         *cells,
                         fmt_text(st.test),
                         fmt_num(st.statistic),
-                        fmt_p(st.p),
-                        fmt_p(st.p_adj) if st.comparison != "omnibus" else MISSING,
+                        fmt_p(st.p, alpha),
+                        fmt_p(st.p_adj, alpha) if st.comparison != "omnibus" else MISSING,
                         fmt_effect(st.effect_size, st.effect_size_name),
                         fmt_num(change, 1) if st.comparison != "omnibus" else MISSING,
                     ]
                 )
                 decisive = st.p if st.comparison == "omnibus" else st.p_adj
-                sig = not is_missing(decisive) and float(decisive) <= 0.05
+                sig = not is_missing(decisive) and float(decisive) <= alpha
                 classes.append(
                     ("sig " if sig else "") + ("omnibus" if st.comparison == "omnibus" else "")
                 )
@@ -244,8 +240,9 @@ def emg_view(
         row_classes=[c.strip() for c in classes],
         table_id="table-emg",
         note="Post hoc rows: p adjusted over the three pairs of the family; Δ median: 100 × "
-        "(second − first) / first median on subjects with both conditions. Highlighted: omnibus "
-        "p ≤ 0.05 or adjusted post hoc p ≤ 0.05.",
+        "(second − first) / first median on subjects with both conditions (emg_changes.csv). "
+        f"Highlighted: omnibus p ≤ {alpha:g} or adjusted post hoc p ≤ {alpha:g}; "
+        f"{stars_legend(alpha)}.",
     )
 
 

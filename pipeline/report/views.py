@@ -109,15 +109,16 @@ def fmt_sig(x, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if math.isfinite(v) else MISSING
 
 
-def fmt_p(p) -> str:
-    """p with four decimals (``<0.001`` below 0.001) followed by its significance stars."""
+def fmt_p(p, alpha: float) -> str:
+    """p with four decimals (``<0.001`` below 0.001) followed by its significance stars at
+    level ``alpha``."""
     if is_missing(p):
         return MISSING
     v = float(p)
     if not math.isfinite(v):
         return MISSING
     text = "<0.001" if v < 0.001 else f"{v:.4f}"
-    mark = stars(v)
+    mark = stars(v, alpha)
     return f"{text} {mark}" if mark else text
 
 
