@@ -331,6 +331,13 @@ def run_study(
     tables = {name: make_table(name, rows[name]) for name in SUBJECT_TABLES}
 
     texts = {name: csv_text(table) for name, table in tables.items()}
+    pool, figure_args = None, {"subjects": list(study.subjects), "representative": representative}
+    if report and jobs > 1:  # the report's figures are drawn in workers while the statistics run
+        from pipeline.report.build import start_figures
+        from pipeline.report.figure_output import FigurePool
+
+        pool = FigurePool(jobs)
+        start_figures(pool, tables, protocol, **figure_args)
     progress.start("statistics", 1)
     # Statistics depend only on three tables and the protocol: reuse them when all are unchanged.
     stats_cache = Cache(cache_root, protocol.sha256)
@@ -340,6 +347,8 @@ def run_study(
         stats_inputs,
         lambda: analysis.cohort_statistics(tables, protocol),
     )
+    if pool is not None:
+        start_figures(pool, {**tables, **stats_tables}, protocol, **figure_args)
     spm = protocol.statistics.spm
     if spm is not None and spm.enabled:
         spm_inputs = _text_hashes(texts, ("trajectories.csv", "emg_profiles.csv"))
@@ -396,6 +405,7 @@ def run_study(
             command=command,
             use_cache=use_cache,
             jobs=jobs,
+            pool=pool,
         )
         progress.advance("report.html + report.pdf")
         progress.finish()
@@ -469,10 +479,12 @@ def write_report(
     use_cache: bool = True,
     table_texts: dict[str, str] | None = None,
     jobs: int = 1,
+    pool=None,
 ) -> bool:
     """Write OUT/report.html and OUT/report.pdf; return False when skipped as up to date.
 
-    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``).
+    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``), or by ``pool``,
+    which the run started during its statistics (and which is closed here).
 
     The report is a pure function of the tables, the provenance and the representative subject;
     when none of them changed since the last run (the command line aside), the files on disk
@@ -496,6 +508,8 @@ def write_report(
     html, pdf = out_dir / "report.html", out_dir / "report.pdf"
     if use_cache and html.is_file() and pdf.is_file() and stamp.is_file():
         if stamp.read_text().strip() == key:
+            if pool is not None:
+                pool.close()
             return False
     build_report(
         result.tables,
@@ -506,6 +520,7 @@ def write_report(
         provenance=provenance,
         representative=representative,
         jobs=jobs,
+        pool=pool,
     )
     write_text(stamp, key + "\n")
     return True

@@ -5,13 +5,21 @@ from __future__ import annotations
 
 from functools import partial
 
+import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
 from pipeline.protocol import load_protocol
-from pipeline.report import figure_registry
+from pipeline.report import builder, figure_registry
 from pipeline.report.build import build_report
-from pipeline.report.figure_output import render, render_all, write_figure_files
+from pipeline.report.figure_output import (
+    FigurePool,
+    RenderedFigure,
+    figure_key,
+    render,
+    render_all,
+    write_figure_files,
+)
 from pipeline.report.figure_registry import FigureContext, ReportFigure
 from pipeline.report.table_layout import PAGE_WIDTH_PT, column_widths, split_table
 
@@ -73,6 +81,45 @@ def test_parallel_rendering_gives_the_same_bytes():
     two = render_all(figs, jobs=2)
     assert [(f.svg, f.pdf, f.png) for f in one] == [(f.svg, f.pdf, f.png) for f in two]
     assert [f.fig_id for f in two] == ["f3", "f4", "f5"]
+
+
+def _table_figure(table: pd.DataFrame) -> Figure:
+    return _custom_figure(len(table) + 2)
+
+
+def test_pool_gives_the_serial_bytes_and_starts_a_figure_once_its_tables_exist():
+    figs = [ReportFigure(f"f{n}", str(n), "t", "c", partial(_custom_figure, n)) for n in (3, 4)]
+    waiting = ReportFigure("w", "3", "t", "c", partial(_table_figure, pd.DataFrame()))
+    pool = FigurePool(2)
+    pool.submit_ready([*figs, waiting])  # the empty table keeps "w" waiting
+    started = pool.start(figs)
+    assert started == pool.start(figs)  # the same futures: nothing is drawn twice
+    assert len(pool.start([waiting])) == 1 and not pool.start([figs[0]])[0].cancelled()
+    drawn = pool.render([*figs, waiting])
+    serial = render_all([*figs, waiting])
+    assert [(f.svg, f.pdf, f.png) for f in drawn] == [(f.svg, f.pdf, f.png) for f in serial]
+    assert figure_key(figs[0]) != figure_key(figs[1])
+
+
+def test_pdf_is_laid_out_again_when_a_figure_is_not_its_announced_size(monkeypatch):
+    layouts = []
+    monkeypatch.setattr(builder, "layout_pdf", lambda html: layouts.append(html) or html)
+
+    def announced(f, future):  # as if the layout started before the figure was drawn
+        return RenderedFigure(f.fig_id, f.number, f.title, f.caption, b"", None, None, *f.size_in)
+
+    monkeypatch.setattr(builder, "expected", announced)
+    wrong = ReportFigure("f", "1", "t", "c", partial(_custom_figure, 3), size_in=(7.0, 9.0))
+    right = ReportFigure("g", "2", "t", "c", partial(_custom_figure, 4), size_in=(3.5, 2.0))
+    for fig, n_layouts in ((right, 1), (wrong, 2)):
+        layouts.clear()
+        report = builder.Report(
+            "r", "", (builder.Section("s", "S", (builder.FigureRef(fig.fig_id),)),), (fig,)
+        )
+        drawn, html = builder._drawn_and_layout(report, 2, None)
+        assert len(layouts) == n_layouts
+        assert 'style="width: 3.5in; height: 2.0in"' in html and "<img" not in html
+        assert drawn[0].svg == render(fig).svg
 
 
 def test_rendering_an_empty_figure():

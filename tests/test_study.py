@@ -40,9 +40,8 @@ def paper(paper_study, paper_run):
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
     report test checks it on the shared run)."""
-    from pipeline.report import builder
-
-    monkeypatch.setattr(builder, "render_pdf", lambda html, figures=(): b"%PDF-")
+    monkeypatch.setattr("pipeline.report.builder.layout_pdf", lambda html: None)
+    monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
 
 
 @pytest.fixture(scope="module")

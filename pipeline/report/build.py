@@ -34,8 +34,8 @@ from pipeline.report.builder import (
     Section,
     Table,
 )
-from pipeline.report.figure_output import RenderedFigure
-from pipeline.report.figure_registry import FigureContext, report_figures
+from pipeline.report.figure_output import FigurePool, RenderedFigure, render_all
+from pipeline.report.figure_registry import FigureContext, ReportFigure, report_figures
 from pipeline.report.methods import methods_paragraphs
 from pipeline.report.pdf_figures import render_pdf
 from pipeline.report.provenance_view import MANIFEST, inputs_view
@@ -184,11 +184,7 @@ def study_report(
 ) -> Report:
     """The study report of ``tables`` (docs/results-tables.md) as a ``builder.Report``."""
     subjects = list(subjects)
-    t = {name: _table(tables, name) for name in COLUMNS}
-    rep = choose_representative(
-        subjects, t["kinematics.csv"], t["trajectories.csv"], representative
-    )
-    figures = report_figures(FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason))
+    t, rep, figures = _figure_context(tables, protocol, subjects, representative)
     methods = [*methods_paragraphs(protocol), *filter(None, [spm_paragraph(protocol)])]
     sections = (
         _summary(t, protocol, subjects, rep, study_name),
@@ -208,6 +204,21 @@ def study_report(
     )
 
 
+def _figure_context(tables, protocol: Protocol, subjects: list[str], representative):
+    """(tables with every contract column, the representative subject, the report's figures)."""
+    t = {name: _table(tables, name) for name in COLUMNS}
+    rep = choose_representative(
+        subjects, t["kinematics.csv"], t["trajectories.csv"], representative
+    )
+    figures = report_figures(FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason))
+    return t, rep, figures
+
+
+def _figures(tables, protocol: Protocol, subjects, representative) -> list[ReportFigure]:
+    """The study report's figures (before drawing) for these tables."""
+    return _figure_context(tables, protocol, list(subjects), representative)[2]
+
+
 def draw_figures(
     tables: Mapping[str, pd.DataFrame],
     protocol: Protocol,
@@ -217,15 +228,7 @@ def draw_figures(
     jobs: int = 1,
 ) -> list[RenderedFigure]:
     """Every figure of the study report, drawn once (SVG, PDF, PNG), in ``jobs`` processes."""
-    report = study_report(
-        tables,
-        protocol,
-        study_name="",
-        subjects=subjects,
-        provenance={},
-        representative=representative,
-    )
-    return builder.draw_figures(report, jobs)
+    return render_all(_figures(tables, protocol, subjects, representative), jobs)
 
 
 def render_html(
@@ -243,15 +246,29 @@ def render_html(
     return builder.render_html(study_report(tables, protocol, **report_args), figures)
 
 
+def start_figures(
+    pool: FigurePool,
+    tables: Mapping[str, pd.DataFrame],
+    protocol: Protocol,
+    *,
+    subjects: list[str],
+    representative: str | None = None,
+) -> None:
+    """Start in ``pool`` the report figures that ``tables`` (so far) suffice for; a run calls
+    this before and between its cohort steps."""
+    pool.submit_ready(_figures(tables, protocol, subjects, representative))
+
+
 def build_report(
     tables: Mapping[str, pd.DataFrame],
     protocol: Protocol,
     *,
     out_dir: Path,
     jobs: int = 1,
+    pool: FigurePool | None = None,
     **report_args,
 ) -> ReportPaths:
-    """Write ``out_dir/report.html``, ``report.pdf`` and ``figures/`` (``builder.write_report``);
-    ``report_args``: the keyword arguments of ``study_report``."""
+    """Write ``out_dir/report.html``, ``report.pdf`` and ``figures/`` (``builder.write_report``;
+    ``pool``: figures started during the run); ``report_args``: those of ``study_report``."""
     report = study_report(tables, protocol, **report_args)
-    return builder.write_report(report, out_dir, jobs=jobs)
+    return builder.write_report(report, out_dir, jobs=jobs, pool=pool)

@@ -27,9 +27,15 @@ from markupsafe import Markup
 
 from pipeline import __version__ as _pkg_version
 from pipeline.atomic import write_bytes, write_text
-from pipeline.report.figure_output import RenderedFigure, render_all, write_figure_files
+from pipeline.report.figure_output import (
+    FigurePool,
+    RenderedFigure,
+    expected,
+    render_all,
+    write_figure_files,
+)
 from pipeline.report.figure_registry import ReportFigure
-from pipeline.report.pdf_figures import render_pdf
+from pipeline.report.pdf_figures import PdfLayout, finish_pdf, layout_pdf
 from pipeline.report.views import TableView
 
 TEMPLATE = "report.html.j2"
@@ -175,10 +181,14 @@ def draw_figures(report: Report, jobs: int = 1) -> list[RenderedFigure]:
     return render_all(report.figures, jobs)
 
 
-def render_html(report: Report, figures: Sequence[RenderedFigure] | None = None) -> str:
+def render_html(
+    report: Report, figures: Sequence[RenderedFigure] | None = None, *, for_print: bool = False
+) -> str:
     """``report`` as one self-contained HTML document (figures as SVG, CSS inline).
 
-    ``figures``: the drawn figures (``draw_figures``); None draws them here.
+    ``figures``: the drawn figures (``draw_figures``); None draws them here. ``for_print``:
+    the document WeasyPrint lays out, each figure only its slot (``pdf_figures``): no SVG to
+    parse, and placeholders (``RenderedFigure.placeholder``) are enough.
     """
     drawn = draw_figures(report) if figures is None else figures
     missing = {ref.fig_id for s in report.sections for ref in s.blocks if ref.kind == "figure"}
@@ -191,18 +201,55 @@ def render_html(report: Report, figures: Sequence[RenderedFigure] | None = None)
         .render(
             report=report,
             figures={f.fig_id: f for f in drawn},
+            for_print=for_print,
             css=_stylesheet(),
             footer=report.footer.replace('"', "'"),  # a CSS string in the stylesheet
         )
     )
 
 
-def write_report(report: Report, out_dir: str | os.PathLike, *, jobs: int = 1) -> ReportPaths:
+def _layout(report: Report, figures: Sequence[RenderedFigure]) -> PdfLayout:
+    placeholders = [f.placeholder() for f in figures]
+    return layout_pdf(render_html(report, placeholders, for_print=True))
+
+
+def _drawn_and_layout(
+    report: Report, jobs: int, pool: FigurePool | None
+) -> tuple[list[RenderedFigure], PdfLayout]:
+    """The drawn figures and the PDF layout. With a pool the layout runs here while the
+    workers draw the figures whose size is known in advance (``ReportFigure.size_in``); a
+    figure that comes out otherwise makes a second layout."""
+    if pool is None and jobs > 1 and report.figures:
+        pool = FigurePool(jobs)
+    if pool is None:
+        drawn = draw_figures(report)
+        return drawn, _layout(report, drawn)
+    try:
+        futures = pool.start(report.figures)
+        guessed = [expected(f, future) for f, future in zip(report.figures, futures, strict=True)]
+        layout = _layout(report, guessed)
+        drawn = [future.result() for future in futures]
+    finally:
+        pool.close()
+    if [f.shape for f in guessed] != [f.shape for f in drawn]:
+        layout = _layout(report, drawn)
+    return drawn, layout
+
+
+def write_report(
+    report: Report,
+    out_dir: str | os.PathLike,
+    *,
+    jobs: int = 1,
+    pool: FigurePool | None = None,
+) -> ReportPaths:
     """Write ``out_dir/report.html``, ``out_dir/report.pdf`` and every figure as
-    ``out_dir/figures/<id>.svg|.pdf|.png|.txt`` (atomically), each figure drawn once."""
-    drawn = draw_figures(report, jobs)
+    ``out_dir/figures/<id>.svg|.pdf|.png|.txt`` (atomically), each figure drawn once: by
+    ``pool`` when given (figures it started earlier are reused; it is closed), else in
+    ``jobs`` processes."""
+    drawn, layout = _drawn_and_layout(report, jobs, pool)
     html = render_html(report, drawn)
-    pdf = render_pdf(html, drawn)
+    pdf = finish_pdf(layout, drawn)
     out_dir = Path(out_dir)
     written = write_figure_files(out_dir / "figures", drawn)
     paths = ReportPaths(out_dir / "report.html", out_dir / "report.pdf", tuple(written))

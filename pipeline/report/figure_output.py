@@ -11,14 +11,18 @@ in the files, so the same tables give the same bytes.
 from __future__ import annotations
 
 import base64
+import hashlib
 import io
 import os
+import pickle
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import matplotlib
+import pandas as pd
 from matplotlib.figure import Figure
 
 from pipeline.atomic import write_bytes, write_text
@@ -52,6 +56,31 @@ class RenderedFigure:
     png: bytes | None
     width_in: float = 0.0
     height_in: float = 0.0
+
+    @property
+    def has_data(self) -> bool:
+        """False for a figure with nothing to draw."""
+        return self.svg is not None
+
+    @property
+    def shape(self) -> tuple[bool, float, float]:
+        """(has data, width, height): what the PDF layout depends on."""
+        return self.has_data, round(self.width_in, 4), round(self.height_in, 4)
+
+    def placeholder(self) -> RenderedFigure:
+        """The same text and size without the files: enough to lay the PDF out."""
+        files = b"" if self.has_data else None
+        return RenderedFigure(
+            self.fig_id,
+            self.number,
+            self.title,
+            self.caption,
+            files,
+            None,
+            None,
+            self.width_in,
+            self.height_in,
+        )
 
     @property
     def data_uri(self) -> str:
@@ -98,6 +127,74 @@ def render_all(figures: Sequence[ReportFigure], jobs: int = 1) -> list[RenderedF
         return [render(f) for f in figures]
     with ProcessPoolExecutor(max_workers=min(jobs, len(figures))) as pool:
         return list(pool.map(render, figures))
+
+
+def figure_key(figure: ReportFigure) -> str:
+    """sha256 of everything a figure depends on: its text and its pickled ``draw`` (the function
+    with the tables and settings bound to it). Equal keys draw equal bytes."""
+    return hashlib.sha256(pickle.dumps(figure, protocol=5)).hexdigest()
+
+
+def expected(figure: ReportFigure, future: Future) -> RenderedFigure:
+    """A placeholder of ``figure`` for the PDF layout: from its result when drawn, from its
+    ``size_in`` while still drawn (waiting for the result when it has none)."""
+    if figure.size_in is None or future.done():
+        return future.result().placeholder()
+    width, height = figure.size_in
+    return RenderedFigure(
+        figure.fig_id, figure.number, figure.title, figure.caption, b"", None, None, width, height
+    )
+
+
+def _waits_for_tables(figure: ReportFigure) -> bool:
+    """True when ``figure`` reads a table not yet filled (empty), or cannot be inspected."""
+    draw = figure.draw
+    if not isinstance(draw, partial):
+        return True
+    bound = [*draw.args, *draw.keywords.values()]
+    return any(isinstance(a, pd.DataFrame) and a.empty for a in bound)
+
+
+class FigurePool:
+    """Report figures rendered in worker processes while the run goes on.
+
+    ``submit_ready`` starts every figure whose tables exist already (a run calls it as soon as
+    the per-subject tables are made, and again after each cohort step), so the figures are
+    drawn while the statistics run instead of after them. ``render`` returns a report's
+    figures, reusing a started one only when its ``figure_key`` is unchanged, and shuts the
+    pool down. Same bytes as ``render_all``.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        self._pool = ProcessPoolExecutor(max_workers=jobs)
+        self._started: dict[str, Future] = {}
+
+    def submit_ready(self, figures: Sequence[ReportFigure]) -> None:
+        """Start each figure that reads no empty table and has not been started."""
+        for f in figures:
+            if not _waits_for_tables(f):
+                self._submit(f)
+
+    def _submit(self, figure: ReportFigure) -> Future:
+        key = figure_key(figure)
+        if key not in self._started:
+            self._started[key] = self._pool.submit(render, figure)
+        return self._started[key]
+
+    def start(self, figures: Sequence[ReportFigure]) -> list[Future]:
+        """Start every figure of ``figures`` not started yet; their futures, in order."""
+        return [self._submit(f) for f in figures]
+
+    def render(self, figures: Sequence[ReportFigure]) -> list[RenderedFigure]:
+        """Every figure of ``figures`` (same order), then the pool is shut down."""
+        try:
+            return [f.result() for f in self.start(figures)]
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop the workers; figures not yet drawn are dropped."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def write_figure_files(folder: str | os.PathLike, figures: Sequence[RenderedFigure]) -> list[Path]:

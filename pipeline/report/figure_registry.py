@@ -30,13 +30,16 @@ FIGURE_SOURCES: tuple[str, ...] = (
 class ReportFigure:
     """A report figure before drawing: id (file stem), number, title, caption and ``draw``,
     which returns the ``Figure`` (None: nothing to draw). ``draw`` must be picklable (a
-    module-level function or a ``functools.partial`` of one) so figures can render in parallel."""
+    module-level function or a ``functools.partial`` of one) so figures can render in parallel.
+    ``size_in``: (width, height) in inches that ``draw`` will return, when the source knows it
+    and the figure is never None; the PDF is then laid out while the figure is still drawn."""
 
     fig_id: str
     number: str
     title: str
     caption: str
     draw: Callable[[], Figure | None]
+    size_in: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

@@ -78,15 +78,24 @@ def _text(s: str) -> str:
     return str(s).replace("$", r"\$")
 
 
+def _top_in(title: bool) -> float:
+    """Top margin (inches) of a panel grid: titles, plus the figure's title when it has one."""
+    return 0.4 + (0.2 if title else 0.0)
+
+
+def grid_size_in(rows: int, *, title: bool = False) -> tuple[float, float]:
+    """(width, height) in inches of a ``_grid`` figure with ``rows`` panel rows."""
+    return JOURNAL_WIDTH_IN, _PANEL_H * rows + 0.55 + _top_in(title)
+
+
 def _grid(rows: int, cols: int, *, title: bool = False) -> tuple[Figure, np.ndarray]:
     """A rows x cols panel grid, ``JOURNAL_WIDTH_IN`` wide, with fixed margins (inches) for row
     labels, titles and legend.
 
     Fixed margins instead of constrained layout: the layout engine costs as much as drawing.
     """
-    left, right, bottom, top = 0.6, 0.08, 0.55, 0.4 + (0.2 if title else 0.0)
-    width = JOURNAL_WIDTH_IN
-    height = _PANEL_H * rows + bottom + top
+    left, right, bottom, top = 0.6, 0.08, 0.55, _top_in(title)
+    width, height = grid_size_in(rows, title=title)
     fig = Figure(figsize=(width, height))
     fig.subplots_adjust(
         left=left / width,

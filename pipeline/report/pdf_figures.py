@@ -6,12 +6,15 @@ the figure's size (``PRINT_CSS``); WeasyPrint lays the document out and reports 
 landed (``Page.anchors``, CSS px from the page's top-left corner); then pypdf stamps the
 figure's own matplotlib PDF page (the same bytes as OUT/figures/<id>.pdf) into that rectangle.
 The figure stays vector with its embedded fonts, and is drawn once for the HTML and the PDF.
+Layout (``layout_pdf``) needs only the slots' sizes, so it can run while the figures are
+drawn; ``finish_pdf`` then writes the PDF and stamps them in.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from pipeline.report.figure_output import RenderedFigure
 
@@ -29,8 +32,18 @@ def slot_id(fig_id: str) -> str:
     return SLOT_PREFIX + fig_id
 
 
-def render_pdf(html: str, figures: Sequence[RenderedFigure] = ()) -> bytes:
-    """``html`` printed to PDF, each figure of ``figures`` drawn as vectors into its slot."""
+@dataclass(frozen=True)
+class PdfLayout:
+    """A document laid out by WeasyPrint: its pages and where each figure slot landed
+    ({html id: (page number, (x0, y0, x1, y1) in CSS px)})."""
+
+    document: object
+    slots: dict
+
+
+def layout_pdf(html: str) -> PdfLayout:
+    """Lay ``html`` out for print (the slow part of the PDF); figures are only their slots, so
+    this can run while the figures are still drawn."""
     from weasyprint import CSS, HTML  # imported here: loading its fonts is slow
 
     document = HTML(string=html, base_url=None).render(stylesheets=[CSS(string=PRINT_CSS)])
@@ -40,7 +53,13 @@ def render_pdf(html: str, figures: Sequence[RenderedFigure] = ()) -> bytes:
         for name, box in page.anchors.items()
         if name.startswith(SLOT_PREFIX)
     }
-    pdf = document.write_pdf()
+    return PdfLayout(document, slots)
+
+
+def finish_pdf(layout: PdfLayout, figures: Sequence[RenderedFigure] = ()) -> bytes:
+    """The laid-out document as PDF, each figure of ``figures`` drawn as vectors into its slot."""
+    pdf = layout.document.write_pdf()
+    slots = layout.slots
     drawn = [f for f in figures if f.pdf and slot_id(f.fig_id) in slots]
     if not drawn:
         return pdf
@@ -53,6 +72,11 @@ def render_pdf(html: str, figures: Sequence[RenderedFigure] = ()) -> bytes:
     out = io.BytesIO()
     writer.write(out)
     return out.getvalue()
+
+
+def render_pdf(html: str, figures: Sequence[RenderedFigure] = ()) -> bytes:
+    """``html`` printed to PDF, each figure of ``figures`` drawn as vectors into its slot."""
+    return finish_pdf(layout_pdf(html), figures)
 
 
 def _stamp(writer, number: int, figure: RenderedFigure, box_pt: tuple[float, float, float]) -> None:

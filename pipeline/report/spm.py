@@ -19,12 +19,22 @@ from matplotlib.figure import Figure
 
 from pipeline.protocol import Protocol
 from pipeline.report.figure_registry import FigureContext, ReportFigure
-from pipeline.report.figures import CONDITION_COLOURS, TRAJECTORY_PANELS, _grid, _legend, _no_data
+from pipeline.report.figures import (
+    CONDITION_COLOURS,
+    TRAJECTORY_PANELS,
+    _grid,
+    _legend,
+    _no_data,
+    grid_size_in,
+)
 from pipeline.report.views import MISSING, TableView
 from pipeline.stats.spm import OMNIBUS, PAIRS, corrected_alpha
 
 KINEMATIC_COMPARISON = "unlocked-locked"
 _STAT_LABEL = {"paired-t": "SPM{t}", "anova1rm": "SPM{F}"}
+
+
+SPM_ROWS = 4  # kinematic means, their SPM{t}; EMG means, their SPM{F}
 
 
 def _p_text(p: float) -> str:
@@ -101,7 +111,7 @@ def spm_figure(
     if _select(clusters, task=task).empty:
         return None
     n_cols = max(len(TRAJECTORY_PANELS), len(muscles))
-    fig, axes = _grid(4, n_cols, title=True)
+    fig, axes = _grid(SPM_ROWS, n_cols, title=True)
     pair = KINEMATIC_COMPARISON.split("-")
     traj = trajectories[trajectories["task"] == task]
     for j, (quantity, axis, title) in enumerate(TRAJECTORY_PANELS):
@@ -212,6 +222,7 @@ def spm_figures(context: FigureContext) -> list[ReportFigure]:
                 muscles,
                 conds,
             ),
+            size_in=grid_size_in(SPM_ROWS, title=True),  # never None: the task has results
         )
         for i, task in enumerate(tasks)
     ]
