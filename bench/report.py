@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import io
 import os
+import resource
 import statistics
 import sys
 import time
@@ -46,6 +47,14 @@ def _median(fn, runs: int) -> tuple[float, object]:
         result = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), result
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of its finished child processes."""
+    own, children = (
+        resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+    )
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _figure_cpu(figures) -> dict[str, float]:
@@ -80,16 +89,24 @@ def main() -> None:
         return run_study(study, out, jobs=2, use_cache=False, report=report)
 
     times: dict[bool, list[float]] = {True: [], False: []}
+    cpu: dict[bool, list[float]] = {True: [], False: []}
     for _ in range(args.runs):  # interleaved, so a change of load hits both alike
         for report in (True, False):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _cpu_s()
             result = full(report)
             times[report].append(time.perf_counter() - t0)
+            cpu[report].append(_cpu_s() - c0)
     with_s, without_s = statistics.median(times[True]), statistics.median(times[False])
+    with_cpu, without_cpu = statistics.median(cpu[True]), statistics.median(cpu[False])
     report_s = with_s - without_s
     print(
         f"full run, 8 subjects: {with_s:.1f} s with the report, {without_s:.1f} s without; "
         f"report {report_s:.1f} s = {100 * report_s / with_s:.0f} % of the run (target <= 30 %)"
+    )
+    print(
+        f"CPU time (this process and its workers): {with_cpu:.1f} s with the report, "
+        f"{without_cpu:.1f} s without; report {100 * (with_cpu - without_cpu) / with_cpu:.0f} % "
+        "(what the share tends to when the machine has no idle core)"
     )
 
     subjects = list(result.study.subjects)

@@ -58,39 +58,34 @@ class TrialResult:
     trace_arm_deg: np.ndarray
     qc: tuple[dict, ...] = ()
 
-    def xcorr_row(self) -> dict:
+    def keys(self) -> dict:
+        """The key columns of this trial's rows: subject, condition, frequency_hz (text)."""
         t = self.trial
         return {
             "subject": t.subject,
             "condition": t.condition,
             "frequency_hz": f"{t.frequency_hz:.2f}",
-            "r": self.r,
-            "lag_s": self.lag_s,
         }
 
+    def xcorr_row(self) -> dict:
+        return {**self.keys(), "r": self.r, "lag_s": self.lag_s}
+
     def rom_torque_row(self) -> dict:
-        t = self.trial
-        return {
-            "subject": t.subject,
-            "condition": t.condition,
-            "frequency_hz": f"{t.frequency_hz:.2f}",
-            "rom_deg": self.rom_deg,
-            "peak_torque_nm": self.peak_torque_nm,
-        }
+        return {**self.keys(), "rom_deg": self.rom_deg, "peak_torque_nm": self.peak_torque_nm}
+
+
+def sort_trial_rows(frame: pd.DataFrame, *more: str) -> pd.DataFrame:
+    """``frame`` sorted by subject, condition, frequency (as a number), then ``more`` columns."""
+    order = frame.assign(_f=frame["frequency_hz"].astype(float))
+    order = order.sort_values(["subject", "condition", "_f", *more], kind="mergesort")
+    return order.drop(columns="_f").reset_index(drop=True)
 
 
 def trace_rows(result: TrialResult) -> list[dict]:
     """The rows of swing_traces.csv of one trial: its trace, one row per motor IMU sample."""
-    t = result.trial
+    keys = result.keys()
     return [
-        {
-            "subject": t.subject,
-            "condition": t.condition,
-            "frequency_hz": f"{t.frequency_hz:.2f}",
-            "t_s": float(ts),
-            "motor_deg": float(m),
-            "arm_deg": float(a),
-        }
+        {**keys, "t_s": float(ts), "motor_deg": float(m), "arm_deg": float(a)}
         for ts, m, a in zip(
             result.trace_t_s, result.trace_motor_deg, result.trace_arm_deg, strict=True
         )
@@ -103,12 +98,8 @@ def swing_traces_table(results: list[TrialResult]) -> pd.DataFrame:
     Columns ``SWING_TRACES_COLUMNS``: t_s from the analysed window's start (s); motor_deg and
     arm_deg as each IMU measures them (deg), as Bloom et al. Fig. 9 plots them.
     """
-    frame = pd.DataFrame(
-        [row for r in results for row in trace_rows(r)], columns=list(SWING_TRACES_COLUMNS)
-    )
-    order = frame.assign(_f=frame["frequency_hz"].astype(float))
-    order = order.sort_values(["subject", "condition", "_f", "t_s"], kind="mergesort")
-    return order.drop(columns="_f").reset_index(drop=True)
+    rows = [row for r in results for row in trace_rows(r)]
+    return sort_trial_rows(pd.DataFrame(rows, columns=list(SWING_TRACES_COLUMNS)), "t_s")
 
 
 def _imu_angle(

@@ -15,7 +15,12 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline import __version__
-from pipeline.armswing.analysis import TrialResult, analyse_trial, swing_traces_table
+from pipeline.armswing.analysis import (
+    TrialResult,
+    analyse_trial,
+    sort_trial_rows,
+    swing_traces_table,
+)
 from pipeline.armswing.protocol import ArmswingProtocol, parse_filename
 from pipeline.armswing.report import build_armswing_report
 from pipeline.atomic import write_csv
@@ -33,10 +38,7 @@ COLUMNS = {
 
 def make_result_table(name: str, rows: list[dict]) -> pd.DataFrame:
     """xcorr.csv / rom_torque.csv with fixed columns, rows sorted by subject, condition, f."""
-    frame = pd.DataFrame(rows, columns=list(COLUMNS[name]))
-    order = frame.assign(_f=frame["frequency_hz"].astype(float))
-    order = order.sort_values(["subject", "condition", "_f"], kind="mergesort")
-    return order.drop(columns="_f").reset_index(drop=True)
+    return sort_trial_rows(pd.DataFrame(rows, columns=list(COLUMNS[name])))
 
 
 def run_study(

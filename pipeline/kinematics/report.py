@@ -84,41 +84,38 @@ def ie_figure(a: DeviceAnalysis) -> Figure:
 
 
 def figures(a: DeviceAnalysis) -> list[ReportFigure]:
-    """Every figure that applies to the device, in report order."""
-    title = a.model.title
-    out = [
-        ReportFigure(
+    """Every figure that applies to the device, in report order, numbered from 1."""
+    candidates = (
+        (
+            True,
             "workspace-manipulability",
-            "1",
-            f"{title}: workspace",
+            "workspace",
             "End-frame positions of the Monte Carlo samples (mm), coloured by the normalised "
             "manipulability w (after Pan et al., IEEE TNSRE 2023, Fig. 3).",
-            partial(workspace_figure, a),
-        )
+            workspace_figure,
+        ),
+        (
+            a.sphere is not None,
+            "flexion-abduction-region",
+            "flexion-abduction region",
+            "The samples in the (θ, Φ) domain with the theoretical regions (after Bodo et al. "
+            "Fig. 7).",
+            region_figure,
+        ),
+        (
+            a.ie is not None,
+            "ie-rotation-map",
+            "internal/external rotation range",
+            "Roll range per yaw-pitch cell as a wedge; 0° roll points up, external rotation to "
+            "the right (after Bodo et al. Fig. 6).",
+            ie_figure,
+        ),
+    )
+    shown = [c[1:] for c in candidates if c[0]]
+    return [
+        ReportFigure(fig_id, str(n), f"{a.model.title}: {what}", caption, partial(draw, a))
+        for n, (fig_id, what, caption, draw) in enumerate(shown, start=1)
     ]
-    if a.sphere is not None:
-        out.append(
-            ReportFigure(
-                "flexion-abduction-region",
-                str(len(out) + 1),
-                f"{title}: flexion-abduction region",
-                "The samples in the (θ, Φ) domain with the theoretical regions (after Bodo et "
-                "al. Fig. 7).",
-                partial(region_figure, a),
-            )
-        )
-    if a.ie is not None:
-        out.append(
-            ReportFigure(
-                "ie-rotation-map",
-                str(len(out) + 1),
-                f"{title}: internal/external rotation range",
-                "Roll range per yaw-pitch cell as a wedge; 0° roll points up, external rotation "
-                "to the right (after Bodo et al. Fig. 6).",
-                partial(ie_figure, a),
-            )
-        )
-    return out
 
 
 def _singularities(a: DeviceAnalysis) -> tuple[str, ...]:

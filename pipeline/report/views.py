@@ -85,28 +85,27 @@ def is_missing(x) -> bool:
         return False
 
 
-def fmt_num(x, digits: int = 2) -> str:
-    """A number with ``digits`` decimals; NaN/None/'' as an en dash."""
+def _number(x) -> float | str | None:
+    """``x`` as a finite float; None when missing or not finite; ``x`` as text if not a number."""
     if is_missing(x):
-        return MISSING
+        return None
     try:
         v = float(x)
     except (TypeError, ValueError):
         return str(x)
-    if not math.isfinite(v):
-        return MISSING
-    return f"{v:.{digits}f}"
+    return v if math.isfinite(v) else None
+
+
+def fmt_num(x, digits: int = 2) -> str:
+    """A number with ``digits`` decimals; NaN/None/'' as an en dash."""
+    v = _number(x)
+    return MISSING if v is None else v if isinstance(v, str) else f"{v:.{digits}f}"
 
 
 def fmt_sig(x, digits: int = 3) -> str:
     """A number with ``digits`` significant figures (for offsets, qualities, ...)."""
-    if is_missing(x):
-        return MISSING
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return str(x)
-    return f"{v:.{digits}g}" if math.isfinite(v) else MISSING
+    v = _number(x)
+    return MISSING if v is None else v if isinstance(v, str) else f"{v:.{digits}g}"
 
 
 def fmt_p(p, alpha: float) -> str:
