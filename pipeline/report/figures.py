@@ -35,15 +35,16 @@ TRAJECTORY_PANELS = (
     ("delta_trunk", "y", "ΔP_Trk y (mm)"),
     ("delta_trunk", "z", "ΔP_Trk z (mm)"),
 )
-#: Fig. 9 panels: (metric, axis, title) in kinematics.csv / stats_kinematics.csv.
-RMSE_PANELS = (
-    ("limb_angle_rmse", "", "RMSE θ_lb\n(deg)"),
-    ("gh_rmse", "x", "RMSE ΔP_GH x\n(mm)"),
-    ("gh_rmse", "y", "RMSE ΔP_GH y\n(mm)"),
-    ("gh_rmse", "z", "RMSE ΔP_GH z\n(mm)"),
-    ("trunk_rmse", "x", "RMSE ΔP_Trk x\n(mm)"),
-    ("trunk_rmse", "y", "RMSE ΔP_Trk y\n(mm)"),
-    ("trunk_rmse", "z", "RMSE ΔP_Trk z\n(mm)"),
+#: Fig. 9 panels: (metric, axis, title) in kinematics.csv / stats_kinematics.csv: the RMSE of
+#: each Fig. 8 curve.
+_RMSE_METRICS = {
+    "limb_angle": "limb_angle_rmse",
+    "delta_gh": "gh_rmse",
+    "delta_trunk": "trunk_rmse",
+}
+RMSE_PANELS = tuple(
+    (_RMSE_METRICS[quantity], axis, "RMSE " + title.replace(" (", "\n("))
+    for quantity, axis, title in TRAJECTORY_PANELS
 )
 JOURNAL_WIDTH_IN = 7.16  # IEEE Transactions double column (182 mm); single column is 3.5 in
 _PANEL_H = 1.3  # inches per panel row
@@ -168,6 +169,21 @@ def _profiles(ax, sub: pd.DataFrame, conditions, mean_col: str, sd_col: str) -> 
     return drawn
 
 
+def _cycle_panel_labels(ax, row: int, n_rows: int, title: str) -> None:
+    """The panel's title on the first row of a grid, the cycle axis label on the last."""
+    if row == 0:
+        ax.set_title(title, fontsize=7)
+    if row == n_rows - 1:
+        ax.set_xlabel("cycle (%)", fontsize=7)
+
+
+def _representative_title(fig: Figure, subject: str, conditions) -> Figure:
+    """``fig`` with the representative subject as its title and the conditions' legend."""
+    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=8, y=0.995, va="top")
+    _legend(fig, conditions)
+    return fig
+
+
 def representative_kinematics(
     trajectories: pd.DataFrame, subject: str | None, tasks: Sequence[str], conditions
 ) -> Figure | None:
@@ -183,14 +199,9 @@ def representative_kinematics(
             ax = axes[i, j]
             sub = t[(t["task"] == task) & (t["quantity"] == quantity) & (t["axis"] == axis)]
             _profiles(ax, sub, conditions, "mean", "sd")
-            if i == 0:
-                ax.set_title(title, fontsize=7)
-            if i == len(tasks) - 1:
-                ax.set_xlabel("cycle (%)", fontsize=7)
+            _cycle_panel_labels(ax, i, len(tasks), title)
         _row_label(axes[i, 0], task)
-    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=8, y=0.995, va="top")
-    _legend(fig, conditions)
-    return fig
+    return _representative_title(fig, subject, conditions)
 
 
 def _stat_lookup(stats: pd.DataFrame, keys: Sequence[str], p_col: str) -> dict[tuple, float]:
@@ -303,14 +314,9 @@ def representative_emg(
             ax = axes[i, j]
             sub = e[(e["task"] == task) & (e["muscle"] == muscle)]
             _profiles(ax, sub, conditions, "mean_pct_mvc", "sd_pct_mvc")
-            if i == 0:
-                ax.set_title(f"{muscle} (% MVC)", fontsize=7)
-            if i == len(tasks) - 1:
-                ax.set_xlabel("cycle (%)", fontsize=7)
+            _cycle_panel_labels(ax, i, len(tasks), f"{muscle} (% MVC)")
         _row_label(axes[i, 0], task)
-    fig.suptitle(f"Representative subject {_text(subject)}", fontsize=8, y=0.995, va="top")
-    _legend(fig, conditions)
-    return fig
+    return _representative_title(fig, subject, conditions)
 
 
 def emg_peak_boxes(
