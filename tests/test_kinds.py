@@ -46,7 +46,10 @@ def test_synth_refuses_a_spec_of_an_unknown_kind(tmp_path, capsys):
 
 def test_the_shoulder_contract_is_the_documented_tables():
     """Its tables and cohort tables are those of docs/results-tables.md (the wide tables are
-    the runner's, for any kind)."""
+    the runner's, for any kind), apart from the arm-swing traces the report draws."""
     kind = kinds.get("shoulder-compatibility")
-    assert set(kind.tables) | set(kind.cohort_tables) == set(dictionary.tables())
+    shoulder = set(kind.tables) | set(kind.cohort_tables)
+    assert set(dictionary.tables()) - shoulder == {"swing_traces.csv"}
+    assert shoulder <= set(dictionary.tables())
+    assert "swing_traces.csv" in kinds.get("armswing-induction").tables
     assert "qc.csv" in kind.tables and kinds.get("armswing-induction").tables[-1] == "qc.csv"

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline import __version__, tables
-from pipeline.armswing.analysis import TRACE_CYCLES, analyse_trial
+from pipeline.armswing.analysis import analyse_trial, sort_trial_rows, trace_rows
 from pipeline.armswing.protocol import (
     SCHEMA,
     ArmswingProtocol,
@@ -21,8 +21,7 @@ from pipeline.armswing.protocol import (
     check_rules,
     task_frequency,
 )
-from pipeline.armswing.report import html_report, pdf_report
-from pipeline.atomic import write_bytes, write_text
+from pipeline.armswing.report import build_armswing_report
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import TrialId
 from pipeline.protocol import build
@@ -71,7 +70,8 @@ def plan(
 
 
 def swing_task(inp: TrialInput, protocol: ArmswingProtocol) -> TaskResult:
-    """One trial: its xcorr, rom_torque and qc rows; the ``TrialResult`` (traces) as payload."""
+    """One trial: its xcorr, rom_torque, swing_traces and qc rows (no payload: nothing depends
+    on it, and the report reads swing_traces.csv)."""
     return run_trial(inp, partial(_analyse, inp.path, inp.trial, protocol))
 
 
@@ -81,20 +81,19 @@ def _analyse(path: Path, trial: TrialId, protocol: ArmswingProtocol) -> TaskResu
     rows = {
         "xcorr.csv": [res.xcorr_row()],
         "rom_torque.csv": [res.rom_torque_row()],
+        "swing_traces.csv": trace_rows(res),
         "qc.csv": list(res.qc),
     }
-    return TaskResult(rows=rows, payload=res)
+    return TaskResult(rows=rows)
 
 
 def make_table(name: str, rows: list[dict] | pd.DataFrame) -> pd.DataFrame:
-    """xcorr.csv / rom_torque.csv with fixed columns, rows sorted by subject, condition, f;
-    qc.csv as every kind's."""
-    if name not in COLUMNS:
+    """xcorr.csv / rom_torque.csv / swing_traces.csv with fixed columns, rows sorted by
+    subject, condition, frequency (and time); qc.csv as every kind's."""
+    if name == "qc.csv":
         return tables.make_table(name, rows)
-    frame = pd.DataFrame(rows, columns=list(COLUMNS[name]))
-    order = frame.assign(_f=frame["frequency_hz"].astype(float))
-    order = order.sort_values(["subject", "condition", "_f"], kind="mergesort")
-    return order.drop(columns="_f").reset_index(drop=True)
+    frame = pd.DataFrame(rows, columns=list(COLUMNS.get(name) or tables.COLUMNS[name]))
+    return sort_trial_rows(frame, *(("t_s",) if name == "swing_traces.csv" else ()))
 
 
 def cohort(
@@ -110,30 +109,20 @@ def report(
     out_dir: Path,
     inputs: ReportInputs,
 ) -> None:
-    """OUT/report.html and report.pdf; the traces figure shows the first subject analysed."""
-    results = [p for p in inputs.payloads.values() if p is not None]
-    fig_subject = results[0].trial.subject if results else ""
-    traces = {
-        (r.trial.condition, r.trial.frequency_hz): r
-        for r in results
-        if r.trial.subject == fig_subject
-    }
+    """OUT/report.html, report.pdf and OUT/figures/, drawn from the tables alone."""
     study = inputs.result.study
-    html = html_report(
+    build_armswing_report(
+        tables_,
+        protocol,
+        out_dir,
         study_name=study.name,
-        protocol=protocol,
-        xcorr=tables_["xcorr.csv"],
-        rom_torque=tables_["rom_torque.csv"],
-        qc=tables_["qc.csv"],
-        traces=traces,
-        fig_subject=fig_subject,
-        n_subjects=len(study.subjects),
-        inputs=inputs.result.input_sha256,
-        exocompat_version=__version__,
-        trace_cycles=TRACE_CYCLES,
+        subjects=study.subjects,
+        provenance={
+            "versions": {"exocompat": __version__},
+            "inputs_sha256": inputs.result.input_sha256,
+        },
+        jobs=inputs.jobs,
     )
-    write_text(out_dir / "report.html", html)
-    write_bytes(out_dir / "report.pdf", pdf_report(html))
 
 
 def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, progress) -> None:
@@ -149,7 +138,7 @@ KIND = StudyKind(
     expected_trials=expected_trials,
     required_topics=required_topics,
     plan=plan,
-    tables=("xcorr.csv", "rom_torque.csv", "qc.csv"),
+    tables=("xcorr.csv", "rom_torque.csv", "swing_traces.csv", "qc.csv"),
     make_table=make_table,
     cohort=cohort,
     report=report,

@@ -23,26 +23,30 @@ class CohortInputs:
 
     ``cached(name, table_names, fn)`` returns ``fn()`` or its stored result, keyed by the CSV
     text of the named tables (so an unchanged input reuses the statistics).
+    ``tables_ready(tables)``: the step calls it with the tables so far after each part, so a
+    report started early (``StudyKind.start_report``) can draw what they suffice for.
     """
 
     study_root: Path
     cached: Callable[[str, tuple[str, ...], Callable[[], Any]], Any]
+    tables_ready: Callable[[dict[str, pd.DataFrame]], None] = lambda tables: None
 
 
 @dataclass(frozen=True)
 class ReportInputs:
     """What a report may use besides the tables and protocol.
 
-    ``result`` is the run's ``RunResult`` (study, inputs' sha256); ``payloads`` the plan's task
-    payloads by task key (``None`` for a failed task); the rest are the run's options.
+    ``result`` is the run's ``RunResult`` (study, inputs' sha256); the rest are the run's
+    options; ``started`` is what ``StudyKind.start_report`` returned (or None). A report is a
+    function of the tables: task payloads are not passed to it.
     """
 
     result: Any
-    payloads: dict[str, Any]
     representative: str | None = None
     command: list[str] | None = None
     use_cache: bool = True
     jobs: int = 1
+    started: Any = None
 
 
 def _no_inputs(protocol) -> dict[str, Path]:
@@ -77,6 +81,9 @@ class StudyKind:
     - ``cohort(tables, protocol, CohortInputs) -> (new tables, qc rows)``: the statistics;
       ``cohort_tables`` the names it may add.
     - ``report(tables, protocol, out_dir, ReportInputs)``: writes OUT/report.html and .pdf.
+    - ``start_report(tables, protocol, study, representative, jobs)``: optional; begins the
+      report's figures in ``jobs`` worker processes while the cohort step runs (runs with a
+      report and more than one job); its handle goes to ``report`` as ``ReportInputs.started``.
     - ``input_files(protocol) -> {label: path}``: files besides the recordings and the
       protocol that the outputs depend on (recorded in the manifest).
     - ``check(protocol)``: raises ``ProtocolError`` before any trial runs when a file the
@@ -103,3 +110,4 @@ class StudyKind:
     check_recording: Callable[[Any, Any], None] = _no_recording_check
     summary: Callable[[Any], list[str]] = _no_summary
     generate: Callable[..., Any] | None = None
+    start_report: Callable[..., Any] | None = None

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -43,6 +45,7 @@ SUBJECT_TABLES = (
 COHORT_TABLES = (
     "stats_kinematics.csv",
     "stats_emg.csv",
+    "emg_changes.csv",
     "stats_cor_tracking.csv",
     "spm_clusters.csv",
     "spm_curves.csv",
@@ -175,6 +178,7 @@ def cohort(
         ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv"),
         partial(analysis.cohort_statistics, tables, protocol),
     )
+    inputs.tables_ready({**tables, **new})
     spm = protocol.statistics.spm
     if spm is not None and spm.enabled:
         spm_tables, spm_qc = inputs.cached(
@@ -228,7 +232,36 @@ def report(
         command=inputs.command,
         use_cache=inputs.use_cache,
         jobs=inputs.jobs,
+        pool=inputs.started.pool if inputs.started is not None else None,
     )
+
+
+@dataclass(frozen=True)
+class StartedFigures:
+    """The report's figures being drawn in ``pool`` while the statistics run."""
+
+    pool: Any
+    update: Callable[[dict[str, pd.DataFrame]], None]  # start what these tables suffice for
+
+
+def start_report(
+    tables: dict[str, pd.DataFrame], protocol: Protocol, study, representative, jobs: int
+) -> StartedFigures:
+    """Start the figures the per-subject tables suffice for (Figs. 8, 10a, 11); the cohort step
+    starts the rest as its tables appear (``pipeline.report.build.start_figures``)."""
+    from pipeline.report.build import start_figures
+    from pipeline.report.figure_output import FigurePool
+
+    pool = FigurePool(jobs)
+    update = partial(
+        start_figures,
+        pool,
+        protocol=protocol,
+        subjects=list(study.subjects),
+        representative=representative,
+    )
+    update(tables)
+    return StartedFigures(pool, update)
 
 
 def write_report(
@@ -240,10 +273,12 @@ def write_report(
     use_cache: bool = True,
     table_texts: dict[str, str] | None = None,
     jobs: int = 1,
+    pool=None,
 ) -> bool:
     """Write OUT/report.html and OUT/report.pdf; return False when skipped as up to date.
 
-    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``).
+    The figures are drawn in ``jobs`` worker processes (the run's ``--jobs``), or by ``pool``,
+    which the run started during its statistics (and which is closed here).
 
     The report is a pure function of the tables, the provenance and the representative subject;
     when none of them changed since the last run (the command line aside), the files on disk
@@ -267,6 +302,8 @@ def write_report(
     html, pdf = out_dir / "report.html", out_dir / "report.pdf"
     if use_cache and html.is_file() and pdf.is_file() and stamp.is_file():
         if stamp.read_text().strip() == key:
+            if pool is not None:
+                pool.close()
             return False
     build_report(
         result.tables,
@@ -277,6 +314,7 @@ def write_report(
         provenance=provenance,
         representative=representative,
         jobs=jobs,
+        pool=pool,
     )
     write_text(stamp, key + "\n")
     return True
@@ -344,6 +382,7 @@ KIND = StudyKind(
     input_files=input_files,
     summary=summary,
     generate=generate,
+    start_report=start_report,
     check=check,
     check_recording=analysis.check_rates,
 )

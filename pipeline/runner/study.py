@@ -93,7 +93,8 @@ def run_study(
     results = execute(tasks, jobs, progress)
     tables = assemble(kind, results, study_qc)
     texts = {name: csv_text(table) for name, table in tables.items()}
-    tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress)
+    started = start_report(kind, report, jobs, tables, protocol, study, representative)
+    tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress, started)
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
     write_tables(out_dir, tables, texts, {n: u for n, (_, u) in wide.items()}, formats)
@@ -107,8 +108,7 @@ def run_study(
         cache_misses=sum(r.cache_misses for r in results.values()),
     )
     if report:
-        payloads = {key: r.payload for key, r in results.items()}
-        options_ = ReportInputs(result, payloads, representative, command, use_cache, jobs)
+        options_ = ReportInputs(result, representative, command, use_cache, jobs, started)
         report_step(kind, result, out_dir, options_, progress)
     manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
     return result
@@ -204,6 +204,13 @@ def assemble(
     return {name: kind.make_table(name, rows[name]) for name in kind.tables}
 
 
+def start_report(kind: StudyKind, report: bool, jobs: int, tables, protocol, study, representative):
+    """The kind's report begun early (figures drawn while the statistics run), or None."""
+    if not report or jobs <= 1 or kind.start_report is None:
+        return None
+    return kind.start_report(tables, protocol, study, representative, jobs)
+
+
 def cohort_step(
     kind: StudyKind,
     tables: dict[str, pd.DataFrame],
@@ -212,11 +219,13 @@ def cohort_step(
     study: Study,
     cache_root: Path | None,
     progress: Progress,
+    started=None,
 ) -> dict[str, pd.DataFrame]:
     """The tables with the kind's cohort tables added and its qc rows in qc.csv.
 
     Each cached part of the step depends only on the CSV text of the tables it names and the
-    protocol, so a rerun whose inputs did not change reuses it.
+    protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
+    early, told about the tables after each part.
     """
     cache = Cache(cache_root, protocol.sha256)
 
@@ -224,7 +233,8 @@ def cohort_step(
         return cache.get_or_compute(name, _text_hashes(texts, table_names), fn)
 
     progress.start("statistics", 1)
-    new, qc = kind.cohort(tables, protocol, CohortInputs(study.root, cached))
+    ready = started.update if started is not None else (lambda tables: None)
+    new, qc = kind.cohort(tables, protocol, CohortInputs(study.root, cached, ready))
     progress.advance("statistics")
     progress.finish()
     undeclared = sorted(set(new) - set(kind.cohort_tables))
