@@ -8,7 +8,9 @@ two studies sharing one folder; the manifest against each input it must record.
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
 import threading
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -140,6 +142,42 @@ def test_concurrent_writers_of_one_key_leave_a_verifying_entry(tmp_path) -> None
     assert False not in seen  # a reader never got a wrong value
     assert store.get(key) == value
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+VALUE = {"rows": np.linspace(0, 1, 200_000)}  # 1.6 MB: long enough writes to overlap
+
+
+def _put_many(root: str, key: str, start, times: int) -> None:
+    """A writer process: wait for ``start``, then store the same value ``times`` times."""
+    store = Store(Path(root))
+    start.wait()
+    for _ in range(times):
+        store.put(key, VALUE)
+
+
+def test_two_processes_writing_one_key_leave_one_verifying_entry(tmp_path) -> None:
+    """Two writer processes (as on two machines sharing OUT/cache) race on one key."""
+    ctx = multiprocessing.get_context("spawn")
+    key, start = "e" * 64, ctx.Event()
+    writers = [ctx.Process(target=_put_many, args=(str(tmp_path), key, start, 20)) for _ in "ab"]
+    for w in writers:
+        w.start()
+    start.set()
+    seen = set()
+    while any(w.is_alive() for w in writers):
+        try:  # same key, same bytes: a reader may find no entry yet, never a damaged one
+            seen.add(np.array_equal(Store(tmp_path).get(key)["rows"], VALUE["rows"]))
+        except KeyError:
+            pass
+    for w in writers:
+        w.join(60)
+    assert [w.exitcode for w in writers] == [0, 0]
+    assert seen == {True}
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == [
+        f"{key}.json",
+        f"{key}.sha256",
+    ]
+    assert np.array_equal(Store(tmp_path).get(key)["rows"], VALUE["rows"])
 
 
 def test_the_manifest_records_every_input_of_a_run(base) -> None:

@@ -1,0 +1,137 @@
+"""Run a plan on Dask: one graph node per task, the plan's dependencies as the graph's edges.
+
+``run_dask(tasks, scheduler=None, workers=N)`` submits every task of the plan (one per trial,
+plus each subject's metrics) to a ``distributed`` cluster, each with the futures of its
+dependencies, so one subject's trials spread over all workers. Without a scheduler address it
+starts a ``LocalCluster`` of ``workers`` single-threaded worker processes; with one
+(``tcp://host:8786``) it connects to that running cluster, whose workers must see the study
+folder at the same path (docs/scale.md).
+
+The results equal ``run_serial``'s: tasks are pure functions of their arguments and their
+dependencies' payloads, and the caller assembles the tables in plan order. A worker that dies
+mid-task is replaced and its tasks rerun (``retries`` per task, set explicitly); a task that
+raises is the kind's guard's business (a qc row), never the executor's; Dask reruns it too
+(``retries``) in case the fault was the worker's, not the task's.
+
+Dask is an optional dependency (``pip install exocompat[dask]``), imported only here.
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from pipeline.errors import UsageError
+from pipeline.runner.plan import Task, TaskResult, by_subject, call, check_plan
+
+CONNECT_TIMEOUT = "20s"  # to reach a --scheduler address before giving up
+RETRIES = 3  # reruns of a task whose worker died; a task that raises is not retried by Dask
+
+
+@dataclass
+class DaskStats:
+    """What a Dask run moved and where: filled by ``run_dask`` when passed in.
+
+    ``result_bytes`` maps a task key to the size in bytes of its pickled ``TaskResult`` (what
+    the worker sends back); ``dashboard`` is the local cluster's dashboard address, or "".
+    """
+
+    result_bytes: dict[str, int] = field(default_factory=dict)
+    dashboard: str = ""
+
+
+def require_distributed() -> None:
+    """Raise a one-line UsageError when dask.distributed is not installed."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise UsageError(
+            "--executor dask needs dask and distributed: pip install 'exocompat[dask]'"
+        ) from None
+
+
+def _run_task(task: Task, *deps: tuple[TaskResult, int]) -> tuple[TaskResult, int]:
+    """A graph node: run ``task`` with its dependencies' payloads (``deps`` are their nodes'
+    values); its result and the size in bytes of that result pickled, as sent back."""
+    result = call(task, [r.payload for r, _ in deps])
+    return result, len(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _client(scheduler: str | None, workers: int, retries: int):
+    """A ``distributed.Client``: connected to ``scheduler``, or to a new LocalCluster whose
+    scheduler reruns a task up to ``retries`` times when its worker dies."""
+    require_distributed()
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except OSError as exc:
+            raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+    return Client(cluster)
+
+
+def run_dask(
+    tasks: Sequence[Task],
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    on_subject_done: Callable[[str], None] | None = None,
+    on_dashboard: Callable[[str], None] | None = None,
+    stats: DaskStats | None = None,
+    retries: int = RETRIES,
+) -> dict[str, TaskResult]:
+    """Run ``tasks`` as a Dask graph; the same results as ``run_serial(tasks)``, in plan order.
+
+    ``workers`` is the number of worker processes of the local cluster (ignored with a
+    ``scheduler`` address). ``on_subject_done(subject)`` is called in subject order as each
+    subject's tasks are all done; ``on_dashboard(address)`` once when a local cluster starts.
+    """
+    check_plan(tasks)
+    if workers < 1:
+        raise UsageError("--workers must be at least 1")
+    done = on_subject_done or (lambda subject: None)
+    stats = stats if stats is not None else DaskStats()
+    client = _client(scheduler, workers, retries)
+    run_id = uuid.uuid4().hex[:8]  # a rerun on a long-lived cluster never meets old keys
+    cluster = None if scheduler else client.cluster
+    try:
+        if cluster is not None:
+            stats.dashboard = client.dashboard_link or ""
+            if on_dashboard and stats.dashboard:
+                on_dashboard(stats.dashboard)
+        futures: dict[str, Any] = {}
+        for t in tasks:
+            futures[t.key] = client.submit(
+                _run_task,
+                t,
+                *[futures[d] for d in t.deps],
+                key=f"exocompat-{run_id}-{t.key}",
+                pure=False,
+                retries=retries,
+            )
+        results: dict[str, TaskResult] = {}
+        for subject, group in by_subject(tasks).items():
+            values = client.gather([futures[t.key] for t in group])
+            for t, (result, size) in zip(group, values, strict=True):
+                results[t.key] = result
+                stats.result_bytes[t.key] = size
+            done(subject)
+        return {t.key: results[t.key] for t in tasks}
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,89 @@
+"""The Dask executor on toy plans: it equals the serial reference, spreads a subject's trials
+over workers, survives a killed worker, and measures what each task sends back."""
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("distributed")
+
+from pipeline.errors import UsageError  # noqa: E402
+from pipeline.runner import dask_executor  # noqa: E402
+from pipeline.runner.dask_executor import DaskStats, run_dask  # noqa: E402
+from pipeline.runner.plan import Task, TaskResult, run_serial  # noqa: E402
+from tests.test_runner_plan import add, plan  # noqa: E402
+
+
+def where(a, *deps):
+    """A task: its row names the process that ran it (its payload is ``a`` plus the deps')."""
+    return TaskResult(rows={"t.csv": [{"pid": os.getpid()}]}, payload=a + sum(deps))
+
+
+def slow_add(marker_dir, a, *deps):
+    """``add`` after writing this process's PID to ``marker_dir`` and waiting 0.5 s."""
+    (Path(marker_dir) / f"{os.getpid()}-{a}").touch()
+    time.sleep(0.5)
+    return add(a, *deps)
+
+
+def test_dask_equals_serial_and_reports_subjects_in_order():
+    done, stats = [], DaskStats()
+    results = run_dask(plan(), workers=2, on_subject_done=done.append, stats=stats)
+    assert results == run_serial(plan())
+    assert list(results) == [t.key for t in plan()]
+    assert done == ["sub-01", "sub-02", "sub-03"]
+    assert set(stats.result_bytes) == {t.key for t in plan()}
+    assert all(100 < n < 2000 for n in stats.result_bytes.values())
+    assert stats.dashboard.startswith("http")
+
+
+def test_one_subjects_trials_run_on_several_workers():
+    tasks = [Task(f"sub-01/t{i}", "sub-01", where, (i,)) for i in range(12)]
+    tasks.append(Task("sub-01/metrics", "sub-01", add, (0,), tuple(t.key for t in tasks)))
+    results = run_dask(tasks, workers=2)
+    assert results["sub-01/metrics"].payload == sum(range(12))
+    pids = {results[f"sub-01/t{i}"].rows["t.csv"][0]["pid"] for i in range(12)}
+    assert len(pids) == 2
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_replaced_and_the_results_are_complete(tmp_path):
+    """A worker is killed (SIGKILL) while it runs a task; Dask reruns its tasks elsewhere."""
+    import threading
+
+    tasks = []
+    for s in ("sub-01", "sub-02", "sub-03"):
+        tasks += [Task(f"{s}/t{i}", s, slow_add, (str(tmp_path), i)) for i in range(4)]
+        tasks.append(Task(f"{s}/metrics", s, add, (0,), tuple(f"{s}/t{i}" for i in range(4))))
+    killed = []
+
+    def kill_first_worker():
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not killed:
+            markers = list(tmp_path.glob("*-*"))
+            if markers:
+                pid = int(markers[0].name.split("-")[0])
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+            time.sleep(0.05)
+
+    killer = threading.Thread(target=kill_first_worker)
+    killer.start()
+    results = run_dask(tasks, workers=2)
+    killer.join()
+    assert killed, "no worker started a task"
+    expected = run_serial([Task(t.key, t.subject, add, t.args[1:], t.deps) for t in tasks])
+    assert results == expected
+    pids = {int(m.name.split("-")[0]) for m in tmp_path.glob("*-*")}
+    assert len(pids) >= 2 and killed[0] in pids
+
+
+def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch):
+    monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT", "1s")
+    with pytest.raises(UsageError, match="--workers"):
+        run_dask(plan(), workers=0)
+    with pytest.raises(UsageError, match="cannot connect"):
+        run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1)
