@@ -30,6 +30,12 @@ class Progress:
         self.done += 1
         self._draw(item)
 
+    def note(self, text: str) -> None:
+        """One line of information between stages (the Dask dashboard's address)."""
+        if not self.quiet:
+            self.stream.write(f"{text}\n")
+            self.stream.flush()
+
     def finish(self) -> None:
         if not self.quiet and self.tty:
             self.stream.write("\n")

@@ -14,7 +14,7 @@ import hashlib
 import importlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
@@ -28,7 +28,15 @@ from pipeline.layout import check_out_dir, discover_trials
 from pipeline.preflight import reference_claims
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.runner.plan import run_local
+from pipeline.runner.execute import Executor, run_plan
+from pipeline.runner.parts import (
+    load_parts,
+    part_of,
+    save_part,
+    select_subjects,
+    trial_sha256_by_subject,
+)
+from pipeline.runner.plan import by_subject as tasks_by_subject
 from pipeline.runner.trial import corrupt_rows
 from pipeline.stats.replication import build_replication
 from pipeline.tables import make_table, qc_row
@@ -97,8 +105,16 @@ def run_study(
     representative: str | None = None,
     command: list[str] | None = None,
     formats: tuple[str, ...] = ("csv",),
+    executor: Executor | None = None,
+    subjects: tuple[str, ...] | None = None,
+    stats: bool = False,
 ) -> RunResult:
     """Run the study in ``study_root``; write ``out_dir/tables/*.csv`` and the report.
+
+    ``executor`` runs the plan (default: the local pool of ``jobs`` processes; a Dask cluster
+    gives the same tables, docs/scale.md). ``subjects`` processes only those; the tables then
+    hold every subject processed so far into ``out_dir`` (per-subject parts in its store), and
+    the cohort statistics and report are made once all subjects are there, or with ``stats``.
 
     ``report=False`` writes the tables only. ``formats`` containing ``parquet`` also writes
     ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the command line recorded in the
@@ -156,10 +172,27 @@ def run_study(
 
     cache_root = out_dir / "cache" if use_cache else None
     file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
+    by_subject = {
+        s: {t: p for t, p in disc.found.items() if t.subject == s} for s in study.subjects
+    }
+    # --subjects: the other subjects' parts come from earlier runs into this OUT, if any.
+    selected = select_subjects(study.subjects, subjects)
+    trial_sha256 = trial_sha256_by_subject(by_subject, file_hashes)
+    part_cache = Cache(cache_root, protocol.sha256)
+    others = [s for s in study.subjects if s not in selected]
+    parts = load_parts(part_cache, trial_sha256, others)
+    present = [s for s in study.subjects if s in selected or s in parts]
+    absent = set(study.subjects) - set(present)
+    qc = [row for row in qc if row["subject"] not in absent]
+    cohort = not absent or stats
+    report = report and cohort
     parquet = "parquet" in formats
     inputs, options = _manifest_key(
         study, protocol, file_hashes, qc, report, representative, formats
     )
+    if absent or stats:
+        options.update(subjects=present, stats=stats)
+    study = replace(study, subjects=tuple(present))
     if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
         return RunResult(
             study,
@@ -170,59 +203,42 @@ def run_study(
             cache_misses=0,
         )
     manifest.remove(out_dir)
-    by_subject = {
-        s: {t: p for t, p in disc.found.items() if t.subject == s} for s in study.subjects
-    }
     jobs = max(1, jobs or _default_jobs())
+    executor = replace(executor or Executor(), jobs=jobs)
     tasks = [
         task
-        for s in study.subjects
+        for s in selected
         for task in shoulder.plan(protocol, s, by_subject[s], file_hashes, cache_root)
     ]
-    progress.start("subjects", len(study.subjects))
-    results = [*run_local(tasks, jobs=jobs, on_subject_done=progress.advance).values()]
+    progress.start("subjects", len(selected))
+    results = run_plan(tasks, executor, on_subject_done=progress.advance, on_note=progress.note)
     progress.finish()
+    for s, group in tasks_by_subject(tasks).items():
+        parts[s] = part_of(s, [results[t.key] for t in group])
+        save_part(part_cache, parts[s], trial_sha256[s])
 
     rows: dict[str, list[dict]] = {t: [] for t in SUBJECT_TABLES}
-    rows["qc.csv"] += qc
-    for r in results:
-        for table, table_rows in r.rows.items():
+    rows["qc.csv"] += qc + corrupt_rows(part_cache, "")
+    for s in present:
+        for table, table_rows in parts[s].rows.items():
             rows[table].extend(table_rows)
     tables = {name: make_table(name, rows[name]) for name in SUBJECT_TABLES}
 
     texts = {name: csv_text(table) for name, table in tables.items()}
-    progress.start("statistics", 1)
-    # Statistics depend only on three tables and the protocol: reuse them when all are unchanged.
-    stats_cache = Cache(cache_root, protocol.sha256)
-    stats_inputs = _text_hashes(texts, ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv"))
-    stats_tables, stats_qc = stats_cache.get_or_compute(
-        "statistics",
-        stats_inputs,
-        lambda: analysis.cohort_statistics(tables, protocol),
-    )
-    spm = protocol.statistics.spm
-    if spm is not None and spm.enabled:
-        spm_inputs = _text_hashes(texts, ("trajectories.csv", "emg_profiles.csv"))
-        spm_tables, spm_qc = stats_cache.get_or_compute(
-            "spm", spm_inputs, lambda: analysis.cohort_spm(tables, protocol)
-        )
-        stats_tables, stats_qc = {**stats_tables, **spm_tables}, [*stats_qc, *spm_qc]
-    progress.advance("statistics")
-    progress.finish()
-    tables.update(stats_tables)
-    stats_qc = [*stats_qc, *corrupt_rows(stats_cache, "")]
-    if stats_qc:
-        tables["qc.csv"] = make_table(
-            "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(stats_qc)])
-        )
-
-    replication = _replication(study, protocol, tables, claims)
-    if replication is not None:
-        tables["replication.csv"] = replication
+    if cohort:
+        stats_tables, stats_qc = _statistics(tables, texts, protocol, cache_root, progress)
+        tables.update(stats_tables)
+        if stats_qc:
+            tables["qc.csv"] = make_table(
+                "qc.csv", pd.concat([tables["qc.csv"], pd.DataFrame(stats_qc)])
+            )
+        replication = _replication(study, protocol, tables, claims)
+        if replication is not None:
+            tables["replication.csv"] = replication
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
 
-    tracebacks = [tb for r in results for tb in r.tracebacks]
+    tracebacks = [tb for s in present for tb in parts[s].tracebacks]
     log = out_dir / "tables" / "errors.log"
     if tracebacks:
         write_text(log, "\n".join(tracebacks))
@@ -244,8 +260,8 @@ def run_study(
         protocol=protocol,
         tables=tables,
         input_sha256=dict(sorted(file_hashes.items())),
-        cache_hits=sum(r.cache_hits for r in results),
-        cache_misses=sum(r.cache_misses for r in results),
+        cache_hits=sum(r.cache_hits for r in results.values()),
+        cache_misses=sum(r.cache_misses for r in results.values()),
     )
     if report:
         progress.start("report", 1)
@@ -262,11 +278,38 @@ def run_study(
     written = [f"tables/{name}" for name in sorted(tables)]
     if parquet:
         written += [f"tables/{_parquet_name(name)}" for name in sorted(tables)]
+    if not cohort:  # no cohort tables of an earlier run beside this part of the cohort
+        for stale in {*(out_dir / "tables").glob("*.csv"), *(out_dir / "tables").glob("*.parquet")}:
+            if f"tables/{stale.name}" not in written:
+                stale.unlink()
     if report:
         written += ["report.html", "report.pdf"]
         written += [f"figures/{f.name}" for f in sorted((out_dir / "figures").glob("*"))]
     manifest.write(out_dir, inputs, options, written)
     return result
+
+
+def _statistics(tables, texts, protocol, cache_root, progress):
+    """The cohort statistics (and SPM when enabled): (tables, qc rows), cached by the sha256 of
+    the tables they read (``texts``: table name -> CSV text) and the protocol."""
+    progress.start("statistics", 1)
+    stats_cache = Cache(cache_root, protocol.sha256)
+    stats_inputs = _text_hashes(texts, ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv"))
+    stats_tables, stats_qc = stats_cache.get_or_compute(
+        "statistics",
+        stats_inputs,
+        lambda: analysis.cohort_statistics(tables, protocol),
+    )
+    spm = protocol.statistics.spm
+    if spm is not None and spm.enabled:
+        spm_inputs = _text_hashes(texts, ("trajectories.csv", "emg_profiles.csv"))
+        spm_tables, spm_qc = stats_cache.get_or_compute(
+            "spm", spm_inputs, lambda: analysis.cohort_spm(tables, protocol)
+        )
+        stats_tables, stats_qc = {**stats_tables, **spm_tables}, [*stats_qc, *spm_qc]
+    progress.advance("statistics")
+    progress.finish()
+    return stats_tables, [*stats_qc, *corrupt_rows(stats_cache, "")]
 
 
 def _text_hashes(texts: dict[str, str], names: tuple[str, ...]) -> list[str]:

@@ -3,18 +3,29 @@ over workers, survives a killed worker, and measures what each task sends back."
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
-pytest.importorskip("distributed")
+from pipeline.errors import UsageError
+from pipeline.runner import dask_executor
+from pipeline.runner.dask_executor import DaskStats, run_dask
+from pipeline.runner.plan import Task, TaskResult, run_serial
+from tests.test_runner_plan import add, plan
 
-from pipeline.errors import UsageError  # noqa: E402
-from pipeline.runner import dask_executor  # noqa: E402
-from pipeline.runner.dask_executor import DaskStats, run_dask  # noqa: E402
-from pipeline.runner.plan import Task, TaskResult, run_serial  # noqa: E402
-from tests.test_runner_plan import add, plan  # noqa: E402
+
+def test_import_and_help_do_not_import_dask():
+    code = (
+        "import sys, contextlib, io, pipeline, pipeline.cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    pipeline.cli.main(['run', '--help'])\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
 
 
 def where(a, *deps):

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from pipeline.progress import Progress
+from pipeline.runner.execute import Executor
 
 HELP = "run a study: sync, calibration, kinematics, EMG, statistics, tables and report"
 
@@ -52,6 +53,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="subject shown in the single-subject figures (default: the one closest to the "
         "group medians, see the report)",
     )
+    scale = parser.add_argument_group("scaling out (docs/scale.md)")
+    scale.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local: a process pool on this machine (default); dask: a Dask graph of per-trial "
+        "tasks on a cluster (needs the dask extra)",
+    )
+    scale.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="with --executor dask: a running Dask scheduler (tcp://host:8786) whose workers see "
+        "the study folder at the same path (default: start a local cluster)",
+    )
+    scale.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="with --executor dask: worker processes of the local cluster (default: --jobs)",
+    )
+    scale.add_argument(
+        "--subjects",
+        metavar="sub-01,sub-07",
+        default=None,
+        help="process only these subjects into OUT; the tables hold every subject processed "
+        "into OUT so far, and the statistics and report follow once all are there",
+    )
+    scale.add_argument(
+        "--stats",
+        action="store_true",
+        help="with --subjects: compute the cohort statistics and report on the subjects "
+        "processed so far, before all are there",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +97,12 @@ def run(args: argparse.Namespace) -> int:
 
         raise UsageError("--jobs must be at least 1")
     formats = table_formats(args.format)
+    executor = Executor(args.executor, scheduler=args.scheduler, workers=args.workers)
+    if executor.name == "dask":
+        from pipeline.runner.dask_executor import require_distributed
+
+        require_distributed()  # before the run, not after hashing the study
+    subjects = tuple(s.strip() for s in args.subjects.split(",")) if args.subjects else None
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)
     result = run_study(
@@ -73,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
         formats=formats,
         report=not args.no_report,
         representative=args.representative,
+        executor=executor,
+        subjects=subjects,
+        stats=args.stats,
     )
     elapsed = time.monotonic() - t0
     for line in summary_lines(result, args.out, elapsed, with_report=not args.no_report):

@@ -1,0 +1,59 @@
+"""Which executor runs a study's plan: the local process pool (default) or a Dask cluster.
+
+Both return what ``run_serial`` returns, so the choice never changes a table
+(docs/scale.md). Dask is imported only when ``executor="dask"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from pipeline.errors import UsageError
+from pipeline.runner.plan import Task, TaskResult, run_local
+
+EXECUTORS = ("local", "dask")
+
+
+@dataclass(frozen=True)
+class Executor:
+    """How to run a plan: ``name`` (``local`` or ``dask``); ``jobs``, the local pool's worker
+    processes; ``scheduler``, a Dask scheduler address (``tcp://host:8786``; ``None`` starts a
+    LocalCluster); ``workers``, that LocalCluster's worker processes (default: ``jobs``)."""
+
+    name: str = "local"
+    jobs: int = 1
+    scheduler: str | None = None
+    workers: int | None = None
+
+    def __post_init__(self):
+        if self.name not in EXECUTORS:
+            raise UsageError(f"--executor {self.name!r}: choose from {', '.join(EXECUTORS)}")
+        if self.name == "local" and (self.scheduler or self.workers):
+            raise UsageError("--scheduler and --workers need --executor dask")
+        if self.workers is not None and self.workers < 1:
+            raise UsageError("--workers must be at least 1")
+
+
+def run_plan(
+    tasks: Sequence[Task],
+    executor: Executor,
+    *,
+    on_subject_done: Callable[[str], None] | None = None,
+    on_note: Callable[[str], None] | None = None,
+) -> dict[str, TaskResult]:
+    """Run ``tasks`` with ``executor``; ``on_subject_done(subject)`` in subject order,
+    ``on_note(line)`` with the dashboard's address when a Dask LocalCluster starts."""
+    if executor.name == "local":
+        return run_local(tasks, jobs=executor.jobs, on_subject_done=on_subject_done)
+    from pipeline.runner.dask_executor import run_dask
+
+    workers = executor.workers or executor.jobs
+    note = on_note or (lambda line: None)
+    return run_dask(
+        tasks,
+        scheduler=executor.scheduler,
+        workers=workers,
+        on_subject_done=on_subject_done,
+        on_dashboard=lambda a: note(f"dask: local cluster of {workers} workers, dashboard {a}"),
+    )

@@ -1,0 +1,94 @@
+"""Per-subject parts of the tables in the result store, so partial runs compose.
+
+``exocompat run --subjects sub-01,sub-07`` processes two subjects; each subject's rows (every
+table, in plan order) and tracebacks are stored as one entry of ``OUT/cache/store/`` keyed by
+the subject's label, the names and sha256 of its trial files, the protocol and the code. A later
+run into the same OUT finds the parts of the subjects it did not process under the same keys,
+so the parts of runs on different subsets, or on different machines sharing OUT, add up to the
+tables of one run on the whole study. A part whose inputs changed has another key and is not
+found: that subject counts as not yet processed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pipeline.cache import Cache, CorruptEntry
+from pipeline.errors import UsageError
+from pipeline.runner.plan import TaskResult
+
+
+@dataclass(frozen=True)
+class SubjectPart:
+    """One subject's table rows (table name -> rows, in plan order) and unexpected errors."""
+
+    subject: str
+    rows: dict[str, list[dict]] = field(default_factory=dict)
+    tracebacks: list[str] = field(default_factory=list)
+
+
+def part_of(subject: str, results: Iterable[TaskResult]) -> SubjectPart:
+    """The part made of one subject's task results, concatenated in plan order."""
+    rows: dict[str, list[dict]] = {}
+    tracebacks: list[str] = []
+    for r in results:
+        for table, table_rows in r.rows.items():
+            rows.setdefault(table, []).extend(table_rows)
+        tracebacks += r.tracebacks
+    return SubjectPart(subject, rows, tracebacks)
+
+
+def part_key(cache: Cache, subject: str, trial_sha256: Mapping[str, str]) -> str:
+    """The store key of a subject's part: its label and every trial file's name and sha256
+    (``trial_sha256``: file name -> sha256), with the protocol and code of ``cache``."""
+    names = sorted(trial_sha256)
+    return cache.key("subject-part", [subject, *names, *(trial_sha256[n] for n in names)])
+
+
+def save_part(cache: Cache, part: SubjectPart, trial_sha256: Mapping[str, str]) -> None:
+    """Store ``part`` (nothing without a store: a run with --force keeps no parts)."""
+    if cache.store is not None:
+        cache.store.put(part_key(cache, part.subject, trial_sha256), part)
+
+
+def load_parts(
+    cache: Cache, trial_sha256: Mapping[str, Mapping[str, str]], subjects: Sequence[str]
+) -> dict[str, SubjectPart]:
+    """The stored parts of ``subjects`` whose inputs are unchanged (``trial_sha256``: subject ->
+    file name -> sha256); a subject without one is left out. A damaged entry counts as absent
+    and is listed in ``cache.corrupt``."""
+    if cache.store is None:
+        return {}
+    found: dict[str, SubjectPart] = {}
+    for s in subjects:
+        try:
+            found[s] = cache.store.get(part_key(cache, s, trial_sha256.get(s, {})))
+        except KeyError:
+            continue
+        except CorruptEntry as exc:
+            cache.corrupt.append(f"{exc}; that subject's part is missing until it is rerun")
+    return found
+
+
+def select_subjects(study_subjects: Sequence[str], wanted: Sequence[str] | None) -> list[str]:
+    """The subjects a run processes, in study order: all, or those ``wanted`` (--subjects);
+    UsageError naming any that is not a subject of the study."""
+    if wanted is None:
+        return list(study_subjects)
+    unknown = [s for s in wanted if s not in study_subjects]
+    if unknown or not wanted:
+        raise UsageError(
+            f"--subjects {','.join(wanted)}: {', '.join(unknown) or 'none given'} not a subject "
+            f"of the study ({', '.join(study_subjects)})"
+        )
+    return [s for s in study_subjects if s in wanted]
+
+
+def trial_sha256_by_subject(
+    trials: Mapping[str, Mapping[object, Path]], file_hashes: Mapping[str, str]
+) -> dict[str, dict[str, str]]:
+    """subject -> trial file name -> sha256, from each subject's found trials (trial -> file)
+    and ``file_hashes`` (str path -> sha256)."""
+    return {s: {p.name: file_hashes[str(p)] for p in found.values()} for s, found in trials.items()}
