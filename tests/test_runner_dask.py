@@ -98,3 +98,30 @@ def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch
         run_dask(plan(), workers=0)
     with pytest.raises(UsageError, match="cannot connect"):
         run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1)
+
+
+def test_two_studies_with_the_same_keys_share_a_running_scheduler():
+    """Two sites' plans (both ``sub-01``..., other inputs) at once on one cluster (--scheduler)."""
+    import threading
+
+    from distributed import LocalCluster
+
+    site_b = [Task(t.key, t.subject, t.fn, (t.args[0] * 2,), t.deps) for t in plan()]
+    results = {}
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+        runs = [
+            threading.Thread(
+                target=lambda name, tasks: results.update(
+                    {name: run_dask(tasks, scheduler=cluster.scheduler_address)}
+                ),
+                args=(name, tasks),
+            )
+            for name, tasks in (("a", plan()), ("b", site_b))
+        ]
+        for r in runs:
+            r.start()
+        for r in runs:
+            r.join()
+    assert results["a"] == run_serial(plan())
+    assert results["b"] == run_serial(site_b)
+    assert results["a"] != results["b"]

@@ -1,0 +1,39 @@
+"""Per-subject parts in the store: found again under the same inputs only."""
+
+from pipeline.cache import Cache
+from pipeline.runner.parts import SubjectPart, load_parts, part_of, save_part
+from pipeline.runner.plan import TaskResult
+
+SITE_A = {"sub-01_task-calib.mcap": "a" * 64, "sub-01_task-cor.mcap": "b" * 64}
+SITE_B = {"sub-01_task-calib.mcap": "c" * 64, "sub-01_task-cor.mcap": "b" * 64}
+
+
+def test_a_part_is_the_subjects_rows_in_plan_order():
+    results = [
+        TaskResult(rows={"qc.csv": [{"n": 1}], "kinematics.csv": [{"n": 2}]}),
+        TaskResult(rows={"qc.csv": [{"n": 3}]}, tracebacks=["tb"]),
+    ]
+    part = part_of("sub-01", results)
+    assert part.rows == {"qc.csv": [{"n": 1}, {"n": 3}], "kinematics.csv": [{"n": 2}]}
+    assert part.tracebacks == ["tb"]
+
+
+def test_parts_are_found_only_under_unchanged_inputs(tmp_path):
+    """Two sites' ``sub-01`` (other bytes) in one store never answer for each other."""
+    cache = Cache(tmp_path, protocol_sha256="p")
+    part_a = SubjectPart("sub-01", {"kinematics.csv": [{"value": 1.5}]}, [])
+    save_part(cache, part_a, SITE_A)
+    assert load_parts(cache, {"sub-01": SITE_A}, ["sub-01"]) == {"sub-01": part_a}
+    assert load_parts(cache, {"sub-01": SITE_B}, ["sub-01"]) == {}
+    assert load_parts(Cache(tmp_path, protocol_sha256="q"), {"sub-01": SITE_A}, ["sub-01"]) == {}
+    save_part(cache, SubjectPart("sub-01", {"kinematics.csv": [{"value": 2.5}]}, []), SITE_B)
+    assert load_parts(cache, {"sub-01": SITE_A}, ["sub-01"]) == {"sub-01": part_a}
+
+
+def test_a_damaged_part_counts_as_absent_and_is_reported(tmp_path):
+    cache = Cache(tmp_path, protocol_sha256="p")
+    save_part(cache, SubjectPart("sub-01", {}, []), SITE_A)
+    (entry,) = (tmp_path / "store").rglob("*.json")
+    entry.write_bytes(b"{}")
+    assert load_parts(cache, {"sub-01": SITE_A}, ["sub-01"]) == {}
+    assert len(cache.corrupt) == 1 and str(entry) in cache.corrupt[0]
