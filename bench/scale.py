@@ -77,21 +77,15 @@ def one_run(study: Path, executor: str) -> dict:
 
 def plan_of(study_root: Path, out: Path | None):
     """The study's plan as run_study builds it (``out``: its store; None, no cache)."""
-    from pipeline.kinds import shoulder
     from pipeline.layout import discover_trials
-    from pipeline.protocol import load_protocol, load_study
-    from pipeline.study import _trial_sha256
+    from pipeline.runner.study import _trial_sha256, open_study, plan_study
 
-    study = load_study(study_root)
-    protocol = load_protocol(study.protocol_ref, base=study.root)
+    scratch = WORK / "scratch-out"
+    study, protocol, kind, _ = open_study(study_root, out or scratch, None)
     disc = discover_trials(study.root, protocol, study.subjects)
     hashes = {str(p): _trial_sha256(p) for p in disc.found.values()}
     cache = out / "cache" if out is not None else None
-    tasks = []
-    for s in study.subjects:
-        trials = {t: p for t, p in disc.found.items() if t.subject == s}
-        tasks += shoulder.plan(protocol, s, trials, hashes, cache)
-    return tasks, len(study.subjects)
+    return plan_study(kind, study, protocol, disc, hashes, cache), len(study.subjects)
 
 
 def bytes_moved(study: Path) -> tuple[float, float]:

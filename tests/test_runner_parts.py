@@ -9,13 +9,14 @@ SITE_B = {"sub-01_task-calib.mcap": "c" * 64, "sub-01_task-cor.mcap": "b" * 64}
 
 
 def test_a_part_is_the_subjects_rows_in_plan_order():
-    results = [
-        TaskResult(rows={"qc.csv": [{"n": 1}], "kinematics.csv": [{"n": 2}]}),
-        TaskResult(rows={"qc.csv": [{"n": 3}]}, tracebacks=["tb"]),
-    ]
+    results = {
+        "sub-01/a": TaskResult(rows={"qc.csv": [{"n": 1}], "kinematics.csv": [{"n": 2}]}),
+        "sub-01/b": TaskResult(rows={"qc.csv": [{"n": 3}]}, payload=4.5, tracebacks=["tb"]),
+    }
     part = part_of("sub-01", results)
     assert part.rows == {"qc.csv": [{"n": 1}, {"n": 3}], "kinematics.csv": [{"n": 2}]}
     assert part.tracebacks == ["tb"]
+    assert part.payloads == {"sub-01/a": None, "sub-01/b": 4.5}
 
 
 def test_parts_are_found_only_under_unchanged_inputs(tmp_path):

@@ -11,33 +11,36 @@ found: that subject counts as not yet processed.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
+from typing import Any
 
 from pipeline.cache import Cache, CorruptEntry
 from pipeline.errors import UsageError
-from pipeline.runner.plan import TaskResult
+from pipeline.layout import Discovery
+from pipeline.runner.plan import Task, TaskResult, by_subject
 
 
 @dataclass(frozen=True)
 class SubjectPart:
-    """One subject's table rows (table name -> rows, in plan order) and unexpected errors."""
+    """One subject's table rows (table name -> rows, in plan order), unexpected errors and its
+    tasks' payloads by task key (the report's inputs)."""
 
     subject: str
     rows: dict[str, list[dict]] = field(default_factory=dict)
     tracebacks: list[str] = field(default_factory=list)
+    payloads: dict[str, Any] = field(default_factory=dict)
 
 
-def part_of(subject: str, results: Iterable[TaskResult]) -> SubjectPart:
-    """The part made of one subject's task results, concatenated in plan order."""
+def part_of(subject: str, results: Mapping[str, TaskResult]) -> SubjectPart:
+    """The part made of one subject's task results (task key -> result, in plan order)."""
     rows: dict[str, list[dict]] = {}
     tracebacks: list[str] = []
-    for r in results:
+    for r in results.values():
         for table, table_rows in r.rows.items():
             rows.setdefault(table, []).extend(table_rows)
         tracebacks += r.tracebacks
-    return SubjectPart(subject, rows, tracebacks)
+    return SubjectPart(subject, rows, tracebacks, {k: r.payload for k, r in results.items()})
 
 
 def part_key(cache: Cache, subject: str, trial_sha256: Mapping[str, str]) -> str:
@@ -86,9 +89,51 @@ def select_subjects(study_subjects: Sequence[str], wanted: Sequence[str] | None)
     return [s for s in study_subjects if s in wanted]
 
 
-def trial_sha256_by_subject(
-    trials: Mapping[str, Mapping[object, Path]], file_hashes: Mapping[str, str]
-) -> dict[str, dict[str, str]]:
-    """subject -> trial file name -> sha256, from each subject's found trials (trial -> file)
-    and ``file_hashes`` (str path -> sha256)."""
-    return {s: {p.name: file_hashes[str(p)] for p in found.values()} for s, found in trials.items()}
+def trial_sha256_by_subject(disc: Discovery, file_hashes: Mapping[str, str]) -> dict:
+    """subject -> trial file name -> sha256 of every trial found (``file_hashes``: str path ->
+    sha256)."""
+    found: dict[str, dict[str, str]] = {}
+    for trial, path in disc.found.items():
+        found.setdefault(trial.subject, {})[path.name] = file_hashes[str(path)]
+    return found
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which subjects a run processes and which earlier runs' parts it reuses (study order).
+
+    ``selected``: processed by this run; ``stored``: the parts of the others found in the store;
+    ``present``: both; ``absent``: the study's subjects with neither.
+    """
+
+    selected: list[str]
+    stored: dict[str, SubjectPart]
+    present: list[str]
+    absent: list[str]
+
+
+def select(
+    cache: Cache,
+    study_subjects: Sequence[str],
+    wanted: Sequence[str] | None,
+    trial_sha256: Mapping[str, Mapping[str, str]],
+) -> Selection:
+    """The selection of a run with ``--subjects wanted`` (None: the whole study)."""
+    selected = select_subjects(study_subjects, wanted)
+    stored = load_parts(cache, trial_sha256, [s for s in study_subjects if s not in selected])
+    present = [s for s in study_subjects if s in selected or s in stored]
+    return Selection(selected, stored, present, [s for s in study_subjects if s not in present])
+
+
+def store_parts(
+    cache: Cache,
+    tasks: Sequence[Task],
+    results: Mapping[str, TaskResult],
+    trial_sha256: Mapping[str, Mapping[str, str]],
+) -> dict[str, SubjectPart]:
+    """Each planned subject's part of ``results`` (task key -> result), saved to the store."""
+    parts = {}
+    for s, group in by_subject(tasks).items():
+        parts[s] = part_of(s, {t.key: results[t.key] for t in group})
+        save_part(cache, parts[s], trial_sha256.get(s, {}))
+    return parts
