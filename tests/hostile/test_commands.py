@@ -417,6 +417,22 @@ CASES = [
         2,
         "--representative sub-99",
     ),
+    Case(
+        "cmd-run-subjects-unknown",
+        "commands",
+        "run --subjects sub-01,sub-99",
+        lambda w: ["run", str(w.study), "--out", str(w.out), "--subjects", "sub-01,sub-99"],
+        2,
+        "sub-99 not a subject of the study",
+    ),
+    Case(
+        "cmd-run-workers-local",
+        "commands",
+        "run --workers 2 without --executor dask",
+        lambda w: ["run", str(w.study), "--out", str(w.out), "--workers", "2"],
+        2,
+        "need --executor dask",
+    ),
     Case("cmd-no-command", "commands", "exocompat without a command", lambda w: [], 2, "usage"),
     Case(
         "cmd-unknown-command",
