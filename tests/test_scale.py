@@ -1,9 +1,9 @@
 """Scaling out (docs/scale.md): the Dask executor and partial runs give the local run's bytes.
 
 On a copy of the session's 3-subject paper cohort with two faults (one corrupt task trial, one
-missing MVC trial): ``--executor dask`` on a 2-worker LocalCluster, the same with a worker
-killed mid-run, and ``--subjects`` subsets run one after another into one OUT, each against
-the local pool's tables, file by file.
+missing MVC trial): ``--executor dask --scheduler`` on a running 2-worker cluster, the same
+with a worker killed mid-run, and ``--subjects`` subsets run one after another into one OUT
+(the last on a LocalCluster of its own), each against the local pool's tables, file by file.
 """
 
 from __future__ import annotations
@@ -48,6 +48,17 @@ def faulty_study(paper_study, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
+def cluster():
+    """A running 2-worker Dask cluster for ``--scheduler`` (its scheduler in this process)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
+        with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as c:
+            yield c.scheduler_address
+
+
+@pytest.fixture(scope="module")
 def local_tables(faulty_study) -> dict[str, bytes]:
     """The reference: the local pool's tables (``--jobs 2``)."""
     out = faulty_study.parent / "out-local"
@@ -62,20 +73,22 @@ def test_the_faults_are_qc_rows(local_tables):
     assert b"sub-03" in local_tables["kinematics.csv"]  # the rest of the study went on
 
 
-def test_dask_gives_the_local_tables(faulty_study, local_tables, tmp_path):
+def test_dask_gives_the_local_tables(faulty_study, local_tables, cluster, tmp_path):
     out = tmp_path / "out"
-    assert run(faulty_study, out, "--executor", "dask", "--workers", "2") == 1
+    assert run(faulty_study, out, "--executor", "dask", "--scheduler", cluster) == 1
     assert tables_of(out) == local_tables
 
 
-def test_a_worker_killed_mid_run_still_gives_the_local_tables(faulty_study, local_tables, tmp_path):
-    """The first worker process is killed (SIGKILL) once the first trial result is stored."""
+def test_a_worker_killed_mid_run_still_gives_the_local_tables(
+    faulty_study, local_tables, cluster, tmp_path
+):
+    """A worker process is killed (SIGKILL) once the first trial result is stored."""
     import psutil
 
     out, killed, finished = tmp_path / "out", [], threading.Event()
 
     def workers() -> list[int]:
-        """PIDs of the LocalCluster's worker processes (spawned children of this process)."""
+        """PIDs of the cluster's worker processes (spawned children of this process)."""
         pids = []
         for child in psutil.Process().children():
             try:
@@ -96,7 +109,7 @@ def test_a_worker_killed_mid_run_still_gives_the_local_tables(faulty_study, loca
     killer = threading.Thread(target=kill_a_worker)
     killer.start()
     try:
-        code = run(faulty_study, out, "--executor", "dask", "--workers", "2")
+        code = run(faulty_study, out, "--executor", "dask", "--scheduler", cluster)
     finally:
         finished.set()
         killer.join()
