@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pandas as pd
@@ -26,7 +26,9 @@ from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.runner.plan import Task, TaskResult, by_subject, run_local
+from pipeline.runner.execute import Executor, run_plan
+from pipeline.runner.parts import SubjectPart, select, store_parts, trial_sha256_by_subject
+from pipeline.runner.plan import Task, TaskResult, by_subject
 from pipeline.runner.trial import corrupt_rows
 from pipeline.tables import qc_row
 from pipeline.wide import wide_tables
@@ -65,8 +67,16 @@ def run_study(
     representative: str | None = None,
     command: list[str] | None = None,
     formats: tuple[str, ...] = ("csv",),
+    executor: Executor | None = None,
+    subjects: tuple[str, ...] | None = None,
+    stats: bool = False,
 ) -> RunResult:
     """Run the study in ``study_root``; write ``out_dir/tables/*.csv`` and the report.
+
+    ``executor`` runs the plan (default: the local pool of ``jobs`` processes; a Dask cluster
+    gives the same tables, docs/scale.md). ``subjects`` processes only those; the tables then
+    hold every subject processed so far into ``out_dir`` (per-subject parts in its store), and
+    the cohort step and report run once all subjects are there, or with ``stats``.
 
     ``report=False`` writes the tables only. ``formats`` containing ``parquet`` also writes
     ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the
@@ -80,25 +90,47 @@ def run_study(
     disc = discover_trials(study.root, protocol, study.subjects)
     study_qc = discovery_rows(study, protocol, disc)
     file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
+    cache_root = out_dir / "cache" if use_cache else None
+    # --subjects: the other subjects' parts come from earlier runs into this OUT, if any.
+    part_cache = Cache(cache_root, protocol.sha256)
+    trial_sha256 = trial_sha256_by_subject(disc, file_hashes)
+    sel = select(part_cache, study.subjects, subjects, trial_sha256)
+    study_qc = [row for row in study_qc if row["subject"] not in sel.absent]
+    cohort = not sel.absent or stats
+    report = report and cohort
     inputs, options = _manifest_key(
         study, protocol, file_hashes, study_qc, report, representative, formats
     )
+    if sel.absent or stats:
+        options.update(subjects=sel.present, stats=stats)
+    study = replace(study, subjects=tuple(sel.present))
     if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
         n = len(file_hashes)
         return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
     manifest.remove(out_dir)
-    cache_root = out_dir / "cache" if use_cache else None
     jobs = max(1, jobs or _default_jobs())
-    tasks = plan_study(kind, study, protocol, disc, file_hashes, cache_root)
-    results = execute(tasks, jobs, progress)
-    tables = assemble(kind, results, study_qc)
+    executor = replace(executor or Executor(), jobs=jobs)
+    planned = replace(study, subjects=tuple(sel.selected))
+    tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
+    results = execute(tasks, executor, progress)
+    parts = {**sel.stored, **store_parts(part_cache, tasks, results, trial_sha256)}
+    parts = [parts[s] for s in sel.present]
+    tables = assemble(kind, parts, [*study_qc, *corrupt_rows(part_cache, "")])
     texts = {name: csv_text(table) for name, table in tables.items()}
-    started = start_report(kind, report, jobs, tables, protocol, study, representative)
-    tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress, started)
+    started = None
+    if cohort:
+        started = start_report(kind, report, jobs, tables, protocol, study, representative)
+        tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress, started)
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
     write_tables(out_dir, tables, texts, {n: u for n, (_, u) in wide.items()}, formats)
-    write_errors_log(out_dir, [tb for r in results.values() for tb in r.tracebacks])
+    write_errors_log(out_dir, [tb for part in parts for tb in part.tracebacks])
+    if not cohort:
+        remove_stale_outputs(out_dir, written_files(out_dir, tables, formats, False))
+        progress.note(
+            f"{len(sel.present)} of {len(sel.present) + len(sel.absent)} subjects in {out_dir}: "
+            "the cohort statistics and report follow when all are there (or with --stats)"
+        )
     result = RunResult(
         study=study,
         protocol=protocol,
@@ -180,21 +212,21 @@ def plan_study(
     return tasks
 
 
-def execute(tasks: list[Task], jobs: int, progress: Progress) -> dict[str, TaskResult]:
-    """Every task's result by key, in plan order (``jobs`` worker processes)."""
+def execute(tasks: list[Task], executor: Executor, progress: Progress) -> dict[str, TaskResult]:
+    """Every task's result by key, in plan order (the local pool or a Dask cluster)."""
     progress.start("subjects", len(by_subject(tasks)))
-    results = run_local(tasks, jobs=jobs, on_subject_done=progress.advance)
+    results = run_plan(tasks, executor, on_subject_done=progress.advance, on_note=progress.note)
     progress.finish()
     return {t.key: results[t.key] for t in tasks}
 
 
 def assemble(
-    kind: StudyKind, results: dict[str, TaskResult], study_qc: list[dict]
+    kind: StudyKind, parts: list[SubjectPart], study_qc: list[dict]
 ) -> dict[str, pd.DataFrame]:
-    """The kind's tables from the study qc rows and the tasks' rows, in plan order."""
+    """The kind's tables from the study qc rows and each subject's rows, in plan order."""
     rows: dict[str, list[dict]] = {name: [] for name in kind.tables}
     rows["qc.csv"] += study_qc
-    for r in results.values():
+    for r in parts:
         for table, table_rows in r.rows.items():
             if table not in rows:
                 raise ValueError(
@@ -273,6 +305,16 @@ def write_tables(
     else:  # no stale Parquet from an earlier run beside these CSVs
         for name in tables:
             (out_dir / "tables" / _parquet_name(name)).unlink(missing_ok=True)
+
+
+def remove_stale_outputs(out_dir: Path, written: list[str]) -> None:
+    """Remove the report and the OUT/tables/*.csv and *.parquet not in ``written``: after a
+    partial run, no cohort table or report of an earlier run stays beside part of the cohort."""
+    for stale in sorted((out_dir / "tables").glob("*.*")):
+        if stale.suffix in (".csv", ".parquet") and f"tables/{stale.name}" not in written:
+            stale.unlink()
+    for name in ("report.html", "report.pdf"):
+        (out_dir / name).unlink(missing_ok=True)
 
 
 def write_errors_log(out_dir: Path, tracebacks: list[str]) -> None:
