@@ -21,6 +21,10 @@ from pipeline.synth.cohort import generate_study
 REPO = Path(__file__).resolve().parents[1]
 COHORT = REPO / "data/synthetic/paper-cohort.toml"
 SEED = 5
+#: Playback speed of the sim devices. The recorder's queue holds minutes of real-time blocks, so
+#: at 100x a writer starved of CPU for about a second (a loaded 2-core CI machine) drops blocks
+#: and `record` rightly exits 1; at 25x it takes about four seconds of starvation.
+SPEED = "25"
 
 
 @pytest.mark.slow
@@ -29,7 +33,7 @@ def test_recorded_sim_subject_equals_generated_subject(tmp_path):
     protocol = load_protocol("nesm-gamma")
     for t in expected_trials(protocol, "sub-01"):
         args = ["record", "--protocol", "nesm-gamma", "--subject", "sub-01", "--task", t.task,
-                "--devices", "sim", "--speed", "100", "--out", str(recorded), "--quiet",
+                "--devices", "sim", "--speed", SPEED, "--out", str(recorded), "--quiet",
                 "--cohort", str(COHORT), "--seed", str(SEED)]  # fmt: skip
         if t.condition:
             args += ["--condition", t.condition]
