@@ -33,6 +33,7 @@ from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial
 from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is_usable
 from pipeline.stats.cor_tracking import compare_cor_tracking
+from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.emg import compare_emg, emg_changes
 from pipeline.stats.kinematic import compare_kinematics
 from pipeline.stats.spm import SpmSettings, spm_tables
@@ -960,8 +961,8 @@ def subject_metrics(
 def cohort_statistics(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv and stats_cor_tracking.csv from the
-    per-subject tables, plus qc rows."""
+    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv, stats_cor_tracking.csv and
+    descriptives.csv from the per-subject tables, plus qc rows."""
     st = protocol.statistics
     kin, qc_k = compare_kinematics(
         tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality
@@ -978,6 +979,9 @@ def cohort_statistics(
         "stats_emg.csv": emg,
         "emg_changes.csv": changes,
         "stats_cor_tracking.csv": cor,
+        "descriptives.csv": group_descriptives(
+            tables["kinematics.csv"], tables["emg_peaks.csv"], tables["cor_tracking.csv"]
+        ),
     }
     return out, [*qc_k, *qc_e, *qc_c]
 

@@ -116,6 +116,16 @@ _TABLES: dict[str, dict[str, Field]] = {
         "change": Field("number", "% MVC", "median_second - median_first"),
         "change_pct": Field("number", "%", "100 change / median_first"),
     },
+    "descriptives.csv": {
+        "source": Field("string", "", "kinematics, emg_peaks or cor_tracking (table described)"),
+        "quantity": Field("string", "", "metric, quantity, or peak_pct_mvc of the source table"),
+        "axis": Field("string", "", "x, y, z or 3d; empty for limb-angle metrics and EMG"),
+        "muscle": Field("string", "", "EMG muscle; empty for kinematic rows"),
+        "n": Field("integer", "", "subjects with a value in this condition"),
+        "median": Field("number", ROW_UNIT, "median of the condition's values"),
+        "q1": Field("number", ROW_UNIT, "first quartile (numpy linear)"),
+        "q3": Field("number", ROW_UNIT, "third quartile (numpy linear)"),
+    },
     "spm_clusters.csv": {
         "quantity": Field("string", "", "limb_angle, delta_gh, delta_trunk or emg"),
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),

@@ -15,9 +15,11 @@ from scipy.stats import ttest_rel
 from pipeline.errors import ProtocolError, StageError
 from pipeline.protocol import load_protocol
 from pipeline.report.cor_tracking import cor_tracking_figure, cor_tracking_view, methods_paragraph
+from pipeline.report.results import described
 from pipeline.stages.cor_tracking import cor_on_samples, encoder_long_gaps, noise_variance, track
 from pipeline.stages.xcorr import cross_correlation
 from pipeline.stats.cor_tracking import compare_cor_tracking
+from pipeline.stats.descriptives import group_descriptives
 from pipeline.synth import trials
 from pipeline.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
@@ -309,7 +311,9 @@ def test_stats_follow_the_paired_rule_and_skip_the_lag():
         assert row["p"] == pytest.approx(ref.pvalue, rel=1e-9)
     assert row["median_locked"] == pytest.approx(np.median(w["locked"]))
     conditions = ("baseline", "unlocked", "locked")
-    view = cor_tracking_view(table, stats, ("abd-frontal",), conditions, 0.05)
+    none = pd.DataFrame(columns=["subject", "task", "condition"])
+    desc = described(group_descriptives(none, none, table), "cor_tracking")
+    view = cor_tracking_view(desc, stats, ("abd-frontal",), conditions, 0.05)
     assert view.columns[1] == "quantity" and "unlocked median [IQR]" in view.columns
     assert "baseline median [IQR]" not in view.columns
     lag = [r for r in view.rows if r[1] == "lag"]

@@ -25,9 +25,9 @@ from pipeline.report.figure_output import render
 from pipeline.report.figure_registry import ReportFigure
 from pipeline.report.methods import bandpass_orders, methods_paragraphs
 from pipeline.report.representative import choose_representative
-from pipeline.report.results import emg_view, kinematics_view
+from pipeline.report.results import described, emg_view, kinematics_view
 from pipeline.report.views import fmt_p, median_iqr
-from pipeline.stats.descriptives import summary
+from pipeline.stats.descriptives import group_descriptives, summary
 from pipeline.stats.emg import emg_changes
 from pipeline.tables import make_table
 
@@ -187,7 +187,14 @@ def hand_tables(subjects: list[str]) -> dict[str, pd.DataFrame]:
         "stats_kinematics.csv": stats_k,
         "stats_emg.csv": stats_e,
     }
-    return {name: make_table(name, r) for name, r in rows.items()}
+    return with_descriptives({name: make_table(name, r) for name, r in rows.items()})
+
+
+def with_descriptives(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
+    """``tables`` plus the cohort step's descriptives.csv of their per-subject tables."""
+    cor = tables.get("cor_tracking.csv", make_table("cor_tracking.csv", []))
+    desc = group_descriptives(tables["kinematics.csv"], tables["emg_peaks.csv"], cor)
+    return {**tables, "descriptives.csv": make_table("descriptives.csv", desc)}
 
 
 def _kin(subject, task, condition, metric, axis, value, unit) -> dict:
@@ -533,9 +540,8 @@ def test_median_iqr_uses_linear_quartiles():
 
 
 def test_kinematics_view_joins_medians_and_test(tables):
-    view = kinematics_view(
-        tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS, CONDITIONS, 0.05
-    )
+    desc = described(tables["descriptives.csv"], "kinematics")
+    view = kinematics_view(desc, tables["stats_kinematics.csv"], TASKS, CONDITIONS, 0.05)
     rows = {(r[0], r[1], r[2]): r for r in view.rows}
     cols = view.columns
     row = rows[("abd-frontal", "RMSE ΔP_GH", "z")]
@@ -552,11 +558,30 @@ def test_kinematics_view_joins_medians_and_test(tables):
     assert rom[cols.index("baseline median [IQR]")] == "81.0 [80.5–81.5]"
 
 
+def test_report_medians_come_from_descriptives(protocol, tables, no_figures):
+    # an edited descriptives.csv changes the rendered median: the report computes none itself
+    desc = tables["descriptives.csv"].copy()
+    row = (
+        (desc["source"] == "kinematics")
+        & (desc["task"] == "abd-frontal")
+        & (desc["quantity"] == "gh_rmse")
+        & (desc["axis"] == "z")
+        & (desc["condition"] == "unlocked")
+    )
+    assert row.sum() == 1
+    desc.loc[row, ["median", "q1", "q3"]] = [99.0, 98.0, 100.0]
+    args = dict(study_name="s", subjects=SUBJECTS, provenance={})
+    before = render_html(tables, protocol, **args)
+    after = render_html({**tables, "descriptives.csv": desc}, protocol, **args)
+    old, new = "<td>6.0 [5.5–6.5]</td>", "<td>99.0 [98.0–100.0]</td>"
+    assert new not in before and after.count(new) == 1
+    assert after.count(old) == before.count(old) - 1
+
+
 def test_emg_view_rows_per_comparison(tables):
     changes = emg_changes(tables["emg_peaks.csv"])  # the cohort step's emg_changes.csv
-    view = emg_view(
-        tables["emg_peaks.csv"], tables["stats_emg.csv"], changes, TASKS, MUSCLES, CONDITIONS, 0.05
-    )
+    desc = described(tables["descriptives.csv"], "emg_peaks")
+    view = emg_view(desc, tables["stats_emg.csv"], changes, TASKS, MUSCLES, CONDITIONS, 0.05)
     cols = view.columns
     td = [r for r in view.rows if r[0] == "abd-frontal" and r[1] == "TD"]
     assert [r[2] for r in td] == [
@@ -607,7 +632,9 @@ def test_missing_conditions_nan_values_and_no_stats(protocol, tables):
     t["sync.csv"].loc[t["sync.csv"].index[0], "quality"] = np.nan
     t["stats_kinematics.csv"] = t["stats_kinematics.csv"].iloc[0:0]
     del t["stats_emg.csv"]
-    html = render_html(t, protocol, study_name="s", subjects=SUBJECTS, provenance={})
+    html = render_html(
+        with_descriptives(t), protocol, study_name="s", subjects=SUBJECTS, provenance={}
+    )
     assert html.count("<img ") == len(FIGURE_IDS)
     assert "no test" in html
     assert render_pdf(html).startswith(b"%PDF-")

@@ -46,6 +46,7 @@ COHORT_TABLES = (
     "stats_kinematics.csv",
     "stats_emg.csv",
     "emg_changes.csv",
+    "descriptives.csv",
     "stats_cor_tracking.csv",
     "spm_clusters.csv",
     "spm_curves.csv",

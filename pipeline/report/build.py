@@ -107,13 +107,17 @@ def _results(t, tables: Mapping[str, pd.DataFrame], protocol: Protocol) -> Secti
         Heading("Kinematics"),
         Table(
             results.kinematics_view(
-                t["kinematics.csv"], t["stats_kinematics.csv"], tasks, conditions, alpha
+                results.described(t["descriptives.csv"], "kinematics"),
+                t["stats_kinematics.csv"],
+                tasks,
+                conditions,
+                alpha,
             )
         ),
         Heading("EMG"),
         Table(
             results.emg_view(
-                t["emg_peaks.csv"],
+                results.described(t["descriptives.csv"], "emg_peaks"),
                 t["stats_emg.csv"],
                 t["emg_changes.csv"],
                 tasks,
@@ -125,7 +129,11 @@ def _results(t, tables: Mapping[str, pd.DataFrame], protocol: Protocol) -> Secti
         Heading("CoR tracking"),
         Table(
             cor_tracking.cor_tracking_view(
-                t["cor_tracking.csv"], t["stats_cor_tracking.csv"], tasks, conditions, alpha
+                results.described(t["descriptives.csv"], "cor_tracking"),
+                t["stats_cor_tracking.csv"],
+                tasks,
+                conditions,
+                alpha,
             )
         ),
     ]

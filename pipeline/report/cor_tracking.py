@@ -100,18 +100,20 @@ def cor_tracking_figure(
 
 
 def cor_tracking_view(
-    cor: pd.DataFrame,
+    descriptives: pd.DataFrame,
     stats: pd.DataFrame,
     tasks: Sequence[str],
     conditions: Sequence[str],
     alpha: float,
 ) -> TableView:
-    """Group table: median [IQR] per robot condition, unlocked-vs-locked test per row (marks
-    at significance level ``alpha``)."""
+    """Group table: median [IQR] per robot condition (``descriptives``: the CoR tracking rows of
+    descriptives.csv, quantity named metric), unlocked-vs-locked test per row (marks at
+    significance level ``alpha``)."""
     robot = [c for c in conditions if c in ROBOT_CONDITIONS]
-    shown = cor.rename(columns={"quantity": "metric"})
+    shown = descriptives.copy()
     lag = shown["metric"] == "lag_s"  # tens of ms: shown in ms, not as 0.1 s
-    shown.loc[lag, "value"] = pd.to_numeric(shown.loc[lag, "value"]) * 1000
+    quartiles = ["median", "q1", "q3"]
+    shown.loc[lag, quartiles] = shown.loc[lag, quartiles].astype(float) * 1000
     shown.loc[lag, ["metric", "unit"]] = ["lag", "ms"]
     view = kinematics_view(
         shown,

@@ -1,9 +1,9 @@
 """Group results tables of the report: median [IQR] per condition beside each comparison's test.
 
 Medians and IQRs describe each condition on every subject that has a value for it
-(``pipeline.stats.descriptives.summary``: numpy "linear" quartiles); the test columns, n and the
+(descriptives.csv of the cohort step: numpy "linear" quartiles); the test columns, n and the
 change of medians come from the statistics tables (complete cases, the subjects actually tested:
-stats_kinematics.csv, stats_emg.csv and emg_changes.csv). Rows significant at the protocol's α
+stats_kinematics.csv, stats_emg.csv and emg_changes.csv). Nothing here computes a statistic. Rows significant at the protocol's α
 are highlighted.
 A group with values but no statistics row (fewer than 3 subjects, say) is listed with its medians
 and "no test".
@@ -29,7 +29,6 @@ from pipeline.report.views import (
     make_view,
     median_iqr,
 )
-from pipeline.stats import descriptives
 
 METRIC_LABELS = {
     "limb_angle_rom": "ROM θ_lb",
@@ -47,16 +46,22 @@ def _order(values, order: Sequence[str]) -> list:
     return known + sorted(v for v in set(values) if v not in order)
 
 
-def _summaries(table: pd.DataFrame, keys: list[str], value: str) -> dict[tuple, dict]:
-    """descriptives.summary per keys + condition."""
-    out = {}
-    if table.empty:
-        return out
-    for key, group in table.groupby([*keys, "condition"], sort=False):
-        out[tuple(str(k) for k in key)] = descriptives.summary(
-            pd.to_numeric(group[value], errors="coerce").to_numpy(float)
+def described(descriptives: pd.DataFrame, source: str) -> pd.DataFrame:
+    """The rows of descriptives.csv describing ``source`` (e.g. ``kinematics``), with its
+    ``quantity`` column named ``metric`` as the views read it."""
+    rows = descriptives[descriptives["source"] == source]
+    return rows.rename(columns={"quantity": "metric"}).reset_index(drop=True)
+
+
+def _summaries(rows: pd.DataFrame, keys: list[str]) -> dict[tuple, dict]:
+    """n, median, q1, q3 of descriptives.csv rows per keys + condition."""
+    cols = [*keys, "condition"]
+    return {
+        tuple(str(v) for v in r[: len(cols)]): dict(
+            zip(("n", "median", "q1", "q3"), r[len(cols) :], strict=True)
         )
-    return out
+        for r in rows[[*cols, "n", "median", "q1", "q3"]].itertuples(index=False, name=None)
+    }
 
 
 def _axis_str(frame: pd.DataFrame) -> pd.DataFrame:
@@ -66,17 +71,18 @@ def _axis_str(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def kinematics_view(
-    kinematics: pd.DataFrame,
+    descriptives: pd.DataFrame,
     stats: pd.DataFrame,
     tasks: Sequence[str],
     conditions: Sequence[str],
     alpha: float,
 ) -> TableView:
-    """One row per task x metric x axis: median [IQR] per condition, test unlocked vs locked;
-    rows with p <= ``alpha`` highlighted."""
-    k = _axis_str(kinematics) if not kinematics.empty else kinematics
+    """One row per task x metric x axis: median [IQR] per condition (``descriptives``: rows of
+    descriptives.csv, ``described``), test unlocked vs locked; rows with p <= ``alpha``
+    highlighted."""
+    k = _axis_str(descriptives) if not descriptives.empty else descriptives
     s = _axis_str(stats) if not stats.empty else stats
-    summ = _summaries(k, ["task", "metric", "axis"], "value")
+    summ = _summaries(k, ["task", "metric", "axis"])
     stat_rows = {(str(r.task), str(r.metric), str(r.axis)): r for r in s.itertuples(index=False)}
     units = {}
     if not k.empty:
@@ -154,7 +160,7 @@ def _emg_changes(changes: pd.DataFrame) -> dict[tuple[str, str, str], float]:
 
 
 def emg_view(
-    peaks: pd.DataFrame,
+    descriptives: pd.DataFrame,
     stats: pd.DataFrame,
     changes: pd.DataFrame,
     tasks: Sequence[str],
@@ -162,13 +168,10 @@ def emg_view(
     conditions: Sequence[str],
     alpha: float,
 ) -> TableView:
-    """One row per task x muscle x comparison: medians of the conditions compared, the test
-    (stats_emg.csv) and the change of medians (emg_changes.csv); the omnibus p or adjusted post
+    """One row per task x muscle x comparison: medians of the conditions compared (``descriptives``:
+    the EMG rows of descriptives.csv), the test (stats_emg.csv) and the change of medians (emg_changes.csv); the omnibus p or adjusted post
     hoc p <= ``alpha`` highlighted."""
-    p = peaks.copy()
-    if not p.empty:
-        p["peak_pct_mvc"] = pd.to_numeric(p["peak_pct_mvc"], errors="coerce")
-    summ = _summaries(p, ["task", "muscle"], "peak_pct_mvc")
+    summ = _summaries(descriptives, ["task", "muscle"])
     change_of = _emg_changes(changes)
     by_group: dict[tuple[str, str], list] = {}
     for r in stats.itertuples(index=False):

@@ -109,3 +109,41 @@ def median_change(
         )
     cols = [*keys, "n", f"median_{first}", f"median_{second}", "change", "change_pct"]
     return _table.sort_rows(pd.DataFrame(rows, columns=cols), list(keys))
+
+
+GROUP_KEYS = ("source", "task", "quantity", "axis", "muscle", "condition")
+GROUP_COLUMNS = (*GROUP_KEYS, "unit", "n", "median", "q1", "q3")
+
+
+def _long(source: str, table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` (columns ``subject, task, condition, quantity, value``, optionally ``axis``,
+    ``muscle``, ``unit``) with ``source`` added and missing labels as empty strings."""
+    t = table.assign(source=source, value=pd.to_numeric(table["value"], errors="coerce"))
+    for col in ("axis", "muscle"):
+        t[col] = t[col].fillna("").astype(str) if col in t.columns else ""
+    return t
+
+
+def group_descriptives(
+    kinematics: pd.DataFrame, emg_peaks: pd.DataFrame, cor_tracking: pd.DataFrame
+) -> pd.DataFrame:
+    """descriptives.csv: n, median, q1, q3 per source x task x quantity x axis x muscle x
+    condition, in the unit of the source table's rows.
+
+    ``source`` names the per-subject table described: ``kinematics`` (``quantity`` = its metric),
+    ``emg_peaks`` (``quantity`` = ``peak_pct_mvc``, unit % MVC) or ``cor_tracking``. Each
+    condition is described on every finite value it has (:func:`summary`); a group whose values
+    are all missing keeps a row with n = 0.
+    """
+    emg = emg_peaks.assign(quantity="peak_pct_mvc", unit="% MVC")
+    shaped = {
+        "kinematics": kinematics.rename(columns={"metric": "quantity"}),
+        "emg_peaks": emg.rename(columns={"peak_pct_mvc": "value"}),
+        "cor_tracking": cor_tracking,
+    }
+    parts = [_long(source, t) for source, t in shaped.items() if not t.empty]
+    if not parts:
+        return pd.DataFrame(columns=list(GROUP_COLUMNS))
+    keys = ["source", "task", "quantity", "axis", "muscle", "unit"]
+    out = describe(pd.concat(parts, ignore_index=True), keys, "value", "descriptives")
+    return _table.sort_rows(out[list(GROUP_COLUMNS)], list(GROUP_KEYS))

@@ -1,0 +1,87 @@
+"""descriptives.csv (the cohort step's group median [IQR]) against a direct pandas computation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.stats.descriptives import group_descriptives
+from pipeline.tables import make_table
+
+SUBJECTS = [f"sub-{i:02d}" for i in range(1, 8)]
+CONDITIONS = ("baseline", "unlocked", "locked")
+
+
+def _long(rng, keys: dict[str, list[str]], value: str, extra: dict) -> pd.DataFrame:
+    """Random values per subject x condition x keys, about one in six missing."""
+    index = pd.MultiIndex.from_product(
+        [SUBJECTS, ["abd-frontal", "flex-sagittal"], CONDITIONS, *keys.values()],
+        names=["subject", "task", "condition", *keys],
+    )
+    frame = index.to_frame(index=False).assign(**extra)
+    values = rng.normal(10.0, 3.0, len(frame))
+    values[rng.random(len(frame)) < 1 / 6] = np.nan
+    return frame.assign(**{value: values})
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    rng = np.random.default_rng(3)
+    kin = _long(rng, {"metric": ["gh_rmse"], "axis": ["x", "y", "z"]}, "value", {"unit": "mm"})
+    emg = _long(rng, {"muscle": ["TD", "PM"]}, "peak_pct_mvc", {})
+    cor = _long(rng, {"quantity": ["dynamic_rms"], "axis": ["3d"]}, "value", {"unit": "mm"})
+    kin.loc[(kin["task"] == "flex-sagittal") & (kin["axis"] == "x"), "value"] = np.nan
+    return (
+        make_table("kinematics.csv", kin),
+        make_table("emg_peaks.csv", emg),
+        make_table("cor_tracking.csv", cor),
+    )
+
+
+def _direct(table: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
+    """n, median, q1, q3 with pandas (linear quartiles, NaN skipped)."""
+    g = table.groupby([*keys, "condition"])[value]
+    return pd.DataFrame(
+        {
+            "n": g.count(),
+            "median": g.median(),
+            "q1": g.quantile(0.25),
+            "q3": g.quantile(0.75),
+        }
+    )
+
+
+@pytest.mark.parametrize(
+    ("source", "position", "keys", "value"),
+    [
+        ("kinematics", 0, ["task", "metric", "axis"], "value"),
+        ("emg_peaks", 1, ["task", "muscle"], "peak_pct_mvc"),
+        ("cor_tracking", 2, ["task", "quantity", "axis"], "value"),
+    ],
+)
+def test_descriptives_equal_pandas_quantiles(inputs, source, position, keys, value):
+    desc = group_descriptives(*inputs)
+    rows = desc[desc["source"] == source]
+    if source == "kinematics":
+        rows = rows.rename(columns={"quantity": "metric"})
+    got = rows.set_index([*keys, "condition"])[["n", "median", "q1", "q3"]].sort_index()
+    want = _direct(inputs[position], keys, value).sort_index()
+    assert len(got) == len(want) == len(inputs[position]) // len(SUBJECTS)
+    pd.testing.assert_frame_equal(got.astype(float), want.astype(float))
+
+
+def test_descriptives_units_and_empty_groups(inputs):
+    desc = group_descriptives(*inputs)
+    assert set(desc.loc[desc["source"] == "emg_peaks", "unit"]) == {"% MVC"}
+    assert set(desc.loc[desc["source"] == "kinematics", "muscle"]) == {""}
+    # a group with no finite value keeps its row: n = 0, no median
+    gone = desc[(desc["task"] == "flex-sagittal") & (desc["axis"] == "x")]
+    assert len(gone) == len(CONDITIONS) and (gone["n"] == 0).all() and gone["median"].isna().all()
+    # the contract's columns, in order
+    assert tuple(desc.columns) == tuple(make_table("descriptives.csv", desc).columns)
+
+
+def test_descriptives_of_no_tables():
+    empty = [make_table(n, []) for n in ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv")]
+    assert group_descriptives(*empty).empty
