@@ -36,6 +36,7 @@ from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.emg import compare_emg, emg_changes
 from pipeline.stats.kinematic import compare_kinematics
+from pipeline.stats.representative import median_distance_scores
 from pipeline.stats.spm import SpmSettings, spm_tables
 from pipeline.tables import qc_row
 
@@ -961,8 +962,8 @@ def subject_metrics(
 def cohort_statistics(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv, stats_cor_tracking.csv and
-    descriptives.csv from the per-subject tables, plus qc rows."""
+    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv, stats_cor_tracking.csv,
+    descriptives.csv and representative.csv from the per-subject tables, plus qc rows."""
     st = protocol.statistics
     kin, qc_k = compare_kinematics(
         tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality
@@ -982,6 +983,7 @@ def cohort_statistics(
         "descriptives.csv": group_descriptives(
             tables["kinematics.csv"], tables["emg_peaks.csv"], tables["cor_tracking.csv"]
         ),
+        "representative.csv": median_distance_scores(tables["kinematics.csv"]),
     }
     return out, [*qc_k, *qc_e, *qc_c]
 

@@ -126,6 +126,9 @@ _TABLES: dict[str, dict[str, Field]] = {
         "q1": Field("number", ROW_UNIT, "first quartile (numpy linear)"),
         "q3": Field("number", ROW_UNIT, "third quartile (numpy linear)"),
     },
+    "representative.csv": {
+        "score": Field("number", "IQR", "mean |value - group median| / IQR over the metrics"),
+    },
     "spm_clusters.csv": {
         "quantity": Field("string", "", "limb_angle, delta_gh, delta_trunk or emg"),
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),

@@ -108,6 +108,7 @@ COLUMNS: dict[str, tuple[str, ...]] = {
         "q1",
         "q3",
     ),
+    "representative.csv": ("subject", "score"),
     "spm_clusters.csv": (
         "task",
         "quantity",
@@ -159,6 +160,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "stats_emg.csv": ("task", "muscle", "comparison"),
     "emg_changes.csv": ("task", "muscle", "comparison"),
     "descriptives.csv": ("source", "task", "quantity", "axis", "muscle", "condition"),
+    "representative.csv": ("subject",),
     "swing_traces.csv": ("subject", "condition", "frequency_hz", "t_s"),
     "spm_clusters.csv": ("task", "quantity", "axis", "muscle", "comparison", "cluster"),
     "spm_curves.csv": ("task", "quantity", "axis", "muscle", "comparison", "point"),

@@ -29,6 +29,7 @@ from pipeline.report.results import described, emg_view, kinematics_view
 from pipeline.report.views import fmt_p, median_iqr
 from pipeline.stats.descriptives import group_descriptives, summary
 from pipeline.stats.emg import emg_changes
+from pipeline.stats.representative import median_distance_scores
 from pipeline.tables import make_table
 
 TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
@@ -187,14 +188,20 @@ def hand_tables(subjects: list[str]) -> dict[str, pd.DataFrame]:
         "stats_kinematics.csv": stats_k,
         "stats_emg.csv": stats_e,
     }
-    return with_descriptives({name: make_table(name, r) for name, r in rows.items()})
+    return with_cohort_tables({name: make_table(name, r) for name, r in rows.items()})
 
 
-def with_descriptives(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
-    """``tables`` plus the cohort step's descriptives.csv of their per-subject tables."""
+def with_cohort_tables(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
+    """``tables`` plus the cohort step's descriptives.csv and representative.csv of their
+    per-subject tables."""
     cor = tables.get("cor_tracking.csv", make_table("cor_tracking.csv", []))
     desc = group_descriptives(tables["kinematics.csv"], tables["emg_peaks.csv"], cor)
-    return {**tables, "descriptives.csv": make_table("descriptives.csv", desc)}
+    scores = median_distance_scores(tables["kinematics.csv"])
+    return {
+        **tables,
+        "descriptives.csv": make_table("descriptives.csv", desc),
+        "representative.csv": make_table("representative.csv", scores),
+    }
 
 
 def _kin(subject, task, condition, metric, axis, value, unit) -> dict:
@@ -475,7 +482,7 @@ def test_methods_name_the_residual_normality_rule(protocol):
 
 def test_representative_is_closest_to_group_medians(tables):
     # sub-0i adds i to every metric: sub-02 is at every median (distance 0), others at 1 IQR.
-    rep = choose_representative(SUBJECTS, tables["kinematics.csv"], tables["trajectories.csv"])
+    rep = choose_representative(SUBJECTS, tables["representative.csv"], tables["trajectories.csv"])
     assert rep.subject == "sub-02"
     assert rep.scores["sub-02"] == pytest.approx(0.0)
     assert rep.scores["sub-01"] == pytest.approx(1.0)
@@ -483,16 +490,26 @@ def test_representative_is_closest_to_group_medians(tables):
 
 
 def test_representative_requested_and_fallback(tables):
-    k, t = tables["kinematics.csv"], tables["trajectories.csv"]
+    k, t = tables["representative.csv"], tables["trajectories.csv"]
     assert choose_representative(SUBJECTS, k, t, "sub-03").subject == "sub-03"
     rep = choose_representative(SUBJECTS, k, t, "sub-99")
     assert rep.subject == "sub-02" and "'sub-99' has no data" in rep.reason
 
 
+def test_report_representative_comes_from_representative_csv(protocol, tables, no_figures):
+    # an edited representative.csv changes the subject the report names: it scores none itself
+    scores = tables["representative.csv"].copy()
+    scores["score"] = [0.0 if s == "sub-03" else 5.0 for s in scores["subject"]]
+    args = dict(study_name="s", subjects=SUBJECTS, provenance={})
+    html = render_html({**tables, "representative.csv": scores}, protocol, **args)
+    assert "sub-03 (chosen by rule" in html and "score 0.00" in html
+    assert "sub-02 (chosen by rule" in render_html(tables, protocol, **args)
+
+
 def test_representative_prefers_complete_trajectories(tables):
     t = tables["trajectories.csv"]
     t = t[~((t["subject"] == "sub-02") & (t["condition"] == "locked"))]
-    rep = choose_representative(SUBJECTS, tables["kinematics.csv"], t)
+    rep = choose_representative(SUBJECTS, tables["representative.csv"], t)
     assert rep.subject == "sub-01"  # tied at 1.0 with sub-03: first label wins
 
 
@@ -633,7 +650,7 @@ def test_missing_conditions_nan_values_and_no_stats(protocol, tables):
     t["stats_kinematics.csv"] = t["stats_kinematics.csv"].iloc[0:0]
     del t["stats_emg.csv"]
     html = render_html(
-        with_descriptives(t), protocol, study_name="s", subjects=SUBJECTS, provenance={}
+        with_cohort_tables(t), protocol, study_name="s", subjects=SUBJECTS, provenance={}
     )
     assert html.count("<img ") == len(FIGURE_IDS)
     assert "no test" in html

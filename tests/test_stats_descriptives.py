@@ -1,4 +1,4 @@
-"""descriptives.csv (the cohort step's group median [IQR]) against a direct pandas computation."""
+"""descriptives.csv and representative.csv of the cohort step against direct computations."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline.stats.descriptives import group_descriptives
+from pipeline.stats.representative import median_distance_scores
 from pipeline.tables import make_table
 
 SUBJECTS = [f"sub-{i:02d}" for i in range(1, 8)]
@@ -85,3 +86,21 @@ def test_descriptives_units_and_empty_groups(inputs):
 def test_descriptives_of_no_tables():
     empty = [make_table(n, []) for n in ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv")]
     assert group_descriptives(*empty).empty
+
+
+def test_representative_scores_equal_a_direct_computation(inputs):
+    kin = inputs[0]
+    got = median_distance_scores(kin).set_index("subject")["score"]
+    # per subject, the mean over its finite metric groups (IQR > 0) of |value - median| / IQR
+    want = {}
+    finite = kin[np.isfinite(kin["value"])]
+    for s in sorted(finite["subject"].unique()):
+        dists = []
+        for _, g in finite.groupby(["task", "condition", "metric", "axis"]):
+            q1, med, q3 = np.quantile(g["value"].to_numpy(), [0.25, 0.5, 0.75])
+            mine = g.loc[g["subject"] == s, "value"]
+            if len(mine) and q3 > q1:
+                dists.append(abs(float(mine.iloc[0]) - med) / (q3 - q1))
+        want[s] = np.mean(dists) if dists else np.nan
+    assert list(got.index) == list(want)
+    np.testing.assert_allclose(got.to_numpy(float), list(want.values()), rtol=1e-12)

@@ -47,6 +47,7 @@ COHORT_TABLES = (
     "stats_emg.csv",
     "emg_changes.csv",
     "descriptives.csv",
+    "representative.csv",
     "stats_cor_tracking.csv",
     "spm_clusters.csv",
     "spm_curves.csv",

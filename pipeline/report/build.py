@@ -216,7 +216,7 @@ def _figure_context(tables, protocol: Protocol, subjects: list[str], representat
     """(tables with every contract column, the representative subject, the report's figures)."""
     t = {name: _table(tables, name) for name in COLUMNS}
     rep = choose_representative(
-        subjects, t["kinematics.csv"], t["trajectories.csv"], representative
+        subjects, t["representative.csv"], t["trajectories.csv"], representative
     )
     figures = report_figures(FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason))
     return t, rep, figures

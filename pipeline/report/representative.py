@@ -2,9 +2,8 @@
 
 Rule: among the subjects with the most task x condition trajectories (so the figures are as
 complete as the data allow), take the one whose kinematic metrics lie closest to the group
-medians: for every task x condition x metric x axis of kinematics.csv, the distance is
-``|value - group median| / group IQR`` (IQR 0 -> the metric is skipped); a subject's score is the
-mean of its distances over the metrics it has. Lowest score wins, ties go to the first label in
+medians: the lowest score of representative.csv (the cohort step's mean |value - group median| /
+group IQR, pipeline/stats/representative.py) wins, ties go to the first label in
 sort order. A subject named by the caller is used as is when it has any data.
 """
 
@@ -30,35 +29,20 @@ class Representative:
     scores: dict[str, float]
 
 
-def median_distance_scores(kinematics: pd.DataFrame) -> dict[str, float]:
-    """Mean |value − median| / IQR per subject over every metric group (NaN: no usable metric)."""
-    if kinematics.empty:
-        return {}
-    k = kinematics.copy()
-    k["axis"] = k["axis"].fillna("").astype(str)
-    k["value"] = pd.to_numeric(k["value"], errors="coerce")
-    k = k[np.isfinite(k["value"])]
-    keys = ["task", "condition", "metric", "axis"]
-    grouped = k.groupby(keys)["value"]
-    median = grouped.transform("median")
-    iqr = grouped.transform(lambda v: v.quantile(0.75) - v.quantile(0.25))
-    ok = iqr > 0
-    dist = ((k["value"] - median).abs() / iqr)[ok]
-    scores = dist.groupby(k.loc[ok, "subject"]).mean()
-    out = {str(s): float(v) for s, v in scores.items()}
-    for s in k["subject"].unique():
-        out.setdefault(str(s), float("nan"))
-    return out
+def _scores(table: pd.DataFrame) -> dict[str, float]:
+    """representative.csv as {subject: score}."""
+    return {str(r.subject): float(r.score) for r in table.itertuples(index=False)}
 
 
 def choose_representative(
     subjects: list[str],
-    kinematics: pd.DataFrame,
+    representative: pd.DataFrame,
     trajectories: pd.DataFrame,
     requested: str | None = None,
 ) -> Representative:
-    """Apply the module's rule (or honour ``requested``) and say why in ``reason``."""
-    scores = median_distance_scores(kinematics)
+    """Apply the module's rule to representative.csv (``subject, score``) and trajectories.csv,
+    or honour ``requested``, and say why in ``reason``."""
+    scores = _scores(representative)
     have_traj = (
         trajectories.groupby("subject")[["task", "condition"]]
         .apply(lambda g: len(g.drop_duplicates()))
