@@ -35,6 +35,7 @@ from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is
 from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.emg import compare_emg, emg_changes
+from pipeline.stats.group_curves import group_curves
 from pipeline.stats.kinematic import compare_kinematics
 from pipeline.stats.representative import median_distance_scores
 from pipeline.stats.spm import SpmSettings, spm_tables
@@ -991,10 +992,12 @@ def cohort_statistics(
 def cohort_spm(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows."""
+    """spm_clusters.csv, spm_curves.csv and group_curves.csv (the mean ± SD bands the SPM
+    figures draw) from the mean-cycle tables, plus qc rows."""
     st = protocol.statistics
     settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
     clusters, curves, qc = spm_tables(
         tables["trajectories.csv"], tables["emg_profiles.csv"], settings
     )
-    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves}, qc
+    bands = group_curves(tables["trajectories.csv"], tables["emg_profiles.csv"])
+    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves, "group_curves.csv": bands}, qc

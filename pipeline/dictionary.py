@@ -129,6 +129,13 @@ _TABLES: dict[str, dict[str, Field]] = {
     "representative.csv": {
         "score": Field("number", "IQR", "mean |value - group median| / IQR over the metrics"),
     },
+    "group_curves.csv": {
+        "quantity": Field("string", "", "a quantity of trajectories.csv, or emg"),
+        "point": Field("integer", "", "sample of the time-normalised cycle"),
+        "n": Field("integer", "", "subjects with a value at this point"),
+        "mean": Field("number", "deg, mm or % MVC", "mean over subjects of the mean cycles"),
+        "sd": Field("number", "deg, mm or % MVC", "SD over subjects (ddof 1; empty: one)"),
+    },
     "spm_clusters.csv": {
         "quantity": Field("string", "", "limb_angle, delta_gh, delta_trunk or emg"),
         "comparison": Field("string", "", "omnibus or a pair <first>-<second>"),

@@ -9,8 +9,11 @@ import pytest
 
 pytest.importorskip("spm1d")
 
+import numpy as np  # noqa: E402
+
 from pipeline.protocol import load_protocol  # noqa: E402
 from pipeline.report.spm import spm_figure, spm_paragraph, spm_view  # noqa: E402
+from pipeline.stats.group_curves import group_curves  # noqa: E402
 from pipeline.stats.spm import SpmSettings, spm_tables  # noqa: E402
 from pipeline.synth.curves import truth_curves  # noqa: E402
 
@@ -28,9 +31,27 @@ def tables():
     return traj, emg, clusters, curves
 
 
+def test_group_curves_equal_numpy_mean_and_sd(tables):
+    traj, emg, *_ = tables
+    bands = group_curves(traj, emg)
+    for rows, source, value in (
+        (bands[bands["quantity"] == "delta_gh"], traj[traj["quantity"] == "delta_gh"], "mean"),
+        (bands[bands["muscle"] == "MD"], emg[emg["muscle"] == "MD"], "mean_pct_mvc"),
+    ):
+        for (axis, cond), got in rows.groupby(["axis", "condition"]):
+            src = source[source["condition"] == cond]
+            if axis:
+                src = src[src["axis"] == axis]
+            wide = np.stack([g.sort_values("point")[value] for _, g in src.groupby("subject")])
+            assert list(got["point"]) == sorted(src["point"].unique())
+            np.testing.assert_allclose(got["mean"], wide.mean(axis=0), rtol=1e-12)
+            np.testing.assert_allclose(got["sd"], wide.std(axis=0, ddof=1), rtol=1e-12)
+            assert (got["n"] == wide.shape[0]).all()
+
+
 def test_figure_has_means_spm_threshold_and_labelled_clusters(tables):
     traj, emg, clusters, curves = tables
-    fig = spm_figure("abd-frontal", traj, emg, clusters, curves, MUSCLES, CONDS)
+    fig = spm_figure("abd-frontal", group_curves(traj, emg), clusters, curves, MUSCLES, CONDS)
     axes = fig.get_axes()
     assert len(axes) == 4 * 7
     gh_z = axes[7 + 3]  # SPM{t} of delta_gh z
@@ -38,7 +59,8 @@ def test_figure_has_means_spm_threshold_and_labelled_clusters(tables):
     assert any(t.get_text().startswith("p") for t in gh_z.texts)  # the window's cluster
     assert len(gh_z.lines) >= 3  # statistic, +- threshold
     assert axes[21 + 1].get_ylabel() == "SPM{F}"  # MD omnibus
-    assert spm_figure("flex-sagittal", traj, emg, clusters, curves, MUSCLES, CONDS) is None
+    bands = group_curves(traj, emg)
+    assert spm_figure("flex-sagittal", bands, clusters, curves, MUSCLES, CONDS) is None
 
 
 def test_summary_table_lists_only_comparisons_with_clusters(tables):

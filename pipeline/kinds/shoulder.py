@@ -51,6 +51,7 @@ COHORT_TABLES = (
     "stats_cor_tracking.csv",
     "spm_clusters.csv",
     "spm_curves.csv",
+    "group_curves.csv",
     "replication.csv",
 )
 

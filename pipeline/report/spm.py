@@ -45,15 +45,14 @@ def _x(points: int) -> np.ndarray:
     return np.linspace(0.0, 100.0, points)
 
 
-def _means(ax, curves: pd.DataFrame, value: str, conditions: Sequence[str]) -> None:
-    """Mean ± SD over subjects of each condition's mean cycle."""
+def _means(ax, bands: pd.DataFrame, conditions: Sequence[str]) -> None:
+    """Mean ± SD over subjects of each condition's mean cycle (rows of group_curves.csv)."""
     drawn = False
     for c in conditions:
-        d = curves[curves["condition"] == c]
+        d = bands[bands["condition"] == c]
         if d.empty:
             continue
-        wide = d.pivot_table(index="subject", columns="point", values=value)
-        m, s = wide.mean().to_numpy(float), wide.std(ddof=1).fillna(0).to_numpy(float)
+        m, s = d["mean"].to_numpy(float), d["sd"].fillna(0).to_numpy(float)
         x, colour = _x(m.size), CONDITION_COLOURS.get(c, "grey")
         ax.fill_between(x, m - s, m + s, color=colour, alpha=0.2, linewidth=0)
         ax.plot(x, m, color=colour, linewidth=1.0)
@@ -100,8 +99,7 @@ def _select(frame: pd.DataFrame, **keys) -> pd.DataFrame:
 
 def spm_figure(
     task: str,
-    trajectories: pd.DataFrame,
-    emg_profiles: pd.DataFrame,
+    bands: pd.DataFrame,
     clusters: pd.DataFrame,
     curves: pd.DataFrame,
     muscles: Sequence[str],
@@ -113,16 +111,14 @@ def spm_figure(
     n_cols = max(len(TRAJECTORY_PANELS), len(muscles))
     fig, axes = _grid(SPM_ROWS, n_cols, title=True)
     pair = KINEMATIC_COMPARISON.split("-")
-    traj = trajectories[trajectories["task"] == task]
     for j, (quantity, axis, title) in enumerate(TRAJECTORY_PANELS):
         keys = {"task": task, "quantity": quantity, "axis": axis}
-        _means(axes[0, j], _select(traj, quantity=quantity, axis=axis), "mean", pair)
+        _means(axes[0, j], _select(bands, **keys), pair)
         axes[0, j].set_title(title, fontsize=7)
         sel = {**keys, "comparison": KINEMATIC_COMPARISON}
         _spm_panel(axes[1, j], _select(curves, **sel), _select(clusters, **sel))
-    emg = emg_profiles[emg_profiles["task"] == task]
     for j, muscle in enumerate(muscles):
-        _means(axes[2, j], _select(emg, muscle=muscle), "mean_pct_mvc", conditions)
+        _means(axes[2, j], _select(bands, task=task, quantity="emg", muscle=muscle), conditions)
         axes[2, j].set_title(f"{muscle} (% MVC)", fontsize=7)
         sel = {"task": task, "quantity": "emg", "muscle": muscle, "comparison": OMNIBUS}
         _spm_panel(axes[3, j], _select(curves, **sel), _select(clusters, **sel))
@@ -215,8 +211,7 @@ def spm_figures(context: FigureContext) -> list[ReportFigure]:
             partial(
                 spm_figure,
                 task,
-                t["trajectories.csv"],
-                t["emg_profiles.csv"],
+                t["group_curves.csv"],
                 t["spm_clusters.csv"],
                 t["spm_curves.csv"],
                 muscles,

@@ -1,0 +1,47 @@
+"""group_curves.csv: mean ± SD over subjects of each condition's mean cycle.
+
+Per task x quantity x axis x muscle x condition and cycle point, the mean and SD (ddof = 1; NaN
+with one subject) of the subjects' mean cycles in trajectories.csv (``quantity`` as there) and
+emg_profiles.csv (``quantity`` = ``emg``, % MVC). A point where no subject has a value is left
+out. The report's SPM figures draw these bands (docs/results-tables.md).
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from pipeline.stats import _table
+
+KEYS = ("task", "quantity", "axis", "muscle", "condition")
+COLUMNS = (*KEYS, "point", "n", "mean", "sd")
+
+
+def _bands(curves: pd.DataFrame, keys: list[str], value: str) -> list[pd.DataFrame]:
+    """One frame per group of ``keys``: point, n, mean, sd of ``value`` over subjects."""
+    parts = []
+    for key, group in curves.groupby(keys, sort=False):
+        wide = group.pivot_table(index="subject", columns="point", values=value)
+        band = pd.DataFrame(
+            {
+                "point": wide.columns.to_numpy(),
+                "n": wide.count().to_numpy(),
+                "mean": wide.mean().to_numpy(float),
+                "sd": wide.std(ddof=1).to_numpy(float),
+            }
+        )
+        parts.append(band.assign(**dict(zip(keys, key, strict=True))))
+    return parts
+
+
+def group_curves(trajectories: pd.DataFrame, emg_profiles: pd.DataFrame) -> pd.DataFrame:
+    """group_curves.csv from the mean-cycle tables (columns :data:`COLUMNS`)."""
+    traj = trajectories.assign(axis=trajectories["axis"].fillna("").astype(str), muscle="")
+    emg = emg_profiles.assign(quantity="emg", axis="")
+    parts = [
+        *_bands(traj, ["task", "quantity", "axis", "muscle", "condition"], "mean"),
+        *_bands(emg, ["task", "quantity", "axis", "muscle", "condition"], "mean_pct_mvc"),
+    ]
+    if not parts:
+        return pd.DataFrame(columns=list(COLUMNS))
+    out = pd.concat(parts, ignore_index=True)[list(COLUMNS)]
+    return _table.sort_rows(out, list(KEYS))  # stable: points stay in order within a group
