@@ -355,7 +355,8 @@ def test_spm_tables_equal_direct_spm1d_calls_on_the_runs_curves(paper):
 
 
 def test_spm_disabled_writes_no_spm_tables_and_the_same_other_tables(paper, tmp_path):
-    """``statistics.spm.enabled = false``: no SPM step; every other table byte-identical."""
+    """``statistics.spm.enabled = false``: no SPM step (spm_*.csv and its group_curves.csv);
+    every other table byte-identical."""
     from pipeline.protocol import PROTOCOLS_DIR
 
     study, out, _ = paper
@@ -370,9 +371,9 @@ def test_spm_disabled_writes_no_spm_tables_and_the_same_other_tables(paper, tmp_
     off = tmp_path / "out"
     run_study(copy, off, jobs=2, report=False)
     names = sorted(p.name for p in (out / "tables").glob("*.csv"))
-    assert {"spm_clusters.csv", "spm_curves.csv"} <= set(names)
+    assert {"spm_clusters.csv", "spm_curves.csv", "group_curves.csv"} <= set(names)
     for name in names:
-        if name.startswith("spm_"):
+        if name.startswith("spm_") or name == "group_curves.csv":
             assert not (off / "tables" / name).exists()
         else:
             assert (off / "tables" / name).read_bytes() == (out / "tables" / name).read_bytes()
