@@ -33,8 +33,11 @@ from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial
 from pipeline.stages.emg_qc import channel_qc, check_gaps, check_peak_vs_mvc, is_usable
 from pipeline.stats.cor_tracking import compare_cor_tracking
+from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.emg import compare_emg, emg_changes
+from pipeline.stats.group_curves import group_curves
 from pipeline.stats.kinematic import compare_kinematics
+from pipeline.stats.representative import median_distance_scores
 from pipeline.stats.spm import SpmSettings, spm_tables
 from pipeline.tables import qc_row
 
@@ -960,8 +963,8 @@ def subject_metrics(
 def cohort_statistics(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv and stats_cor_tracking.csv from the
-    per-subject tables, plus qc rows."""
+    """stats_kinematics.csv, stats_emg.csv, emg_changes.csv, stats_cor_tracking.csv,
+    descriptives.csv and representative.csv from the per-subject tables, plus qc rows."""
     st = protocol.statistics
     kin, qc_k = compare_kinematics(
         tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality
@@ -978,6 +981,10 @@ def cohort_statistics(
         "stats_emg.csv": emg,
         "emg_changes.csv": changes,
         "stats_cor_tracking.csv": cor,
+        "descriptives.csv": group_descriptives(
+            tables["kinematics.csv"], tables["emg_peaks.csv"], tables["cor_tracking.csv"]
+        ),
+        "representative.csv": median_distance_scores(tables["kinematics.csv"]),
     }
     return out, [*qc_k, *qc_e, *qc_c]
 
@@ -985,10 +992,12 @@ def cohort_statistics(
 def cohort_spm(
     tables: dict[str, pd.DataFrame], protocol: Protocol
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc rows."""
+    """spm_clusters.csv, spm_curves.csv and group_curves.csv (the mean ± SD bands the SPM
+    figures draw) from the mean-cycle tables, plus qc rows."""
     st = protocol.statistics
     settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
     clusters, curves, qc = spm_tables(
         tables["trajectories.csv"], tables["emg_profiles.csv"], settings
     )
-    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves}, qc
+    bands = group_curves(tables["trajectories.csv"], tables["emg_profiles.csv"])
+    return {"spm_clusters.csv": clusters, "spm_curves.csv": curves, "group_curves.csv": bands}, qc

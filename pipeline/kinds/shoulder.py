@@ -46,9 +46,12 @@ COHORT_TABLES = (
     "stats_kinematics.csv",
     "stats_emg.csv",
     "emg_changes.csv",
+    "descriptives.csv",
+    "representative.csv",
     "stats_cor_tracking.csv",
     "spm_clusters.csv",
     "spm_curves.csv",
+    "group_curves.csv",
     "replication.csv",
 )
 
