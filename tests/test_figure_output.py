@@ -164,3 +164,32 @@ def test_minimum_width_is_the_longest_unbreakable_word():
     # "cond-" may break after the hyphen, "sub-01" may not: longest piece "sub-01_cond-" (12)
     assert lo == column_widths(["x"], [["sub-01_cond-"]])[0][0]
     assert lo_h == column_widths(["y"], [["a"]])[0][0]
+
+
+class _RecordingPool:
+    """Stands in for FigurePool: records the figures a run would start."""
+
+    def __init__(self):
+        self.submitted: list[str] = []
+
+    def submit_ready(self, figures):
+        self.submitted += [f.fig_id for f in figures]
+
+
+@pytest.mark.slow
+def test_representative_figures_wait_for_the_subject_scores(paper_run):
+    """Before the cohort step has scored the subjects, the representative subject is
+    provisional: its figures (Figs. 8 and 10a) are not started, the others are."""
+    from pipeline.report.build import start_figures
+
+    _, result = paper_run
+    protocol, subjects = result.protocol, list(result.study.subjects)
+    unscored = {k: v for k, v in result.tables.items() if k != "representative.csv"}
+    early, scored, chosen = _RecordingPool(), _RecordingPool(), _RecordingPool()
+    start_figures(early, unscored, protocol, subjects=subjects)
+    start_figures(scored, result.tables, protocol, subjects=subjects)
+    start_figures(chosen, unscored, protocol, subjects=subjects, representative=subjects[-1])
+    assert {"fig-8", "fig-10a"} <= set(scored.submitted)
+    assert set(scored.submitted) - set(early.submitted) >= {"fig-8", "fig-10a"}
+    assert "fig-9" in early.submitted
+    assert set(chosen.submitted) == set(scored.submitted)  # --representative: nothing to wait for

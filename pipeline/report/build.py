@@ -14,6 +14,7 @@ with the contract's columns, so an empty study still gives a report that says so
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -263,8 +264,23 @@ def start_figures(
     representative: str | None = None,
 ) -> None:
     """Start in ``pool`` the report figures that ``tables`` (so far) suffice for; a run calls
-    this before and between its cohort steps."""
-    pool.submit_ready(_figures(tables, protocol, subjects, representative))
+    this before and between its cohort steps.
+
+    Until the cohort step has scored the subjects (representative.csv), the representative is
+    provisional: the figures of that subject wait, or they would be drawn twice.
+    """
+    _, rep, figures = _figure_context(tables, protocol, list(subjects), representative)
+    scored = "representative.csv" in tables and not tables["representative.csv"].empty
+    if representative is None and not scored:
+        figures = [f for f in figures if not _draws_subject(f, rep.subject)]
+    pool.submit_ready(figures)
+
+
+def _draws_subject(figure, subject: str | None) -> bool:
+    """True when ``figure``'s drawing function is bound to ``subject`` (a figure of one subject)."""
+    draw = figure.draw
+    bound = [*draw.args, *draw.keywords.values()] if isinstance(draw, partial) else []
+    return any(isinstance(a, str) and a == subject for a in bound)
 
 
 def build_report(
