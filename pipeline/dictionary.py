@@ -162,6 +162,15 @@ _TABLES: dict[str, dict[str, Field]] = {
         "motor_deg": Field("number", "deg", "motor angle as its IMU measures it"),
         "arm_deg": Field("number", "deg", "arm angle as its IMU measures it"),
     },
+    "swing_means.csv": {
+        "condition": Field("string", "", "inplane or outofplane (arm-swing induction)"),
+        "frequency_hz": Field("number", "Hz", "motor frequency the trials are named by"),
+        "n_subjects": Field("integer", "", "subjects with a trial analysed here"),
+        "r": Field("number", "", "mean over subjects of xcorr.csv r"),
+        "lag_s": Field("number", "s", "mean over subjects of xcorr.csv lag_s"),
+        "rom_deg": Field("number", "deg", "mean over subjects of rom_torque.csv rom_deg"),
+        "peak_torque_nm": Field("number", "N·m", "mean over subjects of peak_torque_nm"),
+    },
     "qc.csv": {
         "stage": Field("string", "", "pipeline stage that wrote the row"),
         "severity": Field("string", "", "info, warning or error (error: excluded)"),

@@ -85,6 +85,15 @@ COLUMNS: dict[str, tuple[str, ...]] = {
         "effect_size_name",
     ),
     "swing_traces.csv": ("subject", "condition", "frequency_hz", "t_s", "motor_deg", "arm_deg"),
+    "swing_means.csv": (
+        "condition",
+        "frequency_hz",
+        "n_subjects",
+        "r",
+        "lag_s",
+        "rom_deg",
+        "peak_torque_nm",
+    ),
     "emg_changes.csv": (
         "task",
         "muscle",
@@ -173,6 +182,7 @@ _KEYS: dict[str, tuple[str, ...]] = {
     "descriptives.csv": ("source", "task", "quantity", "axis", "muscle", "condition"),
     "representative.csv": ("subject",),
     "swing_traces.csv": ("subject", "condition", "frequency_hz", "t_s"),
+    "swing_means.csv": ("condition", "frequency_hz"),
     "spm_clusters.csv": ("task", "quantity", "axis", "muscle", "comparison", "cluster"),
     "spm_curves.csv": ("task", "quantity", "axis", "muscle", "comparison", "point"),
     "group_curves.csv": ("task", "quantity", "axis", "muscle", "condition", "point"),

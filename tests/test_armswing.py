@@ -17,7 +17,7 @@ from pipeline.armswing.report import armswing_report
 from pipeline.cli import main
 from pipeline.errors import ProtocolError
 from pipeline.protocol import load_protocol
-from pipeline.report.builder import draw_figures
+from pipeline.report.builder import draw_figures, render_html
 
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOL = REPO / "protocols" / "armswing-induction.toml"
@@ -155,11 +155,17 @@ def test_swing_traces_table_and_a_report_drawn_from_the_tables_alone(bench, run_
     assert len(traces.groupby(KEYS)) == 6
     tables = {
         name: pd.read_csv(run_out / "tables" / name, keep_default_na=False, na_values=[""])
-        for name in ("xcorr.csv", "rom_torque.csv", "swing_traces.csv", "qc.csv")
+        for name in ("xcorr.csv", "swing_means.csv", "swing_traces.csv", "qc.csv")
     }
     report = armswing_report(tables, p, study_name="bench", subjects=["sub-01"], provenance={})
     [figure] = draw_figures(report)
     assert figure.svg == (run_out / "figures" / "fig-9.svg").read_bytes()
+    # Tables II-III print swing_means.csv (the cohort step's means), not a mean of their own
+    html = render_html(report, [figure])
+    assert f"{tables['swing_means.csv']['r'].iloc[0]:.4f}" in html and "-0.1234" not in html
+    tables["swing_means.csv"].loc[0, "r"] = -0.1234
+    edited = armswing_report(tables, p, study_name="bench", subjects=["sub-01"], provenance={})
+    assert "-0.1234" in render_html(edited, [figure])
 
 
 @pytest.mark.slow
@@ -207,3 +213,28 @@ def test_same_seed_same_bytes(bench, run_out, tmp_path, no_pdf):
     assert main(["synth", "--cohort", str(BENCH), "--seed", "8", "--out", str(other)]) == 0
     f = "sub-01/sub-01_cond-inplane_task-swing-0p67hz.mcap"
     assert (other / f).read_bytes() != (bench / f).read_bytes()
+
+
+def test_swing_means_are_the_means_over_subjects():
+    """swing_means.csv against a direct mean per condition x frequency (NaN skipped)."""
+    from pipeline.armswing.means import swing_means
+
+    xcorr = pd.DataFrame(
+        {
+            "subject": ["sub-01", "sub-02", "sub-01", "sub-02"],
+            "condition": ["inplane", "inplane", "outofplane", "inplane"],
+            "frequency_hz": ["0.80", "0.80", "0.67", "1.10"],
+            "r": [-0.9, -0.7, -0.5, float("nan")],
+            "lag_s": [0.1, 0.3, 0.2, 0.4],
+        }
+    )
+    rom = xcorr[["subject", "condition", "frequency_hz"]].assign(
+        rom_deg=[10.0, 20.0, 30.0, 40.0], peak_torque_nm=[1.0, 2.0, 3.0, 4.0]
+    )
+    m = swing_means(xcorr, rom)
+    assert list(m["condition"]) == ["inplane", "inplane", "outofplane"]
+    assert list(m["frequency_hz"]) == ["0.80", "1.10", "0.67"]
+    assert list(m["n_subjects"]) == [2, 1, 1]
+    assert m["r"].iloc[0] == pytest.approx(-0.8) and np.isnan(m["r"].iloc[1])
+    assert list(m["rom_deg"]) == [15.0, 40.0, 30.0]
+    assert m["lag_s"].iloc[0] == pytest.approx(0.2)

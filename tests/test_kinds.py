@@ -49,7 +49,7 @@ def test_the_shoulder_contract_is_the_documented_tables():
     the runner's, for any kind), apart from the arm-swing traces the report draws."""
     kind = kinds.get("shoulder-compatibility")
     shoulder = set(kind.tables) | set(kind.cohort_tables)
-    assert set(dictionary.tables()) - shoulder == {"swing_traces.csv"}
+    assert set(dictionary.tables()) - shoulder == {"swing_traces.csv", "swing_means.csv"}
     assert shoulder <= set(dictionary.tables())
     assert "swing_traces.csv" in kinds.get("armswing-induction").tables
     assert "qc.csv" in kind.tables and kinds.get("armswing-induction").tables[-1] == "qc.csv"

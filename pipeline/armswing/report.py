@@ -1,6 +1,6 @@
 """The report of an arm-swing induction study (Bloom et al., Tables II-III and Fig. 9 analogues).
 
-A pure function of the tables (``xcorr.csv``, ``rom_torque.csv``, ``swing_traces.csv``,
+A pure function of the tables (``xcorr.csv``, ``swing_means.csv``, ``swing_traces.csv``,
 ``qc.csv``) and the protocol, built with the one report builder (``pipeline.report.builder``):
 HTML with the figure as SVG, PDF with it as vectors, figure files in OUT/figures/.
 """
@@ -39,10 +39,10 @@ def _rows_at(table: pd.DataFrame, condition: str, frequency_hz: float) -> pd.Dat
     return table[(table["condition"] == condition).to_numpy() & np.isclose(f, frequency_hz)]
 
 
-def _mean(table: pd.DataFrame, condition: str, frequency_hz: float, column: str):
-    """Mean over subjects of ``column`` (None when no subject has the trial)."""
-    values = pd.to_numeric(_rows_at(table, condition, frequency_hz)[column], errors="coerce")
-    return float(values.mean()) if len(values) else None
+def _mean(means: pd.DataFrame, condition: str, frequency_hz: float, column: str):
+    """The mean over subjects of ``column`` from swing_means.csv (None: no subject there)."""
+    values = pd.to_numeric(_rows_at(means, condition, frequency_hz)[column], errors="coerce")
+    return float(values.iloc[0]) if len(values) else None
 
 
 def traces_figure(
@@ -75,7 +75,7 @@ def traces_figure(
     return fig
 
 
-def _table_ii(xcorr: pd.DataFrame, conditions, freqs):
+def _table_ii(means: pd.DataFrame, conditions, freqs):
     columns = ["frequency"]
     for c in conditions:
         t = CONDITION_TITLES.get(c, c)
@@ -86,9 +86,9 @@ def _table_ii(xcorr: pd.DataFrame, conditions, freqs):
         for c in conditions:
             p = paper.lookup(paper.TABLE_II, c, f)
             row += [
-                _fmt(_mean(xcorr, c, f, "r"), ".4f"),
+                _fmt(_mean(means, c, f, "r"), ".4f"),
                 _fmt(p[0] if p else None, ".2f"),
-                _fmt(_mean(xcorr, c, f, "lag_s"), ".4f"),
+                _fmt(_mean(means, c, f, "lag_s"), ".4f"),
                 _fmt(p[1] if p else None, ".2f"),
             ]
         rows.append(row)
@@ -104,7 +104,7 @@ def _table_ii(xcorr: pd.DataFrame, conditions, freqs):
     )
 
 
-def _table_iii(rom_torque: pd.DataFrame, conditions, freqs):
+def _table_iii(means: pd.DataFrame, conditions, freqs):
     titles = [CONDITION_TITLES.get(c, c) for c in conditions]
     columns = ["frequency"]
     columns += [x for t in titles for x in (f"{t} ROM (°)", f"{t} ROM, paper (°)")]
@@ -114,9 +114,9 @@ def _table_iii(rom_torque: pd.DataFrame, conditions, freqs):
         rom, tau = [], []
         for c in conditions:
             p = paper.lookup(paper.TABLE_III, c, f)
-            rom += [_fmt(_mean(rom_torque, c, f, "rom_deg"), ".1f"), _fmt(p and p[0], ".1f")]
+            rom += [_fmt(_mean(means, c, f, "rom_deg"), ".1f"), _fmt(p and p[0], ".1f")]
             tau += [
-                _fmt(_mean(rom_torque, c, f, "peak_torque_nm"), ".2f"),
+                _fmt(_mean(means, c, f, "peak_torque_nm"), ".2f"),
                 _fmt(p and p[1], ".2f"),
             ]
         rows.append([f"{f:.2f} Hz", *rom, *tau])
@@ -194,8 +194,8 @@ def armswing_report(
             "tables",
             "Tables",
             (
-                rb.Table(_table_ii(tables["xcorr.csv"], conditions, freqs)),
-                rb.Table(_table_iii(tables["rom_torque.csv"], conditions, freqs)),
+                rb.Table(_table_ii(tables["swing_means.csv"], conditions, freqs)),
+                rb.Table(_table_iii(tables["swing_means.csv"], conditions, freqs)),
             ),
         ),
         rb.Section("figures", "Figures", (rb.FigureRef(FIGURE_ID),), "figures"),

@@ -14,6 +14,7 @@ import pandas as pd
 
 from pipeline import __version__, tables
 from pipeline.armswing.analysis import analyse_trial, sort_trial_rows, trace_rows
+from pipeline.armswing.means import swing_means
 from pipeline.armswing.protocol import (
     SCHEMA,
     ArmswingProtocol,
@@ -99,8 +100,8 @@ def make_table(name: str, rows: list[dict] | pd.DataFrame) -> pd.DataFrame:
 def cohort(
     tables_: dict[str, pd.DataFrame], protocol: ArmswingProtocol, inputs: CohortInputs
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
-    """No cohort statistics: the report shows the means over subjects beside the paper's."""
-    return {}, []
+    """swing_means.csv: the means over subjects that the report sets beside the paper's."""
+    return {"swing_means.csv": swing_means(tables_["xcorr.csv"], tables_["rom_torque.csv"])}, []
 
 
 def report(
@@ -139,6 +140,7 @@ KIND = StudyKind(
     required_topics=required_topics,
     plan=plan,
     tables=("xcorr.csv", "rom_torque.csv", "swing_traces.csv", "qc.csv"),
+    cohort_tables=("swing_means.csv",),
     make_table=make_table,
     cohort=cohort,
     report=report,
