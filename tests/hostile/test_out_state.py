@@ -44,13 +44,19 @@ def _entries(w: World) -> list:
     return sorted((w.out / "cache" / "store").rglob("*.json"))
 
 
+def _trial_entries(w: World) -> list:
+    """The per-trial store entries: not the subjects' parts (pipeline.runner.parts), which a
+    run over every subject writes but does not read, so damage to them is not met there."""
+    return [p for p in _entries(w) if "SubjectPart" not in p.read_text()]
+
+
 def _entry_with(w: World, text: str):
-    """The first store entry whose JSON contains ``text``."""
-    return next(p for p in _entries(w) if text in p.read_text())
+    """The first per-trial store entry whose JSON contains ``text``."""
+    return next(p for p in _trial_entries(w) if text in p.read_text())
 
 
 def _flip_entry(w: World) -> None:
-    path = _entries(w)[0]
+    path = _trial_entries(w)[0]
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0x01
     w.replace(path, bytes(data))
@@ -81,7 +87,7 @@ def _bump(node):
 
 def _crafted_class(w: World) -> None:
     """An entry naming a callable outside pipeline, with a matching sha256 beside it."""
-    path = _entries(w)[0]
+    path = _trial_entries(w)[0]
     data = json.dumps({"$dc": "os:system", "fields": {"command": f"touch {MARKER}"}}).encode()
     w.replace(path, data)
     w.replace(path.with_suffix(".sha256"), hashlib.sha256(data).hexdigest() + "\n")
@@ -105,7 +111,7 @@ def _no_marker(w: World) -> None:
 
 
 def _drop_hash(w: World) -> None:
-    _entries(w)[0].with_suffix(".sha256").unlink()
+    _trial_entries(w)[0].with_suffix(".sha256").unlink()
 
 
 def _table(name: str, data: bytes | None):
