@@ -142,6 +142,7 @@ def test_run_recovers_the_truth(bench, run_out):
     }
 
 
+@pytest.mark.slow
 def test_swing_traces_table_and_a_report_drawn_from_the_tables_alone(bench, run_out):
     traces = pd.read_csv(run_out / "tables" / "swing_traces.csv")
     assert tuple(traces.columns) == SWING_TRACES_COLUMNS

@@ -92,6 +92,7 @@ def test_steady_cycles_takes_the_last_full_ones():
     assert exc.value.code == "too-few-cycles"
 
 
+@pytest.mark.slow
 def test_dynamics_quasi_static_and_resonance():
     """Slow drive: the arm settles at the static balance k(Gφ − θ) = m g l sin θ (hand-solved);
     the amplitude ratio at 1.1 Hz follows the linearised transfer function."""

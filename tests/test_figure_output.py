@@ -43,6 +43,7 @@ def custom_source(context: FigureContext) -> list[ReportFigure]:
     ]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch):
     from pypdf import PdfReader
 
@@ -75,6 +76,7 @@ def test_unique_figure_ids(monkeypatch):
         figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""))
 
 
+@pytest.mark.slow
 def test_parallel_rendering_gives_the_same_bytes():
     figs = [ReportFigure(f"f{n}", str(n), "t", "c", partial(_custom_figure, n)) for n in (3, 4, 5)]
     one = render_all(figs, jobs=1)
@@ -87,6 +89,7 @@ def _table_figure(table: pd.DataFrame) -> Figure:
     return _custom_figure(len(table) + 2)
 
 
+@pytest.mark.slow
 def test_pool_gives_the_serial_bytes_and_starts_a_figure_once_its_tables_exist():
     figs = [ReportFigure(f"f{n}", str(n), "t", "c", partial(_custom_figure, n)) for n in (3, 4)]
     waiting = ReportFigure("w", "3", "t", "c", partial(_table_figure, pd.DataFrame()))
@@ -101,6 +104,7 @@ def test_pool_gives_the_serial_bytes_and_starts_a_figure_once_its_tables_exist()
     assert figure_key(figs[0]) != figure_key(figs[1])
 
 
+@pytest.mark.slow
 def test_pdf_is_laid_out_again_when_a_figure_is_not_its_announced_size(monkeypatch):
     layouts = []
     monkeypatch.setattr(builder, "layout_pdf", lambda html: layouts.append(html) or html)

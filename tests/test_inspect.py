@@ -54,6 +54,7 @@ def test_recovered_file_exits_1(recording, tmp_path, capsys):
     assert "RECOVERED" in out and "not finished" in out
 
 
+@pytest.mark.slow
 def test_bad_file_in_a_subprocess_prints_no_traceback(tmp_path):
     bad = tmp_path / "noise.mcap"
     bad.write_bytes(b"\x00\x01" * 100)

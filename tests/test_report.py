@@ -320,6 +320,7 @@ def no_figures(monkeypatch):
         monkeypatch.setattr(figures, name, lambda *a, **k: None)
 
 
+@pytest.mark.slow
 def test_replication_table_when_given(protocol, tables, no_figures):
     rep = pd.DataFrame(
         {
@@ -496,6 +497,7 @@ def test_representative_requested_and_fallback(tables):
     assert rep.subject == "sub-02" and "'sub-99' has no data" in rep.reason
 
 
+@pytest.mark.slow
 def test_report_representative_comes_from_representative_csv(protocol, tables, no_figures):
     # an edited representative.csv changes the subject the report names: it scores none itself
     scores = tables["representative.csv"].copy()
@@ -532,6 +534,7 @@ def _marks_drawn(fig) -> list[str]:
     return [t.get_text() for ax in fig.axes for t in ax.texts if set(t.get_text()) == {"*"}]
 
 
+@pytest.mark.slow
 def test_protocol_alpha_decides_the_marks(protocol, tables, no_figures):
     # abd-frontal RMSE ΔP_GH z has p = 0.03: significant at alpha 0.05, not at 0.01
     strict = replace(protocol, statistics=replace(protocol.statistics, alpha=0.01))
@@ -575,6 +578,7 @@ def test_kinematics_view_joins_medians_and_test(tables):
     assert rom[cols.index("baseline median [IQR]")] == "81.0 [80.5–81.5]"
 
 
+@pytest.mark.slow
 def test_report_medians_come_from_descriptives(protocol, tables, no_figures):
     # an edited descriptives.csv changes the rendered median: the report computes none itself
     desc = tables["descriptives.csv"].copy()
@@ -621,6 +625,7 @@ def test_emg_view_rows_per_comparison(tables):
 # -- robustness --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_empty_tables_still_give_a_report(tmp_path, protocol):
     paths = build_report(
         {},
@@ -663,6 +668,7 @@ def test_figures_none_without_data():
     assert figures.representative_kinematics(empty, None, TASKS, CONDITIONS) is None
 
 
+@pytest.mark.slow
 def test_same_tables_same_figure_bytes(tables):
     # the strip-plot jitter is seeded per panel, and no file carries a date or version
     args = (tables["kinematics.csv"], tables["stats_kinematics.csv"], TASKS[:1], 0.05)
@@ -675,6 +681,7 @@ def test_same_tables_same_figure_bytes(tables):
 # -- headless browser --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_chromium_loads_the_report(built):
     exe = shutil.which("chromium")

@@ -17,6 +17,7 @@ from pipeline.runner.plan import Task, TaskResult, run_serial
 from tests.test_runner_plan import add, plan
 
 
+@pytest.mark.slow
 def test_import_and_help_do_not_import_dask():
     code = (
         "import sys, contextlib, io, pipeline, pipeline.cli\n"
@@ -40,6 +41,7 @@ def slow_add(marker_dir, a, *deps):
     return add(a, *deps)
 
 
+@pytest.mark.slow
 def test_dask_equals_serial_and_reports_subjects_in_order():
     done, stats = [], DaskStats()
     results = run_dask(plan(), workers=2, on_subject_done=done.append, stats=stats)
@@ -51,6 +53,7 @@ def test_dask_equals_serial_and_reports_subjects_in_order():
     assert stats.dashboard.startswith("http")
 
 
+@pytest.mark.slow
 def test_one_subjects_trials_run_on_several_workers():
     tasks = [Task(f"sub-01/t{i}", "sub-01", where, (i,)) for i in range(12)]
     tasks.append(Task("sub-01/metrics", "sub-01", add, (0,), tuple(t.key for t in tasks)))
@@ -92,6 +95,7 @@ def test_a_killed_worker_is_replaced_and_the_results_are_complete(tmp_path):
     assert len(pids) >= 2 and killed[0] in pids
 
 
+@pytest.mark.slow
 def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch):
     monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(UsageError, match="--workers"):
@@ -100,6 +104,7 @@ def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch
         run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1)
 
 
+@pytest.mark.slow
 def test_two_studies_with_the_same_keys_share_a_running_scheduler():
     """Two sites' plans (both ``sub-01``..., other inputs) at once on one cluster (--scheduler)."""
     import threading

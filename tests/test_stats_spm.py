@@ -141,6 +141,7 @@ def test_normality_rule_picks_nonparametric_for_skewed_differences(curves):
     assert not spm.paired_normal(a[:5], b[:5], 0.05)  # fewer than 8 subjects: untestable
 
 
+@pytest.mark.slow
 def test_normality_decision_equals_spm1d_inference():
     """The K2 shortcut decides as spm1d's own inference, both ways, on smooth and skewed fields,
     for the paired and the rm-ANOVA normality tests, also inside the margin band around α."""

@@ -22,6 +22,7 @@ from pipeline.protocol import load_protocol, load_study
 from pipeline.runner.study import _manifest_key
 
 
+@pytest.mark.slow
 def test_every_stored_result_of_a_run_round_trips_bit_exactly(base) -> None:
     """Decoding then encoding each of the base run's entries gives back the same bytes."""
     _, out = base
@@ -118,6 +119,7 @@ def test_a_corrupt_entry_is_recomputed_and_reported(tmp_path) -> None:
     assert Cache(tmp_path, "p").get_or_compute("task", ["x"], lambda: [3.0]) == [1.0]
 
 
+@pytest.mark.slow
 def test_concurrent_writers_of_one_key_leave_a_verifying_entry(tmp_path) -> None:
     store, key = Store(tmp_path), "d" * 64
     value = {"rows": list(np.linspace(0, 1, 2000))}
@@ -155,6 +157,7 @@ def _put_many(root: str, key: str, start, times: int) -> None:
         store.put(key, VALUE)
 
 
+@pytest.mark.slow
 def test_two_processes_writing_one_key_leave_one_verifying_entry(tmp_path) -> None:
     """Two writer processes (as on two machines sharing OUT/cache) race on one key."""
     ctx = multiprocessing.get_context("spawn")
