@@ -14,7 +14,6 @@ with the contract's columns, so an empty study still gives a report that says so
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -35,7 +34,7 @@ from pipeline.report.builder import (
     Section,
     Table,
 )
-from pipeline.report.figure_output import FigurePool, RenderedFigure, render_all
+from pipeline.report.figure_output import FigurePool, RenderedFigure, bound_arguments, render_all
 from pipeline.report.figure_registry import FigureContext, ReportFigure, report_figures
 from pipeline.report.methods import methods_paragraphs
 from pipeline.report.pdf_figures import render_pdf
@@ -278,9 +277,7 @@ def start_figures(
 
 def _draws_subject(figure, subject: str | None) -> bool:
     """True when ``figure``'s drawing function is bound to ``subject`` (a figure of one subject)."""
-    draw = figure.draw
-    bound = [*draw.args, *draw.keywords.values()] if isinstance(draw, partial) else []
-    return any(isinstance(a, str) and a == subject for a in bound)
+    return any(isinstance(a, str) and a == subject for a in bound_arguments(figure) or ())
 
 
 def build_report(

@@ -146,13 +146,16 @@ def expected(figure: ReportFigure, future: Future) -> RenderedFigure:
     )
 
 
+def bound_arguments(figure: ReportFigure) -> list | None:
+    """The arguments bound to ``figure``'s drawing function (None: not a ``partial``)."""
+    draw = figure.draw
+    return [*draw.args, *draw.keywords.values()] if isinstance(draw, partial) else None
+
+
 def _waits_for_tables(figure: ReportFigure) -> bool:
     """True when ``figure`` reads a table not yet filled (empty), or cannot be inspected."""
-    draw = figure.draw
-    if not isinstance(draw, partial):
-        return True
-    bound = [*draw.args, *draw.keywords.values()]
-    return any(isinstance(a, pd.DataFrame) and a.empty for a in bound)
+    bound = bound_arguments(figure)
+    return bound is None or any(isinstance(a, pd.DataFrame) and a.empty for a in bound)
 
 
 class FigurePool:

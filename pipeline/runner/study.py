@@ -117,9 +117,8 @@ def run_study(
     parts = [parts[s] for s in sel.present]
     tables = assemble(kind, parts, [*study_qc, *corrupt_rows(part_cache, "")])
     texts = {name: csv_text(table) for name, table in tables.items()}
-    started = None
-    if cohort:
-        started = start_report(kind, report, jobs, tables, protocol, study, representative)
+    started = start_report(kind, report, jobs, tables, protocol, study, representative)
+    if cohort:  # a report implies the cohort step (report = report and cohort)
         tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress, started)
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
