@@ -125,6 +125,39 @@ def test_nonparametric_anova1rm_matches_spm1d_parts_with_same_seed(curves):
     assert res.test == "snpm-anova1rm" and res.clusters
 
 
+def test_rm_anova_permutation_statistic_is_spm1ds_bit_for_bit(curves):
+    """The permuter's statistic with the QR factor computed once gives exactly spm1d's own
+    permutation fields (same draws, same operations)."""
+    n = curves.shape[0]
+    Y = curves.reshape(n * 3, POINTS)
+    A, S = np.tile(np.arange(3), n), np.repeat(np.arange(n), 3)
+    ref, fast = (spm1d.stats.nonparam.anova1rm(Y, A, S) for _ in range(2))
+    fast.permuter.get_test_stat = spm._rm_teststat(fast.permuter)
+    fields = []
+    for test in (ref, fast):
+        np.random.seed(SETTINGS.seed)  # noqa: NPY002
+        test.permuter.build_pdf(SETTINGS.permutations)
+        fields.append(test.permuter.ZZ)
+    assert fields[0].shape == (SETTINGS.permutations, POINTS)
+    np.testing.assert_array_equal(fields[1], fields[0])
+
+
+def test_rm_anova_of_many_subjects_draws_the_set_permutations():
+    """With 60 subjects (180 responses) spm1d's count of permutations overflows to -1; the
+    test still draws ``permutations`` of them instead of enumerating all 180! (which never
+    ended: the cause of a cohort step of over 30 min at 64 subjects)."""
+    g = np.random.default_rng(5)
+    y = np.stack([_smooth(g, 60) for _ in range(3)], axis=1)
+    n = y.shape[0]
+    Y = y.reshape(n * 3, POINTS)
+    A, S = np.tile(np.arange(3), n), np.repeat(np.arange(n), 3)
+    assert spm1d.stats.nonparam.anova1rm(Y, A, S).nPermUnique == -1
+    assert spm._iterations(-1, SETTINGS.permutations) == SETTINGS.permutations
+    assert spm._iterations(120, SETTINGS.permutations) == -1
+    res = spm.anova1rm(y, 0.05, parametric=False, s=SETTINGS)
+    assert res.test == "snpm-anova1rm" and np.isfinite(res.threshold)
+
+
 def test_corrected_alpha():
     assert spm.corrected_alpha(0.05, 3, "bonferroni") == pytest.approx(0.05 / 3)
     assert spm.corrected_alpha(0.05, 3, "sidak") == pytest.approx(1 - 0.95 ** (1 / 3))

@@ -182,9 +182,38 @@ def _z_critical(permuter):
     return z_critical
 
 
+def _rm_teststat(permuter):
+    """spm1d's rm-ANOVA permutation statistic, with the design's QR factor computed once.
+
+    spm1d's permuter refits the saturated (n·k, n·k) design for every permutation (two SVDs, a
+    QR and an (n·k)² residual-forming matrix): O(n³) each, 44 s for 32 subjects and 1000
+    permutations here. Its design matrix does not change when the responses are permuted, so
+    this computes the same F field from the same operations as spm1d's ``aov`` (effects
+    ``Qᵀ·y``, sums of squares ``C·effects²``, F = MS_A / MS_SA) with ``Qᵀ`` computed once; the
+    permutations drawn, and so every number, are spm1d's own (tested bit for bit).
+    """
+    design = permuter.calc.design
+    qt = np.linalg.qr(design.X)[0].T
+    c = design.contrasts.C
+    df = np.asarray(c.sum(axis=1), dtype=int)
+    ((term, error),) = design.f_terms
+    i, j = (design.contrasts.term_labels.index(t) for t in (term, error))
+
+    def teststat(ind):
+        ss = np.dot(c, np.asarray(np.dot(qt, np.asarray(permuter.Y[list(ind)], float))) ** 2)
+        return (ss[i] / df[i]) / (ss[j] / df[j])
+
+    return teststat
+
+
 def _iterations(total: int, wanted: int) -> int:
-    """spm1d's ``iterations``: -1 (every permutation) when there are no more than ``wanted``."""
-    return -1 if total <= wanted else wanted
+    """spm1d's ``iterations``: -1 (every permutation) when there are no more than ``wanted``.
+
+    ``total`` is spm1d's ``nPermUnique``, which is -1 when the count overflows a float (the
+    rm-ANOVA's (n·k)! beyond 170 responses, 57 subjects of 3 conditions): that is more than
+    ``wanted``, never "every permutation", which would not end.
+    """
+    return -1 if 0 < total <= wanted else wanted
 
 
 def paired_normal(first: np.ndarray, second: np.ndarray, alpha: float, skip: int = 0) -> bool:
@@ -285,6 +314,7 @@ def anova1rm(y: np.ndarray, alpha: float, *, parametric: bool, s: SpmSettings) -
         return _unreachable(spm, "snpm-anova1rm", alpha, 0)
     it = _iterations(total, s.permutations)
     spm.permuter.get_z_critical = _z_critical(spm.permuter)
+    spm.permuter.get_test_stat = _rm_teststat(spm.permuter)
     spmi = _seeded(
         s.seed, lambda: spm.inference(alpha, iterations=it, cluster_metric=CLUSTER_METRIC)
     )
