@@ -7,8 +7,8 @@ cache (``pipeline.runner.trial``), atomic writing and Parquet.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +93,9 @@ class StudyKind:
     - ``summary(result) -> [line]``: the kind's lines of the run summary.
     - ``generate(spec, n_subjects, seed, out, *, force, jobs, progress)``: optional synthetic
       study generator (``exocompat synth``), ``None`` when the kind has none.
+    - ``streamed_tables``: {table: {column: Table Schema type}} of the tables written subject
+      by subject as each is done (``pipeline.runner.stream``), never held whole; their rows
+      must sort by subject first in ``make_table``.
     """
 
     name: str
@@ -111,3 +114,4 @@ class StudyKind:
     summary: Callable[[Any], list[str]] = _no_summary
     generate: Callable[..., Any] | None = None
     start_report: Callable[..., Any] | None = None
+    streamed_tables: Mapping[str, Mapping[str, str]] = field(default_factory=dict)

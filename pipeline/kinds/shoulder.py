@@ -18,7 +18,7 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline import analysis, tables
+from pipeline import analysis, dictionary, tables
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import code_fingerprint
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
@@ -42,6 +42,8 @@ SUBJECT_TABLES = (
     "cor_tracking.csv",
     "qc.csv",
 )
+#: The per-cycle tables, about 0.7 MB of CSV per subject: written subject by subject.
+STREAMED_TABLES = ("trajectories.csv", "emg_profiles.csv")
 COHORT_TABLES = (
     "stats_kinematics.csv",
     "stats_emg.csv",
@@ -378,6 +380,9 @@ KIND = StudyKind(
     required_topics=required_topics,
     plan=plan,
     tables=SUBJECT_TABLES,
+    streamed_tables={
+        t: {c: f.type for c, f in dictionary.fields(t).items()} for t in STREAMED_TABLES
+    },
     make_table=tables.make_table,
     cohort=cohort,
     cohort_tables=COHORT_TABLES,

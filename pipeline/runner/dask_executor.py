@@ -21,12 +21,12 @@ from __future__ import annotations
 import logging
 import pickle
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from pipeline.errors import UsageError
-from pipeline.runner.plan import Task, TaskResult, by_subject, call, check_plan
+from pipeline.runner.plan import Task, TaskResult, by_subject, call, check_plan, collect
 
 CONNECT_TIMEOUT = "20s"  # to reach a --scheduler address before giving up
 RETRIES = 3  # reruns of a task whose worker died; a task that raises is not retried by Dask
@@ -94,16 +94,39 @@ def run_dask(
     stats: DaskStats | None = None,
     retries: int = RETRIES,
 ) -> dict[str, TaskResult]:
-    """Run ``tasks`` as a Dask graph; the same results as ``run_serial(tasks)``, in plan order.
+    """Run ``tasks`` as a Dask graph; the same results as ``run_serial(tasks)``, in plan order
+    (``iter_dask`` collected; ``on_subject_done(subject)`` in subject order)."""
+    per_subject = iter_dask(
+        tasks,
+        scheduler=scheduler,
+        workers=workers,
+        on_dashboard=on_dashboard,
+        stats=stats,
+        retries=retries,
+    )
+    return collect(per_subject, on_subject_done)
+
+
+def iter_dask(
+    tasks: Sequence[Task],
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    on_dashboard: Callable[[str], None] | None = None,
+    stats: DaskStats | None = None,
+    retries: int = RETRIES,
+) -> Iterator[tuple[str, dict[str, TaskResult]]]:
+    """(subject, its tasks' results in plan order) as each subject's tasks are all done, in
+    subject order, from a Dask graph of every task.
 
     ``workers`` is the number of worker processes of the local cluster (ignored with a
-    ``scheduler`` address). ``on_subject_done(subject)`` is called in subject order as each
-    subject's tasks are all done; ``on_dashboard(address)`` once when a local cluster starts.
+    ``scheduler`` address); ``on_dashboard(address)`` is called once when a local cluster
+    starts. A subject's futures are released once gathered, so neither the cluster nor the
+    caller keeps the results of the subjects already handed over.
     """
     check_plan(tasks)
     if workers < 1:
         raise UsageError("--workers must be at least 1")
-    done = on_subject_done or (lambda subject: None)
     stats = stats if stats is not None else DaskStats()
     client = _client(scheduler, workers, retries)
     run_id = uuid.uuid4().hex[:8]  # a rerun on a long-lived cluster never meets old keys
@@ -123,14 +146,13 @@ def run_dask(
                 pure=False,
                 retries=retries,
             )
-        results: dict[str, TaskResult] = {}
         for subject, group in by_subject(tasks).items():
-            values = client.gather([futures[t.key] for t in group])
+            values = client.gather([futures.pop(t.key) for t in group])
+            results: dict[str, TaskResult] = {}
             for t, (result, size) in zip(group, values, strict=True):
                 results[t.key] = result
                 stats.result_bytes[t.key] = size
-            done(subject)
-        return {t.key: results[t.key] for t in tasks}
+            yield subject, results
     finally:
         client.close()
         if cluster is not None:

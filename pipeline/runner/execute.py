@@ -6,11 +6,11 @@ Both return what ``run_serial`` returns, so the choice never changes a table
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from pipeline.errors import UsageError
-from pipeline.runner.plan import Task, TaskResult, run_local
+from pipeline.runner.plan import Task, TaskResult, collect, iter_local
 
 EXECUTORS = ("local", "dask")
 
@@ -44,16 +44,23 @@ def run_plan(
 ) -> dict[str, TaskResult]:
     """Run ``tasks`` with ``executor``; ``on_subject_done(subject)`` in subject order,
     ``on_note(line)`` with the dashboard's address when a Dask LocalCluster starts."""
+    return collect(iter_plan(tasks, executor, on_note=on_note), on_subject_done)
+
+
+def iter_plan(
+    tasks: Sequence[Task], executor: Executor, *, on_note: Callable[[str], None] | None = None
+) -> Iterator[tuple[str, dict[str, TaskResult]]]:
+    """(subject, its tasks' results in plan order), subject after subject in plan order, as
+    ``executor`` finishes them (``on_note`` as for ``run_plan``)."""
     if executor.name == "local":
-        return run_local(tasks, jobs=executor.jobs, on_subject_done=on_subject_done)
-    from pipeline.runner.dask_executor import run_dask
+        return iter_local(tasks, jobs=executor.jobs)
+    from pipeline.runner.dask_executor import iter_dask
 
     workers = executor.workers or executor.jobs
     note = on_note or (lambda line: None)
-    return run_dask(
+    return iter_dask(
         tasks,
         scheduler=executor.scheduler,
         workers=workers,
-        on_subject_done=on_subject_done,
         on_dashboard=lambda a: note(f"dask: local cluster of {workers} workers, dashboard {a}"),
     )

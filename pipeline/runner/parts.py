@@ -11,13 +11,13 @@ found: that subject counts as not yet processed.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from pipeline.cache import Cache, CorruptEntry
 from pipeline.errors import UsageError
 from pipeline.layout import Discovery
-from pipeline.runner.plan import Task, TaskResult, by_subject
+from pipeline.runner.plan import TaskResult
 
 
 @dataclass(frozen=True)
@@ -123,15 +123,19 @@ def select(
     return Selection(selected, stored, present, [s for s in study_subjects if s not in present])
 
 
-def store_parts(
-    cache: Cache,
-    tasks: Sequence[Task],
-    results: Mapping[str, TaskResult],
-    trial_sha256: Mapping[str, Mapping[str, str]],
-) -> dict[str, SubjectPart]:
-    """Each planned subject's part of ``results`` (task key -> result), saved to the store."""
-    parts = {}
-    for s, group in by_subject(tasks).items():
-        parts[s] = part_of(s, {t.key: results[t.key] for t in group})
-        save_part(cache, parts[s], trial_sha256.get(s, {}))
-    return parts
+def in_subject_order(
+    done: Iterable[SubjectPart], stored: Mapping[str, SubjectPart], present: Sequence[str]
+) -> Iterator[SubjectPart]:
+    """Every ``present`` subject's part in sorted label order (the tables' row order): the
+    ``stored`` ones and those ``done`` by this run, each held only until its turn."""
+    order = iter(sorted(present))
+    waiting = dict(stored)
+    turn = next(order, None)
+    for part in done:
+        waiting[part.subject] = part
+        while turn is not None and turn in waiting:
+            yield waiting.pop(turn)
+            turn = next(order, None)
+    while turn is not None:
+        yield waiting.pop(turn)
+        turn = next(order, None)

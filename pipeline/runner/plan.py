@@ -14,7 +14,7 @@ rows and a ``None`` payload, which dependents receive as ``None``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -92,10 +92,19 @@ def run_local(
     jobs: int = 1,
     on_subject_done: Callable[[str], None] | None = None,
 ) -> dict[str, TaskResult]:
-    """Run ``tasks`` in ``jobs`` local worker processes, one subject's tasks per process call.
+    """Every task's result (task key -> result) of ``iter_local``; ``on_subject_done(subject)``
+    in subject order as each finishes."""
+    return collect(iter_local(tasks, jobs=jobs), on_subject_done)
+
+
+def iter_local(
+    tasks: Sequence[Task], *, jobs: int = 1
+) -> Iterator[tuple[str, dict[str, TaskResult]]]:
+    """(subject, its tasks' results in plan order) as each subject finishes, in subject order,
+    from ``jobs`` local worker processes (one subject's tasks per process call).
 
     Dependencies must stay within a subject (the local pool ships a subject's tasks together).
-    ``on_subject_done(subject)`` is called in subject order as each finishes.
+    A subject's results are handed over and dropped, so the caller holds one at a time.
     """
     check_plan(tasks)
     groups = by_subject(tasks)
@@ -103,16 +112,24 @@ def run_local(
     for t in tasks:
         if any(subject_of[d] != t.subject for d in t.deps):
             raise ValueError(f"plan: task {t.key!r} depends on another subject's task")
-    done = on_subject_done or (lambda subject: None)
-    results: dict[str, TaskResult] = {}
     if jobs <= 1 or len(groups) <= 1:
         for subject, group in groups.items():
-            results.update(run_serial(group))
-            done(subject)
-        return results
+            yield subject, run_serial(group)
+        return
     with ProcessPoolExecutor(max_workers=min(jobs, len(groups))) as pool:
         futures = {s: pool.submit(run_serial, g) for s, g in groups.items()}
-        for subject, future in futures.items():
-            results.update(future.result())
-            done(subject)
+        for subject in list(futures):
+            yield subject, futures.pop(subject).result()
+
+
+def collect(
+    per_subject: Iterable[tuple[str, dict[str, TaskResult]]],
+    on_subject_done: Callable[[str], None] | None = None,
+) -> dict[str, TaskResult]:
+    """The results of a per-subject stream merged (task key -> result, in plan order)."""
+    results: dict[str, TaskResult] = {}
+    for subject, subject_results in per_subject:
+        results.update(subject_results)
+        if on_subject_done is not None:
+            on_subject_done(subject)
     return results

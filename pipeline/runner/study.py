@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pandas as pd
@@ -26,9 +26,17 @@ from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.runner.execute import Executor, run_plan
-from pipeline.runner.parts import SubjectPart, select, store_parts, trial_sha256_by_subject
-from pipeline.runner.plan import Task, TaskResult, by_subject
+from pipeline.runner.execute import Executor, iter_plan
+from pipeline.runner.parts import (
+    Selection,
+    in_subject_order,
+    part_of,
+    save_part,
+    select,
+    trial_sha256_by_subject,
+)
+from pipeline.runner.plan import Task, by_subject
+from pipeline.runner.stream import TableStream, read_table
 from pipeline.runner.trial import corrupt_rows
 from pipeline.tables import qc_row
 from pipeline.wide import wide_tables
@@ -112,18 +120,17 @@ def run_study(
     executor = replace(executor or Executor(), jobs=jobs)
     planned = replace(study, subjects=tuple(sel.selected))
     tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
-    results = execute(tasks, executor, progress)
-    parts = {**sel.stored, **store_parts(part_cache, tasks, results, trial_sha256)}
-    parts = [parts[s] for s in sel.present]
-    tables = assemble(kind, parts, [*study_qc, *corrupt_rows(part_cache, "")])
-    texts = {name: csv_text(table) for name, table in tables.items()}
+    done = execute(kind, tasks, executor, progress, sel, part_cache, trial_sha256, out_dir)
+    tables, texts = done.tables(study_qc, part_cache)
+    hashes = {**done.sha256, **{n: _sha256(t) for n, t in texts.items()}}
     started = start_report(kind, report, jobs, tables, protocol, study, representative)
     if cohort:  # a report implies the cohort step (report = report and cohort)
-        tables = cohort_step(kind, tables, texts, protocol, study, cache_root, progress, started)
+        tables = cohort_step(kind, tables, hashes, protocol, study, cache_root, progress, started)
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
-    write_tables(out_dir, tables, texts, {n: u for n, (_, u) in wide.items()}, formats)
-    write_errors_log(out_dir, [tb for part in parts for tb in part.tracebacks])
+    units = {n: u for n, (_, u) in wide.items()}
+    write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))
+    write_errors_log(out_dir, done.tracebacks)
     if not cohort:
         remove_stale_outputs(out_dir, written_files(out_dir, tables, formats, False))
         progress.note(
@@ -135,8 +142,8 @@ def run_study(
         protocol=protocol,
         tables=tables,
         input_sha256=dict(sorted(file_hashes.items())),
-        cache_hits=sum(r.cache_hits for r in results.values()),
-        cache_misses=sum(r.cache_misses for r in results.values()),
+        cache_hits=done.cache_hits,
+        cache_misses=done.cache_misses,
     )
     if report:
         options_ = ReportInputs(result, representative, command, use_cache, jobs, started)
@@ -211,28 +218,93 @@ def plan_study(
     return tasks
 
 
-def execute(tasks: list[Task], executor: Executor, progress: Progress) -> dict[str, TaskResult]:
-    """Every task's result by key, in plan order (the local pool or a Dask cluster)."""
+@dataclass
+class Executed:
+    """The plan's outcome, subject by subject: the streamed tables' sha256 (already written to
+    OUT/tables, ``StudyKind.streamed_tables``), the rows of the other tables, the unexpected
+    errors (``errors.log``) in study order and the result store's answers."""
+
+    kind: StudyKind
+    out_dir: Path
+    sha256: dict[str, str]
+    rows: dict[str, list[dict]]
+    tracebacks: list[str]
+    cache_hits: int = 0
+    cache_misses: int = 0
+    labels: dict[str, dict[str, set]] = field(default_factory=dict)
+
+    def tables(self, study_qc: list[dict], part_cache: Cache):
+        """(every table of the kind, the CSV text of those built here): the streamed ones read
+        back from OUT/tables, the others built from their rows with the study's qc rows."""
+        rows = {**self.rows, "qc.csv": [*study_qc, *self.rows["qc.csv"]]}
+        rows["qc.csv"] += corrupt_rows(part_cache, "")
+        built = {name: self.kind.make_table(name, r) for name, r in rows.items()}
+        texts = {name: csv_text(table) for name, table in built.items()}
+        tables = {
+            name: built[name]
+            if name in built
+            else read_table(
+                self.out_dir / "tables" / name,
+                self.kind.streamed_tables[name],
+                self.labels[name],
+            )
+            for name in self.kind.tables
+        }
+        return tables, texts
+
+
+def execute(
+    kind: StudyKind,
+    tasks: list[Task],
+    executor: Executor,
+    progress: Progress,
+    sel: Selection,
+    part_cache: Cache,
+    trial_sha256: dict,
+    out_dir: Path,
+) -> Executed:
+    """Run the plan (the local pool or a Dask cluster) and take in each subject's part as it
+    comes: stored for later partial runs, its streamed tables' rows appended to OUT/tables, the
+    other rows kept. The parent holds one subject's results at a time (docs/scale.md)."""
+    streams = {
+        name: TableStream(out_dir / "tables" / name, kind.make_table, types)
+        for name, types in kind.streamed_tables.items()
+    }
+    out = Executed(kind, out_dir, {}, {n: [] for n in kind.tables if n not in streams}, [])
+    tracebacks: dict[str, list[str]] = {}
     progress.start("subjects", len(by_subject(tasks)))
-    results = run_plan(tasks, executor, on_subject_done=progress.advance, on_note=progress.note)
+    per_subject = iter_plan(tasks, executor, on_note=progress.note)
+
+    def taken_in():
+        for subject, results in per_subject:
+            out.cache_hits += sum(r.cache_hits for r in results.values())
+            out.cache_misses += sum(r.cache_misses for r in results.values())
+            part = part_of(subject, results)
+            save_part(part_cache, part, trial_sha256.get(subject, {}))
+            progress.advance(subject)
+            yield part
+
+    try:
+        for part in in_subject_order(taken_in(), sel.stored, sel.present):
+            for table, table_rows in part.rows.items():
+                if table in streams:
+                    streams[table].add(table_rows)
+                elif table in out.rows:
+                    out.rows[table].extend(table_rows)
+                else:
+                    raise ValueError(
+                        f"{kind.name}: a task wrote rows of {table}, not one of its tables"
+                    )
+            tracebacks[part.subject] = part.tracebacks
+    except BaseException:
+        for stream in streams.values():
+            stream.abort()
+        raise
     progress.finish()
-    return {t.key: results[t.key] for t in tasks}
-
-
-def assemble(
-    kind: StudyKind, parts: list[SubjectPart], study_qc: list[dict]
-) -> dict[str, pd.DataFrame]:
-    """The kind's tables from the study qc rows and each subject's rows, in plan order."""
-    rows: dict[str, list[dict]] = {name: [] for name in kind.tables}
-    rows["qc.csv"] += study_qc
-    for r in parts:
-        for table, table_rows in r.rows.items():
-            if table not in rows:
-                raise ValueError(
-                    f"{kind.name}: a task wrote rows of {table}, not one of its tables"
-                )
-            rows[table].extend(table_rows)
-    return {name: kind.make_table(name, rows[name]) for name in kind.tables}
+    out.sha256 = {name: stream.close() for name, stream in streams.items()}
+    out.labels = {name: stream.labels for name, stream in streams.items()}
+    out.tracebacks = [tb for s in sel.present for tb in tracebacks.get(s, [])]
+    return out
 
 
 def start_report(kind: StudyKind, report: bool, jobs: int, tables, protocol, study, representative):
@@ -245,7 +317,7 @@ def start_report(kind: StudyKind, report: bool, jobs: int, tables, protocol, stu
 def cohort_step(
     kind: StudyKind,
     tables: dict[str, pd.DataFrame],
-    texts: dict[str, str],
+    hashes: dict[str, str],
     protocol: Protocol,
     study: Study,
     cache_root: Path | None,
@@ -254,14 +326,14 @@ def cohort_step(
 ) -> dict[str, pd.DataFrame]:
     """The tables with the kind's cohort tables added and its qc rows in qc.csv.
 
-    Each cached part of the step depends only on the CSV text of the tables it names and the
-    protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
+    Each cached part of the step depends only on the CSV text of the tables it names (``hashes``:
+    name -> sha256 of that text) and the protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
     early, told about the tables after each part.
     """
     cache = Cache(cache_root, protocol.sha256)
 
     def cached(name, table_names, fn):
-        return cache.get_or_compute(name, _text_hashes(texts, table_names), fn)
+        return cache.get_or_compute(name, [hashes[n] for n in table_names], fn)
 
     progress.start("statistics", 1)
     ready = started.update if started is not None else (lambda tables: None)
@@ -286,14 +358,18 @@ def write_tables(
     texts: dict[str, str],
     units: dict[str, dict],
     formats: tuple[str, ...],
+    streamed: tuple[str, ...] = (),
 ) -> None:
     """OUT/tables/NAME.csv for every table (and NAME.parquet with ``parquet`` in ``formats``).
 
     ``texts`` holds the CSV text of the tables as assembled; qc.csv, which the cohort step may
-    extend, and the tables it added are rendered here. ``units``: column units of the tables
-    the data dictionary does not describe (the wide tables).
+    extend, and the tables it added are rendered here; the ``streamed`` ones are written
+    already. ``units``: column units of the tables the data dictionary does not describe (the
+    wide tables).
     """
     for name, table in tables.items():
+        if name in streamed:
+            continue
         if name == "qc.csv" or name not in texts:
             texts[name] = csv_text(table)
         write_text(out_dir / "tables" / name, texts[name])
@@ -360,9 +436,8 @@ def _default_jobs() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _text_hashes(texts: dict[str, str], names: tuple[str, ...]) -> list[str]:
-    """sha256 of each named table's CSV text: the inputs of a cached cohort step."""
-    return [hashlib.sha256(texts[n].encode()).hexdigest() for n in names]
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _parquet_name(csv_name: str) -> str:
@@ -399,10 +474,7 @@ def _previous_run(out_dir: Path, inputs: dict, options: dict) -> dict[str, pd.Da
     for name in names:
         if name.startswith("tables/") and name.endswith(".csv") and name.count("/") == 1:
             try:
-                table = pd.read_csv(out_dir / name, keep_default_na=False, na_values=[""])
+                tables[name.removeprefix("tables/")] = read_table(out_dir / name)
             except (OSError, ValueError, pd.errors.ParserError):
                 return None  # EmptyDataError is a ValueError
-            tables[name.removeprefix("tables/")] = table.fillna(
-                {c: "" for c in ("subject", "task", "condition", "axis", "muscle")}
-            )
     return tables if "qc.csv" in tables else None

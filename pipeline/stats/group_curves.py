@@ -16,8 +16,9 @@ KEYS = ("task", "quantity", "axis", "muscle", "condition")
 COLUMNS = (*KEYS, "point", "n", "mean", "sd")
 
 
-def _bands(curves: pd.DataFrame, keys: list[str], value: str) -> list[pd.DataFrame]:
-    """One frame per group of ``keys``: point, n, mean, sd of ``value`` over subjects."""
+def _bands(curves: pd.DataFrame, keys: list[str], value: str, fixed: dict) -> list[pd.DataFrame]:
+    """One frame per group of ``keys``: point, n, mean, sd of ``value`` over subjects, with the
+    ``fixed`` key columns (the same for every group) added to it, not to the whole table."""
     parts = []
     for key, group in curves.groupby(keys, sort=False):
         wide = group.pivot_table(index="subject", columns="point", values=value)
@@ -29,17 +30,23 @@ def _bands(curves: pd.DataFrame, keys: list[str], value: str) -> list[pd.DataFra
                 "sd": wide.std(ddof=1).to_numpy(float),
             }
         )
-        parts.append(band.assign(**dict(zip(keys, key, strict=True))))
+        parts.append(band.assign(**dict(zip(keys, key, strict=True)), **fixed))
     return parts
 
 
 def group_curves(trajectories: pd.DataFrame, emg_profiles: pd.DataFrame) -> pd.DataFrame:
     """group_curves.csv from the mean-cycle tables (columns :data:`COLUMNS`)."""
-    traj = trajectories.assign(axis=trajectories["axis"].fillna("").astype(str), muscle="")
-    emg = emg_profiles.assign(quantity="emg", axis="")
+    traj = trajectories
+    if traj["axis"].isna().any():  # a copy only when needed: the table is the cohort's largest
+        traj = traj.assign(axis=traj["axis"].fillna("").astype(str))
     parts = [
-        *_bands(traj, ["task", "quantity", "axis", "muscle", "condition"], "mean"),
-        *_bands(emg, ["task", "quantity", "axis", "muscle", "condition"], "mean_pct_mvc"),
+        *_bands(traj, ["task", "quantity", "axis", "condition"], "mean", {"muscle": ""}),
+        *_bands(
+            emg_profiles,
+            ["task", "muscle", "condition"],
+            "mean_pct_mvc",
+            {"quantity": "emg", "axis": ""},
+        ),
     ]
     if not parts:
         return pd.DataFrame(columns=list(COLUMNS))

@@ -413,7 +413,9 @@ def spm_tables(
             return None
         return y
 
-    traj = _table.normalise_axis(trajectories)
+    traj = trajectories  # read only: copied to normalise the axis only when one is missing
+    if "axis" not in traj.columns or traj["axis"].isna().any():
+        traj = _table.normalise_axis(traj)
     for task in _present(traj["task"], _table.TASK_ORDER):
         for quantity, axis in KINEMATIC_CURVES:
             g = traj[
