@@ -2,12 +2,11 @@
 
 On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE_DIR, default
 /tmp/exocompat-scale, and reused), without the report:
-- wall time with the local pool (``--jobs 2``) against a 2-worker Dask LocalCluster
-  (``--executor dask --workers 2``), each run in a fresh process into a fresh OUT (the store is
-  written, nothing is reused); the Dask overhead is the ratio minus one. 8 subjects: the whole
-  ``run_study``; 64 subjects: the plan alone (every trial and subject task), since the cohort
-  step, which the parent runs after the plan whatever the executor, takes over 30 min there;
-- the peak RSS of that parent process and of its largest worker (``getrusage``);
+- wall time of the whole ``run_study`` with the local pool (``--jobs 2``) against a 2-worker
+  Dask LocalCluster (``--executor dask --workers 2``), each run in a fresh process into a fresh
+  OUT (the store is written, nothing is reused); the Dask overhead is the ratio minus one;
+- the peak RSS of that parent process and of its largest worker (``getrusage``), and the
+  parent's 64 / 8 subject ratio (target <= 1.2: the per-cycle tables are streamed to disk);
 - the bytes a Dask run moves per subject: the pickled tasks sent to the workers and the
   pickled results they send back (measured on a rerun into the same OUT: same results, from
   the store);
@@ -15,7 +14,7 @@ On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE
   the scheduler's memory with the whole graph submitted to a cluster with no workers, so
   nothing executes.
 Timings are medians of ``--repeats`` runs (default 3 for 8 subjects, 1 for 64); the machine is
-shared, so read ratios, not seconds. ``--sizes 8`` skips the 64-subject part (~20 min here).
+shared, so read ratios, not seconds. ``--sizes 8`` skips the 64-subject part (~5 min here).
 """
 
 from __future__ import annotations
@@ -48,20 +47,14 @@ def cohort(n: int) -> Path:
     return study
 
 
-def child(study: Path, out: Path, executor: str, plan_only: bool) -> None:
-    """One run in this (fresh) process; prints its wall time and peak RSS as JSON.
-
-    ``plan_only`` runs the plan alone (every trial and subject task, results to the store),
-    without the cohort step, which runs in the parent whatever the executor."""
-    from pipeline.runner.execute import Executor, run_plan
+def child(study: Path, out: Path, executor: str) -> None:
+    """One run in this (fresh) process; prints its wall time and peak RSS as JSON."""
+    from pipeline.runner.execute import Executor
     from pipeline.study import run_study
 
     ex = Executor(executor, jobs=2, workers=2 if executor == "dask" else None)
     t0 = time.perf_counter()
-    if plan_only:
-        run_plan(plan_of(study, out)[0], ex)
-    else:
-        run_study(study, out, jobs=2, report=False, executor=ex)
+    run_study(study, out, jobs=2, report=False, executor=ex)
     wall = time.perf_counter() - t0
     kib = 1024  # ru_maxrss is KiB on Linux
     print(
@@ -75,11 +68,10 @@ def child(study: Path, out: Path, executor: str, plan_only: bool) -> None:
     )
 
 
-def one_run(study: Path, executor: str, plan_only: bool) -> dict:
+def one_run(study: Path, executor: str) -> dict:
     out = WORK / f"out-{study.name}-{executor}"
     shutil.rmtree(out, ignore_errors=True)
     cmd = [sys.executable, __file__, "--child", str(study), str(out), executor]
-    cmd += ["--plan-only"] if plan_only else []
     done = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -159,33 +151,27 @@ def main() -> None:
     parser.add_argument("--sizes", default="8,64", help="cohort sizes (subjects)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure below 64")
     parser.add_argument("--simulate", type=int, default=1000, help="subjects of the plan")
-    parser.add_argument(
-        "--whole-run-below",
-        type=int,
-        default=64,
-        help="cohorts smaller than this run whole (run_study without the report); larger ones "
-        "run the plan only, since the cohort step (its SPM) takes over 30 min at 64 subjects here",
-    )
     parser.add_argument("--child", nargs=3, metavar=("STUDY", "OUT", "EXECUTOR"))
-    parser.add_argument("--plan-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        child(Path(args.child[0]), Path(args.child[1]), args.child[2], args.plan_only)
+        child(Path(args.child[0]), Path(args.child[1]), args.child[2])
         return
     sizes = [int(s) for s in args.sizes.split(",")]
-    print("subjects | executor | what | wall s (median) | parent peak RSS MB | worker peak RSS MB")
+    print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print("subjects | executor | wall s (median) | parent peak RSS MB | worker peak RSS MB")
     figures: dict[tuple[int, str], dict] = {}
     for n in sizes:
         study = cohort(n)
         repeats = args.repeats if n < 64 else 1
-        plan_only = n >= args.whole_run_below
+        runs = {ex: [] for ex in EXECUTORS}
+        for _ in range(repeats):  # interleaved, so a change of load hits both alike
+            for ex in EXECUTORS:
+                runs[ex].append(one_run(study, ex))
         for ex in EXECUTORS:
-            runs = [one_run(study, ex, plan_only) for _ in range(repeats)]
-            fig = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+            fig = {k: statistics.median(r[k] for r in runs[ex]) for k in runs[ex][0]}
             figures[(n, ex)] = fig
-            what = "plan" if plan_only else "run "
             print(
-                f"{n:8d} | {ex:8s} | {what} | {fig['wall_s']:15.1f} | {fig['parent_mb']:18.0f} | "
+                f"{n:8d} | {ex:8s} | {fig['wall_s']:15.1f} | {fig['parent_mb']:18.0f} | "
                 f"{fig['worker_mb']:18.0f}"
             )
     for n in sizes:

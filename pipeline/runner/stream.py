@@ -109,6 +109,39 @@ class TableStream:
         self._atomic.__exit__(None, None, None)
         return self._sha256.hexdigest()
 
+    def read(self) -> pd.DataFrame:
+        """The closed table read back, as ``read_table`` would but with its string columns as
+        categoricals of the values written: a quarter of the memory of strings for these long
+        tables of few labels. Parsed in chunks into arrays of the table's length, so neither
+        the text nor a second copy of the table is ever held (at 64 subjects the table is
+        16 MB; parsing it at once kept 80 MB in the heap)."""
+        missing = {c: [""] for c in self._types if c not in LABEL_COLUMNS}  # labels: "" stays
+        dtypes = {
+            c: CategoricalDtype(sorted(v for v in seen if v != "" or c not in missing))
+            for c, seen in self.labels.items()
+        }
+        arrays: dict[str, np.ndarray] = {}
+        start = 0
+        reader = pd.read_csv(
+            self.path, keep_default_na=False, na_values=missing, dtype=dtypes, chunksize=READ_ROWS
+        )
+        for chunk in reader:
+            for col in chunk.columns:
+                values = chunk[col].cat.codes if col in dtypes else chunk[col]
+                out = arrays.setdefault(col, np.empty(self.rows, values.dtype))
+                out[start : start + len(chunk)] = values.to_numpy()
+            start += len(chunk)
+        if not arrays:  # no rows
+            return pd.read_csv(self.path, dtype=dtypes)
+        return pd.DataFrame(
+            {
+                col: pd.Categorical.from_codes(values, dtype=dtypes[col])
+                if col in dtypes
+                else values
+                for col, values in arrays.items()
+            }
+        )
+
     def abort(self) -> None:
         """Drop the partial file (the run failed)."""
         self._file.close()
@@ -119,29 +152,8 @@ class TableStream:
         self._sha256.update(text.encode("utf-8"))
 
 
-def read_table(
-    path: Path, types: Mapping[str, str] | None = None, labels: Mapping[str, set] | None = None
-) -> pd.DataFrame:
+def read_table(path: Path) -> pd.DataFrame:
     """A table written by the runner, read back: floats parse to the same doubles (they were
-    written by ``repr``), and empty label cells are ``""`` as in the table built in memory.
-
-    ``types`` and ``labels`` (a ``TableStream``'s): the string columns are read as categoricals
-    of those values, a quarter of the memory of strings for these long tables of few labels,
-    and parsed straight into codes (no copy of the table as strings, even for a moment).
-    """
-    if types is None:
-        table = pd.read_csv(path, keep_default_na=False, na_values=[""])
-        return table.fillna({c: "" for c in LABEL_COLUMNS if c in table.columns})
-    missing = {c: [""] for c in types if c not in LABEL_COLUMNS}  # labels: "" stays ""
-    dtypes = {
-        c: CategoricalDtype(
-            sorted(v for v in (labels or {}).get(c, ()) if v != "" or c not in missing)
-        )
-        for c, kind in types.items()
-        if kind == "string"
-    }
-    # In chunks: the parser's buffers for a whole table (45 MB at 64 subjects) stay in the heap.
-    chunks = pd.read_csv(
-        path, keep_default_na=False, na_values=missing, dtype=dtypes, chunksize=READ_ROWS
-    )
-    return pd.concat(chunks, ignore_index=True)  # same categories: no union, no copy as text
+    written by ``repr``), and empty label cells are ``""`` as in the table built in memory."""
+    table = pd.read_csv(path, keep_default_na=False, na_values=[""])
+    return table.fillna({c: "" for c in LABEL_COLUMNS if c in table.columns})

@@ -220,18 +220,17 @@ def plan_study(
 
 @dataclass
 class Executed:
-    """The plan's outcome, subject by subject: the streamed tables' sha256 (already written to
-    OUT/tables, ``StudyKind.streamed_tables``), the rows of the other tables, the unexpected
-    errors (``errors.log``) in study order and the result store's answers."""
+    """The plan's outcome, subject by subject: the streamed tables (already written to
+    OUT/tables, ``StudyKind.streamed_tables``) and their sha256, the rows of the other tables,
+    the unexpected errors (``errors.log``) in study order and the result store's answers."""
 
     kind: StudyKind
-    out_dir: Path
     sha256: dict[str, str]
     rows: dict[str, list[dict]]
     tracebacks: list[str]
     cache_hits: int = 0
     cache_misses: int = 0
-    labels: dict[str, dict[str, set]] = field(default_factory=dict)
+    streams: dict[str, TableStream] = field(default_factory=dict)
 
     def tables(self, study_qc: list[dict], part_cache: Cache):
         """(every table of the kind, the CSV text of those built here): the streamed ones read
@@ -241,13 +240,7 @@ class Executed:
         built = {name: self.kind.make_table(name, r) for name, r in rows.items()}
         texts = {name: csv_text(table) for name, table in built.items()}
         tables = {
-            name: built[name]
-            if name in built
-            else read_table(
-                self.out_dir / "tables" / name,
-                self.kind.streamed_tables[name],
-                self.labels[name],
-            )
+            name: built[name] if name in built else self.streams[name].read()
             for name in self.kind.tables
         }
         return tables, texts
@@ -270,7 +263,7 @@ def execute(
         name: TableStream(out_dir / "tables" / name, kind.make_table, types)
         for name, types in kind.streamed_tables.items()
     }
-    out = Executed(kind, out_dir, {}, {n: [] for n in kind.tables if n not in streams}, [])
+    out = Executed(kind, {}, {n: [] for n in kind.tables if n not in streams}, [])
     tracebacks: dict[str, list[str]] = {}
     progress.start("subjects", len(by_subject(tasks)))
     per_subject = iter_plan(tasks, executor, on_note=progress.note)
@@ -302,7 +295,7 @@ def execute(
         raise
     progress.finish()
     out.sha256 = {name: stream.close() for name, stream in streams.items()}
-    out.labels = {name: stream.labels for name, stream in streams.items()}
+    out.streams = streams
     out.tracebacks = [tb for s in sel.present for tb in tracebacks.get(s, [])]
     return out
 

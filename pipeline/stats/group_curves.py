@@ -8,6 +8,7 @@ out. The report's SPM figures draw these bands (docs/results-tables.md).
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from pipeline.stats import _table
@@ -20,7 +21,9 @@ def _bands(curves: pd.DataFrame, keys: list[str], value: str, fixed: dict) -> li
     """One frame per group of ``keys``: point, n, mean, sd of ``value`` over subjects, with the
     ``fixed`` key columns (the same for every group) added to it, not to the whole table."""
     parts = []
-    for key, group in curves.groupby(keys, sort=False):
+    for rows in _group_rows(curves, keys):
+        group = curves.take(rows)
+        key = tuple(group[k].iloc[0] for k in keys)
         wide = group.pivot_table(index="subject", columns="point", values=value)
         band = pd.DataFrame(
             {
@@ -32,6 +35,26 @@ def _bands(curves: pd.DataFrame, keys: list[str], value: str, fixed: dict) -> li
         )
         parts.append(band.assign(**dict(zip(keys, key, strict=True)), **fixed))
     return parts
+
+
+def _group_rows(table: pd.DataFrame, keys: list[str]) -> list[np.ndarray]:
+    """The row positions of each group of ``keys`` (rows with a missing key in none, as in a
+    groupby; groups in no particular order: the output is sorted afterwards). A groupby of the
+    whole table would sort a copy of it first, and its grouper holds a code array per key
+    (26 to 36 MB at 64 subjects); this holds three integer arrays of the table's length."""
+    ids = np.zeros(len(table), np.int64)
+    for key in keys:
+        codes, uniques = pd.factorize(table[key])
+        ids *= len(uniques) + 1
+        ids += codes + 1  # missing: code -1 -> 0
+        del codes
+    for key in keys:  # drop rows with a missing key
+        ids[table[key].isna().to_numpy()] = -1
+    order = np.argsort(ids, kind="stable")
+    order = order[ids[order] >= 0]
+    if not len(order):
+        return []
+    return np.split(order, np.flatnonzero(np.diff(ids[order])) + 1)
 
 
 def group_curves(trajectories: pd.DataFrame, emg_profiles: pd.DataFrame) -> pd.DataFrame:

@@ -454,5 +454,5 @@ def _extend(clusters: list, curves: list, rows: tuple[list, list]) -> None:
 
 def _present(values: pd.Series, order: Sequence[str]) -> list[str]:
     """The distinct ``values`` in vocabulary ``order`` (unknown ones after, alphabetically)."""
-    seen = {str(v) for v in values}
+    seen = {str(v) for v in values.unique()}  # not per row: the table has 0.5 M at 64 subjects
     return [v for v in order if v in seen] + sorted(seen - set(order))
