@@ -31,8 +31,9 @@ from pipeline.atomic import write_bytes, write_text
 from pipeline.provenance import run_provenance
 from pipeline.report.build import build_report, draw_figures, render_html, study_report
 from pipeline.report.builder import render_html as builder_html
-from pipeline.report.figure_output import _METADATA, _RC, PNG_DPI
+from pipeline.report.figure_output import _RC, PNG_DPI, _save
 from pipeline.report.pdf_figures import finish_pdf, layout_pdf
+from pipeline.report.raster import pixel_size, png_from_pdf
 from pipeline.study import run_study
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -59,8 +60,10 @@ def _cpu_s() -> float:
 
 def _figure_cpu(figures) -> dict[str, float]:
     """CPU seconds of each step of drawing the figures, summed over them: creating the
-    ``Figure``, then saving it as SVG, PDF and PNG (each save draws it again)."""
-    out = dict.fromkeys(("draw", "svg", "pdf", "png"), 0.0)
+    ``Figure``, saving it as SVG and PDF (each save draws it again), and its 300-dpi PNG two
+    ways: rasterised from that PDF by PDFium (what the report does) and, for comparison, saved
+    by matplotlib's Agg backend (what it did before)."""
+    out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", "png Agg (before)"), 0.0)
     for f in figures:
         with matplotlib.rc_context(_RC):
             t0 = time.process_time()
@@ -68,11 +71,17 @@ def _figure_cpu(figures) -> dict[str, float]:
             out["draw"] += time.process_time() - t0
             if fig is None:
                 continue
-            for fmt in ("svg", "pdf", "png"):
+            saved = {}
+            for fmt in ("svg", "pdf"):
                 t0 = time.process_time()
-                dpi = PNG_DPI if fmt == "png" else 72
-                fig.savefig(io.BytesIO(), format=fmt, dpi=dpi, metadata=_METADATA[fmt])
+                saved[fmt] = _save(fig, fmt)
                 out[fmt] += time.process_time() - t0
+            t0 = time.process_time()
+            png_from_pdf(saved["pdf"], pixel_size(*fig.get_size_inches(), PNG_DPI), PNG_DPI)
+            out["png PDFium"] += time.process_time() - t0
+            t0 = time.process_time()
+            fig.savefig(io.BytesIO(), format="png", dpi=PNG_DPI)
+            out["png Agg (before)"] += time.process_time() - t0
     return out
 
 
@@ -148,7 +157,8 @@ def main() -> None:
     print(
         "figure CPU by step (s, all figures): "
         + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items())
-        + f"; total {sum(cpu.values()):.2f}"
+        + f"; total {sum(cpu.values()) - cpu['png Agg (before)']:.2f} "
+        f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF)"
     )
     print(f"load average after: {os.getloadavg()[0]:.1f}; written to {args.out}")
 

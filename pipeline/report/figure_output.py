@@ -1,7 +1,7 @@
 """Rendering and files of the report figures: SVG (HTML and PDF report), PDF and 300-dpi PNG.
 
 Any ``ReportFigure`` (``pipeline.report.figure_registry``) goes through here: ``render`` draws it
-once and saves the same ``Figure`` three ways; the SVG is embedded in report.html and, as
+once, saves the same ``Figure`` as SVG and PDF and rasterises that PDF as the PNG; the SVG is embedded in report.html and, as
 vectors, in report.pdf; ``write_figure_files`` writes ``OUT/figures/<id>.svg|.pdf|.png`` and the
 caption as ``<id>.txt``. Text is kept as text in the SVG (DejaVu Sans, searchable, small) and as
 embedded TrueType (Type 42) fonts in the PDF, which journals ask for. No dates or tool versions
@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 
 from pipeline.atomic import write_bytes, write_text
 from pipeline.report.figure_registry import ReportFigure
+from pipeline.report.raster import pixel_size, png_from_pdf
 
 PNG_DPI = 300
 _RC = {
@@ -38,7 +39,6 @@ _RC = {
 _METADATA = {
     "svg": {"Date": None, "Creator": None},
     "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
-    "png": {"Software": None},
 }
 
 
@@ -99,23 +99,27 @@ FILE_SUFFIXES = (".svg", ".pdf", ".png", ".txt")
 
 def _save(fig: Figure, fmt: str) -> bytes:
     buf = io.BytesIO()
-    dpi = PNG_DPI if fmt == "png" else 72
-    fig.savefig(buf, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
+    fig.savefig(buf, format=fmt, dpi=72, metadata=_METADATA[fmt])
     return buf.getvalue()
 
 
 def render(figure: ReportFigure) -> RenderedFigure:
-    """Draw ``figure`` once and save it as SVG, PDF and PNG (all None when it has no data)."""
+    """Draw ``figure`` once and save it as SVG and PDF, and the PDF rasterised as a
+    ``PNG_DPI`` PNG (``raster.png_from_pdf``); all None when it has no data."""
     with matplotlib.rc_context(_RC):
         fig = figure.draw()
-        files = {fmt: _save(fig, fmt) if fig is not None else None for fmt in _METADATA}
+        files = {fmt: _save(fig, fmt) if fig is not None else None for fmt in ("svg", "pdf")}
     width, height = fig.get_size_inches() if fig is not None else (0.0, 0.0)
+    png = None
+    if files["pdf"] is not None:
+        png = png_from_pdf(files["pdf"], pixel_size(width, height, PNG_DPI), PNG_DPI)
     return RenderedFigure(
         figure.fig_id,
         figure.number,
         figure.title,
         figure.caption,
         **files,
+        png=png,
         width_in=float(width),
         height_in=float(height),
     )
