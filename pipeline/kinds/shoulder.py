@@ -190,6 +190,7 @@ def cohort(
             partial(analysis.cohort_spm, tables, protocol),
         )
         new, qc = {**new, **spm_tables}, [*qc, *spm_qc]
+        inputs.tables_ready({**tables, **new})  # the SPM figures start now, not at the report
     replication = _replication(inputs.study_root, protocol, {**tables, **new})
     if replication is not None:
         new = {**new, "replication.csv": replication}
@@ -234,6 +235,7 @@ def report(
         representative=inputs.representative,
         command=inputs.command,
         use_cache=inputs.use_cache,
+        table_texts=inputs.table_texts,
         jobs=inputs.jobs,
         pool=inputs.started.pool if inputs.started is not None else None,
     )

@@ -139,7 +139,9 @@ def run_study(
         cache_misses=sum(r.cache_misses for r in results.values()),
     )
     if report:
-        options_ = ReportInputs(result, representative, command, use_cache, jobs, started)
+        options_ = ReportInputs(
+            result, representative, command, use_cache, jobs, started, table_texts=texts
+        )
         report_step(kind, result, out_dir, options_, progress)
     manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
     return result
