@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from pipeline.protocol import load_protocol
 from pipeline.report import builder, figure_registry
-from pipeline.report.build import build_report
+from pipeline.report.build import _figures, build_report
 from pipeline.report.figure_output import (
     FigurePool,
     RenderedFigure,
@@ -197,3 +197,26 @@ def test_representative_figures_wait_for_the_subject_scores(paper_run):
     assert set(scored.submitted) - set(early.submitted) >= {"fig-8", "fig-10a"}
     assert "fig-9" in early.submitted
     assert set(chosen.submitted) == set(scored.submitted)  # --representative: nothing to wait for
+
+
+@pytest.mark.slow
+def test_every_report_figure_announces_the_size_it_is_drawn_at(paper_run):
+    """The PDF is laid out while the figures are drawn, from their announced sizes: on the
+    paper cohort every figure announces one, and it is the size of its PDF (one layout)."""
+    from pypdf import PdfReader
+
+    out, result = paper_run
+    figs = _figures(result.tables, result.protocol, list(result.study.subjects), None)
+    assert len(figs) == 8
+    for f in figs:
+        box = PdfReader(out / "figures" / f"{f.fig_id}.pdf").pages[0].mediabox
+        assert f.size_in == pytest.approx((box.width / 72, box.height / 72), abs=1e-3), f.fig_id
+
+
+def test_a_figure_without_data_announces_no_size():
+    """With no tables there is nothing to draw: no size is announced (the layout waits for the
+    figure instead of reserving a slot it would not fill)."""
+    protocol = load_protocol("nesm-gamma")
+    figs = _figures({}, protocol, ["sub-01"], None)
+    assert [f.fig_id for f in figs if f.size_in is not None] == []
+    assert all(render(f).svg is None for f in figs if f.fig_id in ("fig-8", "fig-9", "fig-11"))

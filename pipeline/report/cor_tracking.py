@@ -29,6 +29,7 @@ from pipeline.report.figures import (
     _norm_axis,
     _row_label,
     _text,
+    expected_grid_size,
 )
 from pipeline.report.results import kinematics_view
 from pipeline.report.views import TableView
@@ -163,6 +164,9 @@ def cor_tracking_figures(context: FigureContext) -> list[ReportFigure]:
     """Figure source of Fig. 11: CoR tracking of the representative subject."""
     subject = context.representative
     who = f"subject {subject}" if subject else "no subject"
+    trajectories = context.tables["trajectories.csv"]
+    has_cor = (trajectories["subject"] == subject) & (trajectories["quantity"] == "delta_cor")
+    size = expected_grid_size(len(context.protocol.tasks), bool(has_cor.any()), title=True)
     return [
         ReportFigure(
             "fig-11",
@@ -171,11 +175,7 @@ def cor_tracking_figures(context: FigureContext) -> list[ReportFigure]:
             "Robot CoR (solid; passive encoders) and GH centre (dashed; tracker) over the mean "
             "cycle in the vertical and horizontal planes, both from the GH path's first point, "
             f"unlocked against locked (a frozen chain is a point); one row per task. Shown: {who}.",
-            partial(
-                cor_tracking_figure,
-                context.tables["trajectories.csv"],
-                subject,
-                context.protocol.tasks,
-            ),
+            partial(cor_tracking_figure, trajectories, subject, context.protocol.tasks),
+            size_in=size,
         )
     ]

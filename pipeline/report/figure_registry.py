@@ -31,8 +31,9 @@ class ReportFigure:
     """A report figure before drawing: id (file stem), number, title, caption and ``draw``,
     which returns the ``Figure`` (None: nothing to draw). ``draw`` must be picklable (a
     module-level function or a ``functools.partial`` of one) so figures can render in parallel.
-    ``size_in``: (width, height) in inches that ``draw`` will return, when the source knows it
-    and the figure is never None; the PDF is then laid out while the figure is still drawn."""
+    ``size_in``: (width, height) in inches that ``draw`` will return, when the source knows it;
+    the PDF is then laid out while the figure is still drawn (a figure that comes out
+    otherwise, or None, costs a second layout)."""
 
     fig_id: str
     number: str

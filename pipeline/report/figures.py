@@ -89,6 +89,12 @@ def grid_size_in(rows: int, *, title: bool = False) -> tuple[float, float]:
     return JOURNAL_WIDTH_IN, _PANEL_H * rows + 0.55 + _top_in(title)
 
 
+def expected_grid_size(rows: int, has_data: bool, *, title: bool = False):
+    """``grid_size_in`` of a figure with ``rows`` panel rows that will have data to draw, for
+    ``ReportFigure.size_in``; None (not known in advance) when it may draw nothing."""
+    return grid_size_in(rows, title=title) if rows and has_data else None
+
+
 def _grid(rows: int, cols: int, *, title: bool = False) -> tuple[Figure, np.ndarray]:
     """A rows x cols panel grid, ``JOURNAL_WIDTH_IN`` wide, with fixed margins (inches) for row
     labels, titles and legend.

@@ -19,6 +19,11 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
     who = f"subject {subject}" if subject else "no subject"
     alpha = protocol.statistics.alpha
     marks = figures.stars_legend(alpha)
+    rows = len(tasks)
+
+    def of_subject(table: str) -> bool:  # the representative has rows in ``table``
+        return subject is not None and (t[table]["subject"] == subject).any()
+
     return [
         ReportFigure(
             "fig-8",
@@ -30,6 +35,7 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
             partial(
                 figures.representative_kinematics, t["trajectories.csv"], subject, tasks, conds
             ),
+            size_in=figures.expected_grid_size(rows, of_subject("trajectories.csv"), title=True),
         ),
         ReportFigure(
             "fig-9",
@@ -41,6 +47,7 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
             partial(
                 figures.rmse_boxes, t["kinematics.csv"], t["stats_kinematics.csv"], tasks, alpha
             ),
+            size_in=figures.expected_grid_size(rows, not t["kinematics.csv"].empty),
         ),
         ReportFigure(
             "fig-10a",
@@ -50,6 +57,9 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
             f"and condition; one row per task. Shown: {who}.",
             partial(
                 figures.representative_emg, t["emg_profiles.csv"], subject, tasks, muscles, conds
+            ),
+            size_in=figures.expected_grid_size(
+                rows if muscles else 0, of_subject("emg_profiles.csv"), title=True
             ),
         ),
         ReportFigure(
@@ -67,6 +77,9 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
                 muscles,
                 conds,
                 alpha,
+            ),
+            size_in=figures.expected_grid_size(
+                rows if muscles else 0, not t["emg_peaks.csv"].empty
             ),
         ),
     ]
