@@ -1,43 +1,44 @@
 """Benchmark of the study report: its share of a full 8-subject run, and where its time goes.
 
 Workload: the 8-subject paper cohort (generated under /tmp by bench/run.py's ``cohort`` and
-reused). A full run (``run_study``, no cache, 2 workers) is timed with and without the report;
-the report's share is (with - without) / with, target <= 30 %. In a run the figures are drawn in
-worker processes while the statistics run, and the PDF is laid out while the last figures are
-drawn (docs/report.md), so the report costs the run less than its parts add up to. Then, on
-that run's tables, the report alone (``build_report``, 2 processes) and its parts: figures
-(drawn once, saved as SVG + PDF + 300-dpi PNG) with 1 and 2 worker processes and their CPU
-time per format, the HTML, and the PDF (WeasyPrint layout, then writing with the vector
-figures stamped in). All figures are medians of ``--runs``; the machine's load average is
-printed, since on a shared machine it moves every number.
+reused). A full run (``run_study``, no cache, 2 workers, in a child process) is timed with and
+without the report; the report's share is (with - without) / with, target <= 30 %. With
+``--before REV`` the same runs of git revision REV's code (exported to a temporary folder and
+put first on the child's PYTHONPATH) are interleaved with this code's and printed beside them.
+In a run the figures are drawn in worker processes while the statistics run, and the PDF is
+laid out while the last figures are drawn (docs/report.md), so the report costs the run less
+than its parts add up to. Then, on that run's tables, the report alone (``build_report``, 2
+processes) and its parts: figures (drawn once, saved as SVG + PDF, the PDF rasterised as the
+300-dpi PNG) with 1 and 2 worker processes and their CPU time per step, the HTML, and the PDF
+(WeasyPrint layout, then writing with the vector figures stamped in). All figures are medians
+of ``--runs``; the machine's load average is printed, since on a shared machine it moves every
+number (CPU seconds move least).
 
-    .venv/bin/python bench/report.py [--runs 3] [--out /tmp/exocompat-bench-report]
+    .venv/bin/python bench/report.py [--runs 3] [--before main] [--out /tmp/exocompat-bench-report]
 """
 
 from __future__ import annotations
 
 import argparse
 import io
+import json
 import os
 import resource
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import matplotlib
-
-from pipeline.atomic import write_bytes, write_text
-from pipeline.provenance import run_provenance
-from pipeline.report.build import build_report, draw_figures, render_html, study_report
-from pipeline.report.builder import render_html as builder_html
-from pipeline.report.figure_output import _RC, PNG_DPI, _save
-from pipeline.report.pdf_figures import finish_pdf, layout_pdf
-from pipeline.report.raster import pixel_size, png_from_pdf
 from pipeline.study import run_study
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import WORK, cohort  # noqa: E402  (same generated cohort as bench/run.py)
+from run import REPO, WORK, cohort  # noqa: E402  (same generated cohort as bench/run.py)
+
+#: Figure steps timed for comparison only (not what the report does).
+_COMPARED = ("png Agg (before)", "pdf Type 42 again", "pdf Type 3 (not used)")
 
 
 def _median(fn, runs: int) -> tuple[float, object]:
@@ -62,8 +63,15 @@ def _figure_cpu(figures) -> dict[str, float]:
     """CPU seconds of each step of drawing the figures, summed over them: creating the
     ``Figure``, saving it as SVG and PDF (each save draws it again), and its 300-dpi PNG two
     ways: rasterised from that PDF by PDFium (what the report does) and, for comparison, saved
-    by matplotlib's Agg backend (what it did before)."""
-    out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", "png Agg (before)"), 0.0)
+    by matplotlib's Agg backend (what it did before). Also for comparison, not used: the PDF
+    saved again with TrueType (Type 42) fonts and with Type 3 fonts, which submission systems
+    refuse (the difference is the cost of subsetting TrueType)."""
+    import matplotlib
+
+    from pipeline.report.figure_output import _RC, PNG_DPI, _save
+    from pipeline.report.raster import pixel_size, png_from_pdf
+
+    out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", *_COMPARED), 0.0)
     for f in figures:
         with matplotlib.rc_context(_RC):
             t0 = time.process_time()
@@ -82,41 +90,97 @@ def _figure_cpu(figures) -> dict[str, float]:
             t0 = time.process_time()
             fig.savefig(io.BytesIO(), format="png", dpi=PNG_DPI)
             out["png Agg (before)"] += time.process_time() - t0
+        for fonttype, key in ((42, "pdf Type 42 again"), (3, "pdf Type 3 (not used)")):
+            with matplotlib.rc_context({**_RC, "pdf.fonttype": fonttype}):  # both re-saves
+                t0 = time.process_time()
+                _save(fig, "pdf")
+                out[key] += time.process_time() - t0
     return out
+
+
+def _one_run(report: bool) -> None:
+    """One full run (no cache, 2 workers) with or without the report; prints its wall and CPU
+    seconds as JSON (run in a child process, so the code under test is the one on its path)."""
+    study = cohort(8)
+    out = WORK / f"out-report-{'with' if report else 'without'}-{os.getpid()}"
+    t0, c0 = time.perf_counter(), _cpu_s()
+    run_study(study, out, jobs=2, use_cache=False, report=report)
+    print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": _cpu_s() - c0}))
+    shutil.rmtree(out)
+
+
+def _child_run(tree: Path | None, report: bool) -> dict[str, float]:
+    """``_one_run`` in a child process importing ``pipeline`` from ``tree`` (None: this one)."""
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree)
+    flag = "with" if report else "without"
+    cmd = [sys.executable, __file__, "--one-run", flag]
+    done = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _full_runs(before: str | None, runs: int) -> None:
+    """Print the full run's wall and CPU time with and without the report, and the report's
+    share, for this code and (``before``: a git revision) that revision's, interleaved."""
+    trees: dict[str, Path | None] = {"after": None}
+    with tempfile.TemporaryDirectory() as tmp:
+        if before:
+            export = subprocess.run(
+                ["git", "archive", before], cwd=REPO, check=True, capture_output=True
+            )
+            subprocess.run(["tar", "-x", "-C", tmp], input=export.stdout, check=True)
+            trees = {"before": Path(tmp), "after": None}
+        samples = {(name, r): [] for name in trees for r in (True, False)}
+        for _ in range(runs):  # interleaved, so a change of load hits every variant alike
+            for name, tree in trees.items():
+                for report in (True, False):
+                    samples[name, report].append(_child_run(tree, report))
+    print(f"full run, 8 subjects, 2 workers (median of {runs}; load now {os.getloadavg()[0]:.1f})")
+    print(f"{'':>34}" + "".join(f"{name:>10}" for name in trees))
+    rows = {}
+    for name in trees:
+        med = {
+            (r, k): statistics.median(x[k] for x in samples[name, r])
+            for r in (True, False)
+            for k in ("wall_s", "cpu_s")
+        }
+        rows.setdefault("wall with the report (s)", []).append(med[True, "wall_s"])
+        rows.setdefault("wall without (s)", []).append(med[False, "wall_s"])
+        report_s = med[True, "wall_s"] - med[False, "wall_s"]
+        rows.setdefault("report's share of wall (%)", []).append(
+            100 * report_s / med[True, "wall_s"]
+        )
+        rows.setdefault("CPU with the report (s)", []).append(med[True, "cpu_s"])
+        rows.setdefault("CPU without (s)", []).append(med[False, "cpu_s"])
+        rows.setdefault("report CPU (s)", []).append(med[True, "cpu_s"] - med[False, "cpu_s"])
+    for label, values in rows.items():
+        print(f"{label:>34}" + "".join(f"{v:>10.1f}" for v in values))
+    print("target: the report's share of wall <= 30 %")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--out", type=Path, default=Path("/tmp/exocompat-bench-report"))
+    ap.add_argument("--before", help="git revision to compare the full run with (e.g. main)")
+    ap.add_argument("--one-run", choices=("with", "without"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.one_run:
+        return _one_run(args.one_run == "with")
     study = cohort(8)
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    _full_runs(args.before, args.runs)
+    _parts(args, run_study(study, WORK / "out-report-tables", jobs=2, report=False))
 
-    def full(report: bool):
-        out = WORK / ("out-report-with" if report else "out-report-without")
-        return run_study(study, out, jobs=2, use_cache=False, report=report)
 
-    times: dict[bool, list[float]] = {True: [], False: []}
-    cpu: dict[bool, list[float]] = {True: [], False: []}
-    for _ in range(args.runs):  # interleaved, so a change of load hits both alike
-        for report in (True, False):
-            t0, c0 = time.perf_counter(), _cpu_s()
-            result = full(report)
-            times[report].append(time.perf_counter() - t0)
-            cpu[report].append(_cpu_s() - c0)
-    with_s, without_s = statistics.median(times[True]), statistics.median(times[False])
-    with_cpu, without_cpu = statistics.median(cpu[True]), statistics.median(cpu[False])
-    report_s = with_s - without_s
-    print(
-        f"full run, 8 subjects: {with_s:.1f} s with the report, {without_s:.1f} s without; "
-        f"report {report_s:.1f} s = {100 * report_s / with_s:.0f} % of the run (target <= 30 %)"
-    )
-    print(
-        f"CPU time (this process and its workers): {with_cpu:.1f} s with the report, "
-        f"{without_cpu:.1f} s without; report {100 * (with_cpu - without_cpu) / with_cpu:.0f} % "
-        "(what the share tends to when the machine has no idle core)"
-    )
+def _parts(args, result) -> None:
+    """The report alone and its parts, on ``result``'s tables."""
+    from pipeline.atomic import write_bytes, write_text
+    from pipeline.provenance import run_provenance
+    from pipeline.report.build import build_report, draw_figures, render_html, study_report
+    from pipeline.report.builder import render_html as builder_html
+    from pipeline.report.pdf_figures import finish_pdf, layout_pdf
 
     subjects = list(result.study.subjects)
     provenance = run_provenance(result, ["bench/report.py"])
@@ -157,8 +221,9 @@ def main() -> None:
     print(
         "figure CPU by step (s, all figures): "
         + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items())
-        + f"; total {sum(cpu.values()) - cpu['png Agg (before)']:.2f} "
-        f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF)"
+        + f"; total {sum(v for k, v in cpu.items() if k not in _COMPARED):.2f} "
+        f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF; "
+        f"TrueType subsetting {cpu['pdf Type 42 again'] - cpu['pdf Type 3 (not used)']:.2f} s)"
     )
     print(f"load average after: {os.getloadavg()[0]:.1f}; written to {args.out}")
 

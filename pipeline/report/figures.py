@@ -89,7 +89,9 @@ def grid_size_in(rows: int, *, title: bool = False) -> tuple[float, float]:
     return JOURNAL_WIDTH_IN, _PANEL_H * rows + 0.55 + _top_in(title)
 
 
-def expected_grid_size(rows: int, has_data: bool, *, title: bool = False):
+def expected_grid_size(
+    rows: int, has_data: bool, *, title: bool = False
+) -> tuple[float, float] | None:
     """``grid_size_in`` of a figure with ``rows`` panel rows that will have data to draw, for
     ``ReportFigure.size_in``; None (not known in advance) when it may draw nothing."""
     return grid_size_in(rows, title=title) if rows and has_data else None
