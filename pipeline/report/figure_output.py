@@ -34,6 +34,9 @@ _RC = {
     "svg.fonttype": "none",  # text stays text: a quarter of the size of glyph paths
     "svg.hashsalt": "exocompat",  # fixed element ids: reproducible bytes
     "pdf.fonttype": 42,  # TrueType, not Type 3
+    # matplotlib sizes the PDF's font subsets by ps.fonttype: at 3 (256 glyphs) the characters
+    # beyond Latin-1 (θ, Δ, −) make a second subset of the same font, subset again by fontTools
+    "ps.fonttype": 42,
     "font.family": "DejaVu Sans",
 }
 _METADATA = {
