@@ -36,7 +36,12 @@ def parquet_table(table: pd.DataFrame, units: Mapping[str, str], descriptions: M
     """``table`` as a ``pyarrow.Table``; ``units`` / ``descriptions``: column -> text (``""``:
     none) stored in each field's metadata and, for units, as JSON in the schema metadata."""
     pa, _ = require_pyarrow()
-    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    # Categoricals (how the runner holds the per-cycle tables' labels) are written as plain
+    # values: the file's schema does not depend on how the table was held in memory.
+    plain = {
+        c: t.categories.dtype for c, t in table.dtypes.items() if isinstance(t, pd.CategoricalDtype)
+    }
+    arrow = pa.Table.from_pandas(table.astype(plain) if plain else table, preserve_index=False)
     fields = []
     for field in arrow.schema:
         meta = {"unit": units.get(field.name, ""), "description": descriptions.get(field.name, "")}

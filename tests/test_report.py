@@ -726,14 +726,15 @@ def test_dollar_in_a_label_is_not_mathtext(tables):
 
 
 @pytest.mark.slow
-def test_the_report_key_from_the_runs_table_texts_is_the_key_from_the_tables(paper_run, tmp_path):
-    """A run hands the report the CSV text it wrote for each table (instead of writing every
-    table to CSV again for the report's up-to-date key): the key it stamped is the one the
-    tables themselves give, so the report of the same tables counts as up to date."""
+def test_the_report_key_from_the_runs_table_hashes_is_the_key_from_the_tables(paper_run, tmp_path):
+    """A run hands the report the sha256 of the CSV text it wrote for each table (instead of
+    writing every table to CSV again for the report's up-to-date key; the per-cycle tables were
+    streamed to disk): the key it stamped is the one the tables themselves give, so the report
+    of the same tables counts as up to date."""
     from pipeline.kinds.shoulder import write_report
 
     out, result = paper_run
     for name in ("report.html", "report.pdf", "cache/report.sha256"):
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(out / name, tmp_path / name)
-    assert write_report(result, tmp_path, table_texts=None) is False  # up to date: not redrawn
+    assert write_report(result, tmp_path, table_sha256=None) is False  # up to date: not redrawn

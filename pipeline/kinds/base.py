@@ -38,8 +38,8 @@ class ReportInputs:
 
     ``result`` is the run's ``RunResult`` (study, inputs' sha256); the rest are the run's
     options; ``started`` is what ``StudyKind.start_report`` returned (or None);
-    ``table_texts``: the CSV text of each table as written (None: made again when needed). A
-    report is a function of the tables: task payloads are not passed to it.
+    ``table_sha256``: the sha256 of each table's CSV text as written (None: made again when
+    needed). A report is a function of the tables: task payloads are not passed to it.
     """
 
     result: Any
@@ -48,7 +48,7 @@ class ReportInputs:
     use_cache: bool = True
     jobs: int = 1
     started: Any = None
-    table_texts: dict[str, str] | None = None
+    table_sha256: dict[str, str] | None = None
 
 
 def _no_inputs(protocol) -> dict[str, Path]:

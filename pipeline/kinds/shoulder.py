@@ -237,7 +237,7 @@ def report(
         representative=inputs.representative,
         command=inputs.command,
         use_cache=inputs.use_cache,
-        table_texts=inputs.table_texts,
+        table_sha256=inputs.table_sha256,
         jobs=inputs.jobs,
         pool=inputs.started.pool if inputs.started is not None else None,
     )
@@ -278,7 +278,7 @@ def write_report(
     representative: str | None = None,
     command: list[str] | None = None,
     use_cache: bool = True,
-    table_texts: dict[str, str] | None = None,
+    table_sha256: dict[str, str] | None = None,
     jobs: int = 1,
     pool=None,
 ) -> bool:
@@ -302,8 +302,10 @@ def write_report(
             {k: v for k, v in provenance.items() if k != "command"}, sort_keys=True, default=str
         ),
     ]
-    texts = table_texts or {n: csv_text(t) for n, t in result.tables.items()}
-    key_parts += [f"{n}\n{texts[n]}" for n in sorted(texts)]
+    sha256 = table_sha256 or {
+        n: hashlib.sha256(csv_text(t).encode()).hexdigest() for n, t in result.tables.items()
+    }
+    key_parts += [f"{n}\n{sha256[n]}" for n in sorted(sha256)]
     key = hashlib.sha256("\n".join(key_parts).encode()).hexdigest()
     stamp = out_dir / "cache" / "report.sha256"
     html, pdf = out_dir / "report.html", out_dir / "report.pdf"

@@ -130,6 +130,7 @@ def run_study(
     tables.update({name: table for name, (table, _) in wide.items()})
     units = {n: u for n, (_, u) in wide.items()}
     write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))
+    hashes.update({n: _sha256(t) for n, t in texts.items()})  # with the cohort's tables
     write_errors_log(out_dir, done.tracebacks)
     if not cohort:
         remove_stale_outputs(out_dir, written_files(out_dir, tables, formats, False))
@@ -147,7 +148,7 @@ def run_study(
     )
     if report:
         options_ = ReportInputs(
-            result, representative, command, use_cache, jobs, started, table_texts=texts
+            result, representative, command, use_cache, jobs, started, table_sha256=hashes
         )
         report_step(kind, result, out_dir, options_, progress)
     manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
