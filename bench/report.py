@@ -91,7 +91,8 @@ def _figure_cpu(figures) -> dict[str, float]:
             fig.savefig(io.BytesIO(), format="png", dpi=PNG_DPI)
             out["png Agg (before)"] += time.process_time() - t0
         for fonttype, key in ((42, "pdf Type 42 again"), (3, "pdf Type 3 (not used)")):
-            with matplotlib.rc_context({**_RC, "pdf.fonttype": fonttype}):  # both re-saves
+            rc = {**_RC, "pdf.fonttype": fonttype, "ps.fonttype": fonttype}  # ps: subset sizes
+            with matplotlib.rc_context(rc):  # both re-saves
                 t0 = time.process_time()
                 _save(fig, "pdf")
                 out[key] += time.process_time() - t0
