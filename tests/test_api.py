@@ -192,6 +192,9 @@ def test_analyse_trial_rows_equal_the_study_tables(one_trial, paper_run):
     for name in names:
         mine = make_table(name, pd.concat([r.tables[name] for r in results if name in r.tables]))
         study = result.tables[name]
+        # the run holds the per-cycle tables' labels as categoricals (docs/scale.md)
+        cats = {c: t.categories.dtype for c, t in study.dtypes.items() if t == "category"}
+        study = study.astype(cats)
         sel = study["subject"] == "sub-02"
         if "task" in study.columns:
             pairs = pd.Series(list(zip(study["task"], study["condition"], strict=True)))

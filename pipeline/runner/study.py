@@ -44,7 +44,11 @@ from pipeline.wide import wide_tables
 
 @dataclass(frozen=True)
 class RunResult:
-    """What ``run_study`` produced: the tables, the excluded count and provenance."""
+    """What ``run_study`` produced: the tables, the excluded count and provenance.
+
+    The tables streamed to disk (``StudyKind.streamed_tables``: ``trajectories.csv``,
+    ``emg_profiles.csv``) hold their string columns as categoricals, read back from the CSV.
+    """
 
     study: Study
     protocol: Protocol
