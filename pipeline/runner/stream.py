@@ -3,7 +3,8 @@
 The per-cycle tables (``trajectories.csv``, ``emg_profiles.csv``) grow with the cohort: about
 0.7 MB of CSV per subject. A kind names them in ``StudyKind.streamed_tables`` with each column's
 Table Schema type; the runner then appends each subject's rows to the CSV as the subject is
-done (``TableStream.add``) and keeps only the text's sha256.
+done (``TableStream.add``) and keeps only the text's sha256, its row count and the values of
+its label columns (for reading it back compactly, ``TableStream.read``).
 
 The bytes equal those of the whole table built at once (``make_table`` of every row, then
 ``csv_text``) because:
