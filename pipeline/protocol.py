@@ -667,6 +667,18 @@ def _check_rules(p: Protocol, file: Path) -> None:
         if not needed <= targets:
             fail("sync.links", f"condition {c!r} has no link for {sorted(needed - targets)}")
 
+    spm = p.statistics.spm
+    if spm is not None and spm.enabled:
+        from pipeline.stats.spm import PAIRS, corrected_alpha  # the tests' own α′
+
+        alpha = corrected_alpha(p.statistics.alpha, len(PAIRS), spm.correction)
+        if spm.permutations < math.ceil(1 / alpha):  # spm1d refuses fewer draws
+            fail(
+                "statistics.spm.permutations",
+                f"must be >= {math.ceil(1 / alpha)} (1 / the corrected alpha {alpha:.5g} of a "
+                f"pairwise test), got {spm.permutations}",
+            )
+
     t = p.calibration.T_B_O
     if len(t) != 4 or any(len(row) != 4 for row in t):
         fail("calibration.T_B_O", "must be a 4x4 matrix (4 rows of 4 numbers)")

@@ -48,3 +48,13 @@ def test_each_rule_names_file_key_and_rule(tmp_path, old, new, key, rule):
     msg = str(err.value)
     assert msg.startswith(f"{tmp_path / 'variant.toml'}:statistics.spm.{key}: "), msg
     assert rule in msg
+
+
+def test_too_few_permutations_for_the_corrected_alpha_is_a_protocol_error(tmp_path):
+    """spm1d refuses fewer random permutations than 1 / α′ (a traceback in the cohort step
+    before): α = 0.005 with Šidák over 3 pairs gives α′ = 0.00167, so 100 draws are too few."""
+    text = BASE.replace("alpha = 0.05", "alpha = 0.005", 1)
+    text = text.replace("permutations = 1000", "permutations = 100", 1)
+    with pytest.raises(ProtocolError, match=r"statistics.spm.permutations: must be >= 599"):
+        _variant(tmp_path, text)
+    assert _variant(tmp_path, text.replace("permutations = 100", "permutations = 599"))
