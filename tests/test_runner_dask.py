@@ -96,6 +96,25 @@ def test_a_killed_worker_is_replaced_and_the_results_are_complete(tmp_path):
 
 
 @pytest.mark.slow
+def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
+    """Dask's default MALLOC_TRIM_THRESHOLD_ made the workers fault freed arrays in again
+    (3.5x the system time at 64 subjects); the local cluster's workers run without it, and
+    keep Dask's other settings (one BLAS thread per worker)."""
+    import dask
+
+    client = dask_executor._client(None, 1, 1)
+    try:
+        env = client.run(lambda: dict(os.environ))
+    finally:
+        client.close()
+        client.cluster.close()
+    (worker_env,) = env.values()
+    assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"]
+    assert "MALLOC_TRIM_THRESHOLD_" not in worker_env
+    assert worker_env["OMP_NUM_THREADS"] == "1"
+
+
+@pytest.mark.slow
 def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch):
     monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(UsageError, match="--workers"):

@@ -73,7 +73,16 @@ def _client(scheduler: str | None, workers: int, retries: int):
             return Client(scheduler, timeout=CONNECT_TIMEOUT)
         except OSError as exc:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-    with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+    # Dask sets MALLOC_TRIM_THRESHOLD_ in its workers to hand freed memory back to the OS at
+    # once; the stages allocate and free large arrays all the time, so each one is faulted
+    # in again: at 64 subjects 32 s of system time against 9 s, and 119 s against 96 s of wall.
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    settings = {
+        "distributed.scheduler.allowed-failures": retries,
+        "distributed.nanny.pre-spawn-environ": environ,
+    }
+    with dask.config.set(settings):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
