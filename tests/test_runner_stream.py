@@ -66,6 +66,26 @@ def test_streamed_table_equals_the_whole_table_byte_for_byte(tmp_path):
     back = read_table(tmp_path / NAME)
     assert (back["axis"] == "").sum() == 5 and back["sd"].isna().sum() == 14
     assert csv_text(back) == whole
+    held = stream.read()  # what the run holds: labels as categoricals, parsed in chunks
+    strings = [c for c, kind in TYPES.items() if kind == "string"]
+    assert all(isinstance(held[c].dtype, pd.CategoricalDtype) for c in strings)
+    plain = held.astype({c: held[c].cat.categories.dtype for c in strings})
+    pd.testing.assert_frame_equal(plain, back)
+    assert csv_text(held) == whole
+
+
+def test_stream_read_back_in_several_chunks(tmp_path, monkeypatch):
+    """Chunks smaller than the table: the arrays are filled chunk after chunk."""
+    monkeypatch.setattr("pipeline.runner.stream.READ_ROWS", 7)
+    chunks = _chunks()
+    stream = TableStream(tmp_path / NAME, tables.make_table, TYPES)
+    for subject in sorted(chunks):
+        stream.add(chunks[subject])
+    stream.close()
+    assert stream.rows > 7 * 3
+    held = stream.read()
+    assert len(held) == stream.rows
+    assert csv_text(held) == (tmp_path / NAME).read_text()
 
 
 def test_stream_of_no_rows_is_the_header_and_an_aborted_one_leaves_nothing(tmp_path):

@@ -83,17 +83,14 @@ class TableStream:
         }
 
     def add(self, rows: list[dict]) -> None:
-        """Append one subject's rows (their subject sorts after every earlier chunk's)."""
-        frame = pd.DataFrame(rows) if rows else pd.DataFrame(columns=list(self._types))
-        table = self._make_table(self.name, typed(frame, self._types, self.name))
+        """Append one subject's rows (their subject sorts after every earlier chunk's); the
+        header comes with the first rows, or from ``close``."""
+        if not rows:
+            return
+        table = self._make_table(self.name, typed(pd.DataFrame(rows), self._types, self.name))
         text = csv_text(table)
-        if not self._header:
-            text = text[text.index("\n") + 1 :]
-        elif rows:
-            self._header = False
-        else:
-            return  # the header is written with the first rows, or by close
-        self._write(text)
+        self._write(text if self._header else text[text.index("\n") + 1 :])
+        self._header = False
         self.rows += len(table)
         for col, seen in self.labels.items():
             seen.update(table[col].dropna().unique())

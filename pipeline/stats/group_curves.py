@@ -43,15 +43,13 @@ def _group_rows(table: pd.DataFrame, keys: list[str]) -> list[np.ndarray]:
     whole table would sort a copy of it first, and its grouper holds a code array per key
     (26 to 36 MB at 64 subjects); this holds three integer arrays of the table's length."""
     ids = np.zeros(len(table), np.int64)
+    kept = np.ones(len(table), bool)
     for key in keys:
-        codes, uniques = pd.factorize(table[key])
-        ids *= len(uniques) + 1
-        ids += codes + 1  # missing: code -1 -> 0
-        del codes
-    for key in keys:  # drop rows with a missing key
-        ids[table[key].isna().to_numpy()] = -1
-    order = np.argsort(ids, kind="stable")
-    order = order[ids[order] >= 0]
+        codes, uniques = pd.factorize(table[key])  # code -1: missing
+        ids = ids * len(uniques) + codes
+        kept &= codes >= 0
+    rows = np.flatnonzero(kept)
+    order = rows[np.argsort(ids[rows], kind="stable")]
     if not len(order):
         return []
     return np.split(order, np.flatnonzero(np.diff(ids[order])) + 1)
