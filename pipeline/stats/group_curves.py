@@ -46,7 +46,8 @@ def _group_rows(table: pd.DataFrame, keys: list[str]) -> list[np.ndarray]:
     kept = np.ones(len(table), bool)
     for key in keys:
         codes, uniques = pd.factorize(table[key])  # code -1: missing
-        ids = ids * len(uniques) + codes
+        ids *= len(uniques)  # in place: no temporary of the table's length
+        ids += codes
         kept &= codes >= 0
     rows = np.flatnonzero(kept)
     order = rows[np.argsort(ids[rows], kind="stable")]
