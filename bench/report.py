@@ -68,14 +68,14 @@ def _figure_cpu(figures) -> dict[str, float]:
     refuse (the difference is the cost of subsetting TrueType)."""
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, PNG_DPI, _save
+    from pipeline.report.figure_output import _RC, PNG_DPI, _save, draw
     from pipeline.report.raster import pixel_size, png_from_pdf
 
     out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", *_COMPARED), 0.0)
     for f in figures:
         with matplotlib.rc_context(_RC):
             t0 = time.process_time()
-            fig = f.draw()
+            fig = draw(f)
             out["draw"] += time.process_time() - t0
             if fig is None:
                 continue
@@ -181,7 +181,7 @@ def _parts(args, result) -> None:
     from pipeline.provenance import run_provenance
     from pipeline.report.build import build_report, draw_figures, render_html, study_report
     from pipeline.report.builder import render_html as builder_html
-    from pipeline.report.pdf_figures import finish_pdf, layout_pdf
+    from pipeline.report.pdf_figures import finish_pdf, layout_pdf, print_pdf
 
     subjects = list(result.study.subjects)
     provenance = run_provenance(result, ["bench/report.py"])
@@ -205,8 +205,8 @@ def _parts(args, result) -> None:
     placeholders = [f.placeholder() for f in drawn]
     print_html = builder_html(report, placeholders, for_print=True)
     layout_s, layout = _median(lambda: layout_pdf(print_html), args.runs)
-    finish_s, pdf = _median(lambda: finish_pdf(layout_pdf(print_html), drawn), args.runs)
-    finish_s -= layout_s
+    print_s, printed = _median(lambda: print_pdf(print_html), args.runs)
+    stamp_s, pdf = _median(lambda: finish_pdf(printed, drawn), args.runs)
     write_text(args.out / "report.html", text)
     write_bytes(args.out / "report.pdf", pdf)
     from pypdf import PdfReader
@@ -215,8 +215,9 @@ def _parts(args, result) -> None:
     print(
         f"report parts: figures {fig1_s:.2f} s with 1 process, {fig2_s:.2f} s with 2 "
         f"(x{fig1_s / fig2_s:.2f}); HTML {html_s:.2f} s ({len(text) / 1e6:.2f} MB); "
-        f"PDF layout {layout_s:.2f} s ({len(print_html) / 1e3:.0f} kB of HTML), writing and "
-        f"stamping {finish_s:.2f} s ({len(pdf) / 1e6:.2f} MB, {pages} pages)"
+        f"PDF layout {layout_s:.2f} s ({len(print_html) / 1e3:.0f} kB of HTML), writing "
+        f"{print_s - layout_s:.2f} s, stamping the figures {stamp_s:.2f} s "
+        f"({len(pdf) / 1e6:.2f} MB, {pages} pages)"
     )
     cpu = _figure_cpu(report.figures)
     print(

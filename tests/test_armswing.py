@@ -42,7 +42,7 @@ def run_out(bench, tmp_path_factory) -> Path:
 @pytest.fixture
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
-    monkeypatch.setattr("pipeline.report.builder.layout_pdf", lambda html: None)
+    monkeypatch.setattr("pipeline.report.builder.print_pdf", lambda html: None)
     monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
 
 

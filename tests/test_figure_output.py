@@ -3,18 +3,22 @@ table widths and splits so that no printed table is cut."""
 
 from __future__ import annotations
 
+import io
 from functools import partial
 
 import pandas as pd
 import pytest
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from pipeline.protocol import load_protocol
 from pipeline.report import builder, figure_registry
 from pipeline.report.build import _figures, build_report
 from pipeline.report.figure_output import (
+    NO_LIGATURES,
     FigurePool,
     RenderedFigure,
+    draw,
     figure_key,
     render,
     render_all,
@@ -107,7 +111,7 @@ def test_pool_gives_the_serial_bytes_and_starts_a_figure_once_its_tables_exist()
 @pytest.mark.slow
 def test_pdf_is_laid_out_again_when_a_figure_is_not_its_announced_size(monkeypatch):
     layouts = []
-    monkeypatch.setattr(builder, "layout_pdf", lambda html: layouts.append(html) or html)
+    monkeypatch.setattr(builder, "print_pdf", lambda html: layouts.append(html) or html)
 
     def announced(f, future):  # as if the layout started before the figure was drawn
         return RenderedFigure(f.fig_id, f.number, f.title, f.caption, b"", None, None, *f.size_in)
@@ -220,3 +224,34 @@ def test_a_figure_without_data_announces_no_size():
     figs = _figures({}, protocol, ["sub-01"], None)
     assert [f.fig_id for f in figs if f.size_in is not None] == []
     assert all(render(f).svg is None for f in figs if f.fig_id in ("fig-8", "fig-9", "fig-11"))
+
+
+def _titled_figure(title: str) -> Figure:
+    fig = Figure(figsize=(3.0, 2.0))
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1])
+    ax.set_title(title, fontweight="bold")
+    ax.set_xlabel(title)
+    return fig
+
+
+def test_figure_text_has_no_ligatures_and_one_font_subset_per_font():
+    import pypdf
+
+    fig = ReportFigure("t", "1", "t", "c", partial(_titled_figure, "flex-sagittal fit"))
+    pdf = pypdf.PdfReader(io.BytesIO(render(fig).pdf))
+    fonts = pdf.pages[0]["/Resources"]["/Font"]
+    names = sorted(str(f.get_object()["/BaseFont"]).split("+")[-1] for f in fonts.values())
+    # regular and bold once each; with ligatures "fl" and "fi" would need a second subset each
+    assert names == ["DejaVuSans", "DejaVuSans-Bold"], names
+    assert "flex-sagittal fit" in pdf.pages[0].extract_text()
+    assert all(t.get_fontfeatures() == NO_LIGATURES for t in draw(fig).findobj(Text))
+
+
+def test_figure_workers_run_at_lower_priority():
+    import os
+
+    from pipeline.report.figure_output import FIGURE_NICE, _figure_workers
+
+    with _figure_workers(1) as pool:
+        assert pool.submit(os.nice, 0).result() == min(19, os.nice(0) + FIGURE_NICE)

@@ -738,3 +738,47 @@ def test_the_report_key_from_the_runs_table_hashes_is_the_key_from_the_tables(pa
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(out / name, tmp_path / name)
     assert write_report(result, tmp_path, table_sha256=None) is False  # up to date: not redrawn
+
+
+def test_sync_view_summarises_each_subject_and_link():
+    from pipeline.report.qc import sync_view
+
+    rng = np.random.default_rng(3)
+    rows = [
+        {
+            "subject": s,
+            "task": t,
+            "condition": c,
+            "reference": ref,
+            "target": tgt,
+            "method": method,
+            "offset_s": rng.uniform(-2.0, 2.0),
+            "drift_ppm": rng.uniform(-50.0, 50.0) if method == "trigger" else 0.0,
+            "quality": rng.uniform(0.5, 1.0),
+        }
+        for s in ("sub-02", "sub-01")
+        for t in TASKS
+        for c in CONDITIONS
+        for ref, tgt, method in (
+            [("emg", "aurora", "abrupt-movement")]
+            if c == "baseline"
+            else [("robot", "aurora", "abrupt-movement"), ("robot", "emg", "trigger")]
+        )
+    ]
+    sync = pd.DataFrame(rows)
+    view = sync_view(sync, TASKS, CONDITIONS)
+    assert len(view.rows) == 2 * 3  # subjects x links, not the 30 trials
+    expected = sync.groupby(["subject", "reference", "target", "method"])
+    for row, ((s, ref, tgt, method), g) in zip(view.rows, expected, strict=True):
+        worst = g.loc[g["quality"].idxmin()]
+        offsets = g["offset_s"] * 1000.0
+        assert row[:4] == (s, f"{ref} ← {tgt}", method, str(len(g)))
+        assert row[4] == f"{offsets.min():.2f} – {offsets.max():.2f}"
+        assert row[6] == f"{g['quality'].min():.3g}"
+        assert row[7] == f"{worst['task']} {worst['condition']}"
+        assert row[5] == (
+            "0.0"
+            if method != "trigger"
+            else f"{g['drift_ppm'].min():.1f} – {g['drift_ppm'].max():.1f}"
+        )
+    assert sync_view(sync.iloc[:0], TASKS, CONDITIONS).rows == ()

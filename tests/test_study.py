@@ -40,7 +40,7 @@ def paper(paper_study, paper_run):
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
     report test checks it on the shared run)."""
-    monkeypatch.setattr("pipeline.report.builder.layout_pdf", lambda html: None)
+    monkeypatch.setattr("pipeline.report.builder.print_pdf", lambda html: None)
     monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
 
 

@@ -35,7 +35,7 @@ from pipeline.report.figure_output import (
     write_figure_files,
 )
 from pipeline.report.figure_registry import ReportFigure
-from pipeline.report.pdf_figures import PdfLayout, finish_pdf, layout_pdf
+from pipeline.report.pdf_figures import PrintedPdf, finish_pdf, print_pdf
 from pipeline.report.views import TableView
 
 TEMPLATE = "report.html.j2"
@@ -208,17 +208,18 @@ def render_html(
     )
 
 
-def _layout(report: Report, figures: Sequence[RenderedFigure]) -> PdfLayout:
+def _layout(report: Report, figures: Sequence[RenderedFigure]) -> PrintedPdf:
     placeholders = [f.placeholder() for f in figures]
-    return layout_pdf(render_html(report, placeholders, for_print=True))
+    return print_pdf(render_html(report, placeholders, for_print=True))
 
 
 def _drawn_and_layout(
     report: Report, jobs: int, pool: FigurePool | None
-) -> tuple[list[RenderedFigure], PdfLayout]:
-    """The drawn figures and the PDF layout. With a pool the layout runs here while the
-    workers draw the figures whose size is known in advance (``ReportFigure.size_in``); a
-    figure that comes out otherwise makes a second layout."""
+) -> tuple[list[RenderedFigure], PrintedPdf]:
+    """The drawn figures and the PDF printed with empty figure slots. With a pool the PDF is
+    laid out and written here while the workers draw the figures whose size is known in
+    advance (``ReportFigure.size_in``); a figure that comes out otherwise makes a second
+    layout."""
     if pool is None and jobs > 1 and report.figures:
         pool = FigurePool(jobs)
     if pool is None:

@@ -24,12 +24,17 @@ from pathlib import Path
 import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 
 from pipeline.atomic import write_bytes, write_text
 from pipeline.report.figure_registry import ReportFigure
 from pipeline.report.raster import pixel_size, png_from_pdf
 
 PNG_DPI = 300
+#: Added to the niceness of the figure worker processes: the figures are drawn while the run's
+#: critical path (the statistics, then the PDF layout in the main process) goes on, and on a
+#: machine with as many busy processes as cores they would otherwise take a share of its core.
+FIGURE_NICE = 10
 _RC = {
     "svg.fonttype": "none",  # text stays text: a quarter of the size of glyph paths
     "svg.hashsalt": "exocompat",  # fixed element ids: reproducible bytes
@@ -39,6 +44,10 @@ _RC = {
     "ps.fonttype": 42,
     "font.family": "DejaVu Sans",
 }
+#: HarfBuzz features off in every figure text: no ligatures ("fl" in flex-sagittal), whose
+#: glyphs matplotlib puts in a second subset of the same font (fontTools subsets DejaVu Sans
+#: once more per figure), and which editors and text search see as one odd character.
+NO_LIGATURES = ("-liga",)
 _METADATA = {
     "svg": {"Date": None, "Creator": None},
     "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
@@ -106,11 +115,20 @@ def _save(fig: Figure, fmt: str) -> bytes:
     return buf.getvalue()
 
 
+def draw(figure: ReportFigure) -> Figure | None:
+    """``figure.draw()`` with ``NO_LIGATURES`` on each of its texts (call within ``_RC``)."""
+    fig = figure.draw()
+    if fig is not None:
+        for text in fig.findobj(Text):
+            text.set_fontfeatures(NO_LIGATURES)
+    return fig
+
+
 def render(figure: ReportFigure) -> RenderedFigure:
     """Draw ``figure`` once and save it as SVG and PDF, and the PDF rasterised as a
     ``PNG_DPI`` PNG (``raster.png_from_pdf``); all None when it has no data."""
     with matplotlib.rc_context(_RC):
-        fig = figure.draw()
+        fig = draw(figure)
         files = {fmt: _save(fig, fmt) if fig is not None else None for fmt in ("svg", "pdf")}
     width, height = fig.get_size_inches() if fig is not None else (0.0, 0.0)
     png = None
@@ -128,11 +146,21 @@ def render(figure: ReportFigure) -> RenderedFigure:
     )
 
 
+def _lower_priority() -> None:
+    """Initializer of a figure worker process: lower its CPU priority by ``FIGURE_NICE``."""
+    os.nice(FIGURE_NICE)
+
+
+def _figure_workers(jobs: int) -> ProcessPoolExecutor:
+    """``jobs`` worker processes for figures, at lower priority than the main process."""
+    return ProcessPoolExecutor(max_workers=jobs, initializer=_lower_priority)
+
+
 def render_all(figures: Sequence[ReportFigure], jobs: int = 1) -> list[RenderedFigure]:
     """``render`` every figure, in ``jobs`` worker processes when more than one (same order)."""
     if jobs <= 1 or len(figures) <= 1:
         return [render(f) for f in figures]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(figures))) as pool:
+    with _figure_workers(min(jobs, len(figures))) as pool:
         return list(pool.map(render, figures))
 
 
@@ -176,7 +204,7 @@ class FigurePool:
     """
 
     def __init__(self, jobs: int) -> None:
-        self._pool = ProcessPoolExecutor(max_workers=jobs)
+        self._pool = _figure_workers(jobs)
         self._started: dict[str, Future] = {}
 
     def submit_ready(self, figures: Sequence[ReportFigure]) -> None:

@@ -6,8 +6,8 @@ the figure's size (``PRINT_CSS``); WeasyPrint lays the document out and reports 
 landed (``Page.anchors``, CSS px from the page's top-left corner); then pypdf stamps the
 figure's own matplotlib PDF page (the same bytes as OUT/figures/<id>.pdf) into that rectangle.
 The figure stays vector with its embedded fonts, and is drawn once for the HTML and the PDF.
-Layout (``layout_pdf``) needs only the slots' sizes, so it can run while the figures are
-drawn; ``finish_pdf`` then writes the PDF and stamps them in.
+Layout and writing (``print_pdf``) need only the slots' sizes, so both run while the figures
+are drawn; ``finish_pdf`` then stamps them in.
 """
 
 from __future__ import annotations
@@ -56,16 +56,30 @@ def layout_pdf(html: str) -> PdfLayout:
     return PdfLayout(document, slots)
 
 
-def finish_pdf(layout: PdfLayout, figures: Sequence[RenderedFigure] = ()) -> bytes:
-    """The laid-out document as PDF, each figure of ``figures`` drawn as vectors into its slot."""
-    pdf = layout.document.write_pdf()
-    slots = layout.slots
+@dataclass(frozen=True)
+class PrintedPdf:
+    """The document written as PDF with empty figure slots: its bytes and the slots as in
+    ``PdfLayout.slots``."""
+
+    pdf: bytes
+    slots: dict
+
+
+def print_pdf(html: str) -> PrintedPdf:
+    """``html`` laid out (``layout_pdf``) and written as PDF, its figure slots still empty."""
+    layout = layout_pdf(html)
+    return PrintedPdf(layout.document.write_pdf(), layout.slots)
+
+
+def finish_pdf(printed: PrintedPdf, figures: Sequence[RenderedFigure] = ()) -> bytes:
+    """The printed PDF with each figure of ``figures`` drawn as vectors into its slot."""
+    slots = printed.slots
     drawn = [f for f in figures if f.pdf and slot_id(f.fig_id) in slots]
     if not drawn:
-        return pdf
+        return printed.pdf
     from pypdf import PdfReader, PdfWriter
 
-    writer = PdfWriter(clone_from=PdfReader(io.BytesIO(pdf)))
+    writer = PdfWriter(clone_from=PdfReader(io.BytesIO(printed.pdf)))
     for f in drawn:
         number, (x0, y0, x1, _) = slots[slot_id(f.fig_id)]
         _stamp(writer, number, f, (x0 * _PT_PER_PX, y0 * _PT_PER_PX, x1 * _PT_PER_PX))
@@ -76,7 +90,7 @@ def finish_pdf(layout: PdfLayout, figures: Sequence[RenderedFigure] = ()) -> byt
 
 def render_pdf(html: str, figures: Sequence[RenderedFigure] = ()) -> bytes:
     """``html`` printed to PDF, each figure of ``figures`` drawn as vectors into its slot."""
-    return finish_pdf(layout_pdf(html), figures)
+    return finish_pdf(print_pdf(html), figures)
 
 
 def _stamp(writer, number: int, figure: RenderedFigure, box_pt: tuple[float, float, float]) -> None:

@@ -1,8 +1,8 @@
-"""Quality-control views of the report: exclusions, sync per trial, calibration per subject, qc rows.
+"""Quality-control views of the report: exclusions, sync and calibration per subject, qc rows.
 
 ``exclusions`` lists every qc.csv ``error`` row (what was excluded and why): the report shows it
-first. The other views give the sync offsets and quality of every trial, the tracker calibration
-and GH-fit residuals of every subject, and every warning and error row.
+first. The other views summarise the sync offsets and quality per subject and link, give the
+tracker calibration and GH-fit residuals of every subject, and every warning and error row.
 """
 
 from __future__ import annotations
@@ -83,38 +83,71 @@ def qc_view(qc: pd.DataFrame) -> TableView:
 
 
 def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str]) -> TableView:
-    """One row per trial and link: offset (ms), drift (ppm) and quality of the alignment."""
-    s = sync.fillna({"task": "", "condition": ""}) if not sync.empty else sync
+    """One row per subject and link (reference ← target, method): how many trials, the range of
+    their offsets (ms) and drifts (ppm), and the lowest alignment quality with its trial.
+
+    A summary, not a row per trial, so the table grows with the subjects, not their trials
+    (every trial's values are in sync.csv); trials are ordered by the protocol's ``tasks`` and
+    ``conditions`` to name the lowest-quality one.
+    """
     rows = []
-    for _, r in s.iterrows():
-        offset = pd.to_numeric(r["offset_s"], errors="coerce")
-        rows.append(
-            [
-                fmt_text(r["subject"]),
-                fmt_text(r["task"]),
-                fmt_text(r["condition"]) if r["condition"] != "" else MISSING,
-                f"{fmt_text(r['reference'])} ← {fmt_text(r['target'])}",
-                fmt_text(r["method"]),
-                fmt_num(offset * 1000.0, 2),
-                fmt_num(r["drift_ppm"], 1),
-                fmt_sig(r["quality"], 3),
-            ]
-        )
+    if not sync.empty:
+        s = sync.fillna({"task": "", "condition": ""}).copy()
+        s["_order"] = [_trial_rank(r.task, r.condition, tasks, conditions) for r in s.itertuples()]
+        s = s.sort_values(["subject", "reference", "target", "method", "_order"], kind="mergesort")
+        for (subject, ref, tgt, method), g in s.groupby(
+            ["subject", "reference", "target", "method"], sort=False, dropna=False
+        ):
+            quality = pd.to_numeric(g["quality"], errors="coerce")
+            worst = g.loc[quality.idxmin()] if quality.notna().any() else None
+            rows.append(
+                [
+                    fmt_text(subject),
+                    f"{fmt_text(ref)} ← {fmt_text(tgt)}",
+                    fmt_text(method),
+                    str(len(g)),
+                    _range(pd.to_numeric(g["offset_s"], errors="coerce") * 1000.0, 2),
+                    _range(pd.to_numeric(g["drift_ppm"], errors="coerce"), 1),
+                    fmt_sig(quality.min(), 3),
+                    MISSING if worst is None else _trial_label(worst.task, worst.condition),
+                ]
+            )
     return make_view(
-        "Clock alignment per trial (t_reference = t_target + offset)",
+        "Clock alignment per subject and link (t_reference = t_target + offset; every trial in "
+        "sync.csv)",
         [
             "subject",
-            "task",
-            "condition",
             "reference ← target",
             "method",
+            "trials",
             "offset (ms)",
             "drift (ppm)",
-            "quality",
+            "lowest quality",
+            "in trial",
         ],
         rows,
         table_id="table-sync",
     )
+
+
+def _trial_rank(task: str, condition: str, tasks: Sequence[str], conditions: Sequence[str]):
+    """Sort key of a trial in protocol order (tasks, then conditions; unknown ones last)."""
+    t = list(tasks).index(task) if task in tasks else len(tasks)
+    c = list(conditions).index(condition) if condition in conditions else len(conditions)
+    return (t, c, task, condition)
+
+
+def _trial_label(task: str, condition: str) -> str:
+    return f"{task} {condition}".strip() or MISSING
+
+
+def _range(values: pd.Series, digits: int) -> str:
+    """``min – max`` of ``values`` with ``digits`` decimals (one number when they are equal)."""
+    finite = values.dropna()
+    if finite.empty:
+        return MISSING
+    low, high = fmt_num(finite.min(), digits), fmt_num(finite.max(), digits)
+    return low if low == high else f"{low} – {high}"
 
 
 def calibration_view(calibration: pd.DataFrame, subjects: Sequence[str]) -> TableView:
