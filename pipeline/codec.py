@@ -3,7 +3,11 @@
 ``dumps(value)`` and ``loads(text)`` round-trip every value the per-trial stages return:
 ``None``, ``bool``, ``int``, ``float`` (NaN and inf included), ``str``, lists, tuples, dicts
 (any hashable keys), numpy arrays and scalars (raw bytes, base64, so bit-exact),
-``pandas.DataFrame`` and frozen or plain dataclasses defined inside ``pipeline``. Decoding only
+``pandas.DataFrame`` and frozen or plain dataclasses defined inside ``pipeline``. A list of
+table rows (dicts with the same ``str`` keys, in the same order) is written as its keys once and
+a list of values per row, most of them plain JSON: the rows of a subject's tables are most of
+what a run stores, and encoding them value by value cost the main process 0.4 s per subject
+(docs/scale.md). Decoding only
 ever builds those types: a dataclass name outside ``pipeline`` or one that is not a dataclass is
 refused, so a crafted entry can at worst be rejected, never run.
 """
@@ -50,6 +54,25 @@ def _array(a: np.ndarray) -> dict:
     }
 
 
+#: Values json writes exactly as they are (``float`` by repr, NaN and inf included).
+_PLAIN = frozenset((str, int, float, bool, type(None)))
+
+
+def _rows(v: list) -> dict | None:
+    """``{"$rows": keys, "values": [[value, ...] per row]}`` when every item of ``v`` is a dict
+    with the keys of the first, in its order, all ``str``; else None. A value that is not
+    plain JSON is encoded (a JSON object or list, which a plain value never is)."""
+    keys = list(v[0]) if type(v[0]) is dict else None
+    if not keys or any(type(k) is not str for k in keys):
+        return None
+    values = []
+    for row in v:
+        if type(row) is not dict or list(row) != keys:
+            return None
+        values.append([x if type(x) in _PLAIN else _encode(x) for x in row.values()])
+    return {"$rows": keys, "values": values}
+
+
 def _encode(v: Any) -> Any:
     if v is None or isinstance(v, (bool, str)):
         return v
@@ -73,7 +96,7 @@ def _encode(v: Any) -> Any:
     if isinstance(v, tuple):
         return {"$tuple": [_encode(x) for x in v]}
     if isinstance(v, list):
-        return [_encode(x) for x in v]
+        return (v and _rows(v)) or [_encode(x) for x in v]
     if isinstance(v, dict):
         return {"$dict": [[_encode(k), _encode(x)] for k, x in v.items()]}
     raise TypeError(f"cannot encode a {type(v).__name__} for the cache")
@@ -116,6 +139,12 @@ def _decode(v: Any) -> Any:
         return tuple(_decode(x) for x in v["$tuple"])
     if "$dict" in v:
         return {_decode(k): _decode(x) for k, x in v["$dict"]}
+    if "$rows" in v:
+        keys = v["$rows"]
+        return [
+            dict(zip(keys, [x if type(x) in _PLAIN else _decode(x) for x in row], strict=True))
+            for row in v["values"]
+        ]
     if "$df" in v:
         columns = {c: _decode_array(a) for c, a in zip(v["$df"], v["columns"], strict=True)}
         df = pd.DataFrame(columns, index=_decode_array(v["index"]))

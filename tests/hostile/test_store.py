@@ -63,6 +63,39 @@ def test_values_round_trip_with_their_types() -> None:
     assert back["nested"] == value["nested"]
 
 
+def _same(a, b) -> bool:
+    """Equal values of equal types, recursively (NaN equal to NaN)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and a != a:
+        return b != b
+    return bool(a == b)
+
+
+def test_table_rows_are_written_once_per_key_and_round_trip_with_their_types() -> None:
+    rows = [
+        {"subject": "sub-01", "n": 3, "value": 0.1, "ok": True, "note": None},
+        {"subject": "sub-02", "n": -1, "value": np.float64(2.5), "ok": False, "note": "x"},
+        {"subject": "é", "n": 0, "value": float("nan"), "ok": True, "note": [1, (2, 3)]},
+    ]
+    text = codec.dumps({"kinematics.csv": rows})
+    assert text.count('"value"') == 1  # the keys once, not once per row
+    assert _same(codec.loads(text), {"kinematics.csv": rows})
+    # not rows of one table: other keys, another order, a non-str key, a non-dict item
+    for other in (
+        [rows[0], {"subject": "sub-03"}],
+        [rows[0], dict(reversed(rows[0].items()))],
+        [{1: "a"}, {1: "b"}],
+        [rows[0], "text"],
+    ):
+        assert '"$rows"' not in codec.dumps(other)
+        assert _same(codec.loads(codec.dumps(other)), other)
+
+
 @pytest.mark.parametrize(
     "doc",
     [
