@@ -13,7 +13,8 @@ On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE
 - a simulated 1000-subject plan: its number of tasks and dependencies, its pickled size, and
   the scheduler's memory with the whole graph submitted to a cluster with no workers, so
   nothing executes.
-Timings are medians of ``--repeats`` runs (default 3 for 8 subjects, 1 for 64); the machine is
+Timings are medians of ``--repeats`` runs (default 3) below 64 subjects and of
+``--large-repeats`` (default 1, about 3 min a pair here) from 64 on; the machine is
 shared, so read ratios, not seconds. ``--sizes 8`` skips the 64-subject part (~5 min here).
 """
 
@@ -150,6 +151,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="8,64", help="cohort sizes (subjects)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per figure below 64")
+    parser.add_argument(
+        "--large-repeats", type=int, default=1, help="runs per figure at 64 subjects and more"
+    )
     parser.add_argument("--simulate", type=int, default=1000, help="subjects of the plan")
     parser.add_argument("--child", nargs=3, metavar=("STUDY", "OUT", "EXECUTOR"))
     args = parser.parse_args()
@@ -162,11 +166,16 @@ def main() -> None:
     figures: dict[tuple[int, str], dict] = {}
     for n in sizes:
         study = cohort(n)
-        repeats = args.repeats if n < 64 else 1
+        repeats = args.repeats if n < 64 else args.large_repeats
         runs = {ex: [] for ex in EXECUTORS}
         for _ in range(repeats):  # interleaved, so a change of load hits both alike
             for ex in EXECUTORS:
                 runs[ex].append(one_run(study, ex))
+        walls = ", ".join(
+            f"{a['wall_s']:.1f} / {b['wall_s']:.1f}"
+            for a, b in zip(runs["local"], runs["dask"], strict=True)
+        )
+        print(f"{n:8d} | each run (local / dask): {walls}")
         for ex in EXECUTORS:
             fig = {k: statistics.median(r[k] for r in runs[ex]) for k in runs[ex][0]}
             figures[(n, ex)] = fig
