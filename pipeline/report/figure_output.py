@@ -147,8 +147,10 @@ def render(figure: ReportFigure) -> RenderedFigure:
 
 
 def _lower_priority() -> None:
-    """Initializer of a figure worker process: lower its CPU priority by ``FIGURE_NICE``."""
-    os.nice(FIGURE_NICE)
+    """Initializer of a figure worker process: lower its CPU priority by ``FIGURE_NICE``
+    (where the OS has niceness: not on Windows)."""
+    if hasattr(os, "nice"):
+        os.nice(FIGURE_NICE)
 
 
 def _figure_workers(jobs: int) -> ProcessPoolExecutor:

@@ -109,7 +109,7 @@ def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str
                     _range(pd.to_numeric(g["offset_s"], errors="coerce") * 1000.0, 2),
                     _range(pd.to_numeric(g["drift_ppm"], errors="coerce"), 1),
                     fmt_sig(quality.min(), 3),
-                    MISSING if worst is None else _trial_label(worst.task, worst.condition),
+                    MISSING if worst is None else _trial_label(worst["task"], worst["condition"]),
                 ]
             )
     return make_view(
