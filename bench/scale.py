@@ -4,7 +4,9 @@ On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE
 /tmp/exocompat-scale, and reused), without the report:
 - wall time of the whole ``run_study`` with the local pool (``--jobs 2``) against a 2-worker
   Dask LocalCluster (``--executor dask --workers 2``), each run in a fresh process into a fresh
-  OUT (the store is written, nothing is reused); the Dask overhead is the ratio minus one;
+  OUT (the store is written, nothing is reused); the Dask overhead is the ratio minus one; and
+  the CPU seconds of the run's process and its workers, which move less than wall time when
+  the machine's speed changes from one minute to the next;
 - the peak RSS of that parent process and of its largest worker (``getrusage``), and the
   parent's 64 / 8 subject ratio (target <= 1.2: the per-cycle tables are streamed to disk);
 - the bytes a Dask run moves per subject: the pickled tasks sent to the workers and the
@@ -58,12 +60,14 @@ def child(study: Path, out: Path, executor: str) -> None:
     run_study(study, out, jobs=2, report=False, executor=ex)
     wall = time.perf_counter() - t0
     kib = 1024  # ru_maxrss is KiB on Linux
+    me, workers = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     print(
         json.dumps(
             {
                 "wall_s": wall,
-                "parent_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * kib / 1e6,
-                "worker_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * kib / 1e6,
+                "cpu_s": me.ru_utime + me.ru_stime + workers.ru_utime + workers.ru_stime,
+                "parent_mb": me.ru_maxrss * kib / 1e6,
+                "worker_mb": workers.ru_maxrss * kib / 1e6,
             }
         )
     )
@@ -162,7 +166,10 @@ def main() -> None:
         return
     sizes = [int(s) for s in args.sizes.split(",")]
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print("subjects | executor | wall s (median) | parent peak RSS MB | worker peak RSS MB")
+    print(
+        "subjects | executor | wall s (median) | CPU s (median) | parent peak RSS MB | "
+        "worker peak RSS MB"
+    )
     figures: dict[tuple[int, str], dict] = {}
     for n in sizes:
         study = cohort(n)
@@ -180,13 +187,14 @@ def main() -> None:
             fig = {k: statistics.median(r[k] for r in runs[ex]) for k in runs[ex][0]}
             figures[(n, ex)] = fig
             print(
-                f"{n:8d} | {ex:8s} | {fig['wall_s']:15.1f} | {fig['parent_mb']:18.0f} | "
-                f"{fig['worker_mb']:18.0f}"
+                f"{n:8d} | {ex:8s} | {fig['wall_s']:15.1f} | {fig['cpu_s']:14.1f} | "
+                f"{fig['parent_mb']:18.0f} | {fig['worker_mb']:18.0f}"
             )
     for n in sizes:
         local, dask = figures[(n, "local")], figures[(n, "dask")]
         print(
-            f"{n} subjects: Dask overhead {dask['wall_s'] / local['wall_s'] - 1:+.1%} (target <= 15 % at 64)"
+            f"{n} subjects: Dask overhead {dask['wall_s'] / local['wall_s'] - 1:+.1%} of wall "
+            f"(target <= 15 % at 64), {dask['cpu_s'] / local['cpu_s'] - 1:+.1%} of CPU time"
         )
     if len(sizes) > 1:
         lo, hi = sizes[0], sizes[-1]
