@@ -134,9 +134,31 @@ def _pdftotext(path: Path) -> str:
     return subprocess.run([exe, str(path), "-"], capture_output=True, check=True).stdout.decode()
 
 
-def test_pdf_has_every_column_header_of_every_table(run):
+def _pdfium_text(path: Path) -> str:
+    """The text within each page's box by PDFium (a base dependency, so this check always
+    runs): like pdftotext, it leaves out text run off the page's edge."""
+    import pypdfium2 as pdfium
+
+    return "\n".join(page.get_textpage().get_text_bounded() for page in pdfium.PdfDocument(path))
+
+
+def test_off_page_text_is_not_extracted(tmp_path):
+    """The column check below can fail: text beyond the page's edge is not read back."""
+    from weasyprint import HTML
+
+    html = (
+        "<style>@page { size: 200px 200px; margin: 10px } div { white-space: nowrap }</style>"
+        f"<div>visible-start {'x ' * 60} offpage-end</div>"
+    )
+    HTML(string=html).write_pdf(tmp_path / "cut.pdf")
+    text = _pdfium_text(tmp_path / "cut.pdf")
+    assert "visible-start" in text and "offpage-end" not in text
+
+
+@pytest.mark.parametrize("extract", [_pdfium_text, _pdftotext], ids=["pdfium", "pdftotext"])
+def test_pdf_has_every_column_header_of_every_table(run, extract):
     html = (run / "report.html").read_text("utf-8")
-    text = " ".join(_pdftotext(run / "report.pdf").split())
+    text = " ".join(extract(run / "report.pdf").split())
     headers = {
         table_id: [unescape(h) for h in re.findall(r"<th>(.*?)</th>", body)]
         for table_id, body in re.findall(r'<table id="([^"]+)"[^>]*>(.*?)</table>', html, re.S)
