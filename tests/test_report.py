@@ -782,3 +782,10 @@ def test_sync_view_summarises_each_subject_and_link():
             else f"{g['drift_ppm'].min():.1f} – {g['drift_ppm'].max():.1f}"
         )
     assert sync_view(sync.iloc[:0], TASKS, CONDITIONS).rows == ()
+    # a tie (trigger quality 1 in every trial) names the protocol's first trial, also when
+    # sync.csv lists the trials alphabetically (locked before unlocked, flex-h before flex-s)
+    tied = sync.assign(quality=1.0).sort_values(["subject", "task", "condition"])
+    by_link = {(r[0], r[1]): r[7] for r in sync_view(tied, TASKS, CONDITIONS).rows}
+    assert by_link["sub-01", "robot ← emg"] == "abd-frontal unlocked"
+    assert by_link["sub-01", "robot ← aurora"] == "abd-frontal unlocked"
+    assert by_link["sub-01", "emg ← aurora"] == "abd-frontal baseline"

@@ -92,23 +92,32 @@ def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str
     """
     rows = []
     if not sync.empty:
-        s = sync.fillna({"task": "", "condition": ""}).copy()
-        s["_order"] = [_trial_rank(r.task, r.condition, tasks, conditions) for r in s.itertuples()]
-        s = s.sort_values(["subject", "reference", "target", "method", "_order"], kind="mergesort")
+        s = sync.fillna({"task": "", "condition": ""})
+        s = s.assign(
+            offset_ms=pd.to_numeric(s["offset_s"], errors="coerce") * 1000.0,
+            drift_ppm=pd.to_numeric(s["drift_ppm"], errors="coerce"),
+            quality=pd.to_numeric(s["quality"], errors="coerce"),
+            _order=[
+                _trial_rank(t, c, tasks, conditions)
+                for t, c in zip(s["task"], s["condition"], strict=True)
+            ],
+        )
+        # sync.csv is sorted by label; in protocol order, a tie (trigger quality is often 1)
+        # names the first trial recorded, not the alphabetically first condition
+        s = s.sort_values("_order", kind="mergesort")
         for (subject, ref, tgt, method), g in s.groupby(
-            ["subject", "reference", "target", "method"], sort=False, dropna=False
+            ["subject", "reference", "target", "method"], dropna=False
         ):
-            quality = pd.to_numeric(g["quality"], errors="coerce")
-            worst = g.loc[quality.idxmin()] if quality.notna().any() else None
+            worst = g.loc[g["quality"].idxmin()] if g["quality"].notna().any() else None
             rows.append(
                 [
                     fmt_text(subject),
                     f"{fmt_text(ref)} ← {fmt_text(tgt)}",
                     fmt_text(method),
                     str(len(g)),
-                    _range(pd.to_numeric(g["offset_s"], errors="coerce") * 1000.0, 2),
-                    _range(pd.to_numeric(g["drift_ppm"], errors="coerce"), 1),
-                    fmt_sig(quality.min(), 3),
+                    _range(g["offset_ms"], 2),
+                    _range(g["drift_ppm"], 1),
+                    fmt_sig(g["quality"].min(), 3),
                     MISSING if worst is None else _trial_label(worst["task"], worst["condition"]),
                 ]
             )
