@@ -59,6 +59,12 @@ def child(study: Path, out: Path, executor: str) -> None:
     t0 = time.perf_counter()
     run_study(study, out, jobs=2, report=False, executor=ex)
     wall = time.perf_counter() - t0
+    # Dask's local workers are forked by multiprocessing's fork server (dask_executor.warm_up),
+    # a child of this process: their CPU time and RSS reach RUSAGE_CHILDREN once it has exited
+    # (it would at this process's exit; stopped here with the method CPython's tests use).
+    from multiprocessing import forkserver
+
+    forkserver._forkserver._stop()
     kib = 1024  # ru_maxrss is KiB on Linux
     me, workers = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     print(

@@ -102,16 +102,44 @@ def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
     keep Dask's other settings (one BLAS thread per worker)."""
     import dask
 
-    client = dask_executor._client(None, 1, 1)
-    try:
+    with dask_executor._connected(None, 1, 1) as client:
         env = client.run(lambda: dict(os.environ))
-    finally:
-        client.close()
-        client.cluster.close()
+        assert client.direct_to_workers  # results skip the scheduler (in the same process)
     (worker_env,) = env.values()
     assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"]
     assert "MALLOC_TRIM_THRESHOLD_" not in worker_env
     assert worker_env["OMP_NUM_THREADS"] == "1"
+
+
+_PRELOAD_CHECK = """
+import sys
+from pipeline.runner import dask_executor
+dask_executor.warm_up({modules!r})
+with dask_executor._connected(None, 2, 1) as client:
+    loaded = client.run(lambda: "pipeline.kinds.armswing" in sys.modules)
+print(sorted(loaded.values()), "pipeline.kinds.armswing" in sys.modules)
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(dask_executor._fork_method() is None, reason="no fork server on this OS")
+def test_local_cluster_workers_fork_from_a_server_with_the_kinds_modules_loaded():
+    """``warm_up`` starts the fork server with the kind's module imported: both workers have it
+    before any task, though neither the client process nor a task imported it; without it
+    in the preload the workers do not (a fresh process each: the server lives as long as
+    its parent)."""
+    for modules, expected in (
+        (["pipeline.kinds.armswing"], "[True, True]"),
+        ([], "[False, False]"),
+    ):
+        done = subprocess.run(
+            [sys.executable, "-c", _PRELOAD_CHECK.format(modules=modules)],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=120,
+        )
+        assert done.stdout.split("\n")[-2] == f"{expected} False"
 
 
 @pytest.mark.slow

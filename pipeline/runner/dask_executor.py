@@ -19,9 +19,12 @@ Dask is an optional dependency (``pip install exocompat[dask]``), imported only 
 from __future__ import annotations
 
 import logging
+import multiprocessing
+import os
 import pickle
 import uuid
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,28 +64,77 @@ def _run_task(task: Task, *deps: tuple[TaskResult, int]) -> tuple[TaskResult, in
     return result, len(pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
 
 
-def _client(scheduler: str | None, workers: int, retries: int):
-    """A ``distributed.Client``: connected to ``scheduler``, or to a new LocalCluster whose
-    scheduler reruns a task up to ``retries`` times when its worker dies."""
+def _worker_environ() -> dict[str, str]:
+    """The environment Dask's nanny gives a local worker before it starts, less
+    MALLOC_TRIM_THRESHOLD_.
+
+    Dask sets MALLOC_TRIM_THRESHOLD_ in its workers to hand freed memory back to the OS at
+    once; the stages allocate and free large arrays all the time, so each one is faulted in
+    again: at 64 subjects 32 s of system time against 9 s, and 119 s against 96 s of wall.
+    """
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {k: str(v) for k, v in environ.items() if v is not None}
+
+
+def _fork_method() -> str | None:
+    """``forkserver`` where this OS has it (Linux, macOS), else None (Dask's default, spawn)."""
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else None
+
+
+def warm_up(modules: Sequence[str] = ()) -> None:
+    """Start the process a local cluster's workers are forked from, with distributed and
+    ``modules`` (the study kind's) imported in it, where the OS has a fork server.
+
+    A spawned worker imports distributed and the pipeline itself, about 2 s of CPU each, and
+    the first task waits for it. Forked from the server, a worker starts with them loaded, so
+    the import happens once; started before the run hashes its recordings, it overlaps them.
+    The server gets the workers' environment (``_worker_environ``): numpy's BLAS reads its
+    thread count when imported, there. Does nothing when the server runs already (its
+    modules are kept) or the OS has none.
+    """
+    if _fork_method() is None:
+        return
+    from multiprocessing import forkserver
+
+    require_distributed()
+    multiprocessing.get_context("forkserver").set_forkserver_preload(["distributed", *modules])
+    environ = _worker_environ()
+    saved = {k: os.environ.get(k) for k in environ}
+    os.environ.update(environ)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextmanager
+def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[Any]:
+    """A ``distributed.Client``, closed on exit: connected to ``scheduler``, or to a new
+    LocalCluster of ``workers`` processes (closed too) whose scheduler reruns a task up to
+    ``retries`` times when its worker dies, its workers forked from ``warm_up``'s server where
+    the OS has one. The local cluster's settings hold while it runs: a nanny restarting a
+    killed worker reads them again."""
     require_distributed()
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
         try:
-            return Client(scheduler, timeout=CONNECT_TIMEOUT)
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
         except OSError as exc:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-    # Dask sets MALLOC_TRIM_THRESHOLD_ in its workers to hand freed memory back to the OS at
-    # once; the stages allocate and free large arrays all the time, so each one is faulted
-    # in again: at 64 subjects 32 s of system time against 9 s, and 119 s against 96 s of wall.
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    settings = {
-        "distributed.scheduler.allowed-failures": retries,
-        "distributed.nanny.pre-spawn-environ": environ,
-    }
-    with dask.config.set(settings):
+        with client:
+            yield client
+        return
+    warm_up()
+    with dask.config.set(_local_settings(retries)):
         cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -90,7 +142,22 @@ def _client(scheduler: str | None, workers: int, retries: int):
             dashboard_address=":0",
             silence_logs=logging.ERROR,
         )
-    return Client(cluster)
+        # Results come straight from the workers, not through the scheduler, which also lives
+        # in this process (64 subjects: 4-5 s less CPU time in two interleaved pairs).
+        with cluster, Client(cluster, direct_to_workers=True) as client:
+            yield client
+
+
+def _local_settings(retries: int) -> dict:
+    """Dask settings of a local cluster, while it starts and while it runs (a nanny restarting
+    a killed worker reads them again)."""
+    settings = {
+        "distributed.scheduler.allowed-failures": retries,
+        "distributed.nanny.pre-spawn-environ": _worker_environ(),
+    }
+    if _fork_method():
+        settings["distributed.worker.multiprocessing-method"] = _fork_method()
+    return settings
 
 
 def run_dask(
@@ -137,11 +204,9 @@ def iter_dask(
     if workers < 1:
         raise UsageError("--workers must be at least 1")
     stats = stats if stats is not None else DaskStats()
-    client = _client(scheduler, workers, retries)
     run_id = uuid.uuid4().hex[:8]  # a rerun on a long-lived cluster never meets old keys
-    cluster = None if scheduler else client.cluster
-    try:
-        if cluster is not None:
+    with _connected(scheduler, workers, retries) as client:
+        if not scheduler:
             stats.dashboard = client.dashboard_link or ""
             if on_dashboard and stats.dashboard:
                 on_dashboard(stats.dashboard)
@@ -162,7 +227,3 @@ def iter_dask(
                 results[t.key] = result
                 stats.result_bytes[t.key] = size
             yield subject, results
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()

@@ -35,6 +35,16 @@ class Executor:
             raise UsageError("--workers must be at least 1")
 
 
+def prepare(executor: Executor, modules: Sequence[str] = ()) -> None:
+    """Start, before the plan exists, what ``executor`` is slow to start: for a Dask local
+    cluster, the process its workers fork from, with ``modules`` imported in it
+    (``dask_executor.warm_up``), so that import overlaps the hashing of the recordings."""
+    if executor.name == "dask" and executor.scheduler is None:
+        from pipeline.runner.dask_executor import warm_up
+
+        warm_up(modules)
+
+
 def run_plan(
     tasks: Sequence[Task],
     executor: Executor,

@@ -26,7 +26,7 @@ from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.runner.execute import Executor, iter_plan
+from pipeline.runner.execute import Executor, iter_plan, prepare
 from pipeline.runner.parts import (
     Selection,
     in_subject_order,
@@ -98,6 +98,8 @@ def run_study(
     per-trial fault is a qc row instead.
     """
     study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
+    if executor is not None:
+        prepare(executor, [kind.plan.__module__])  # while the recordings are hashed
     progress = progress or Progress(quiet=True)
     disc = discover_trials(study.root, protocol, study.subjects)
     study_qc = discovery_rows(study, protocol, disc)
