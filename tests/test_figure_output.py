@@ -255,3 +255,25 @@ def test_figure_workers_run_at_lower_priority():
 
     with _figure_workers(1) as pool:
         assert pool.submit(os.nice, 0).result() == min(19, os.nice(0) + FIGURE_NICE)
+
+
+def test_fixed_title_position_draws_what_automatic_placement_draws():
+    """``_RC`` fixes the titles at the top of their axes (no per-save measuring of tick labels);
+    a report-style grid with titles, a suptitle and bottom tick labels saves to the same SVG
+    bytes as with matplotlib's automatic placement."""
+    import matplotlib
+
+    from pipeline.report.figure_output import _RC, _save
+    from pipeline.report.figures import _grid
+
+    def svg(rc):
+        with matplotlib.rc_context(rc):
+            fig, axes = _grid(2, 3, title=True)
+            for ax in axes.flat:
+                ax.plot([0, 50, 100], [1.0, -2.5, 3.0])
+                ax.set_title("flex-sagittal (deg)", fontsize=7)
+            fig.suptitle("task: SPM of the mean cycles", fontsize=9, y=0.995, va="top")
+            return _save(fig, "svg")
+
+    assert _RC["axes.titley"] == 1.0
+    assert svg(_RC) == svg({**_RC, "axes.titley": None})

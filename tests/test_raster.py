@@ -76,3 +76,22 @@ def test_a_page_smaller_than_the_size_asked_for_is_an_error():
         _panel_figure().savefig(pdf, format="pdf")
     with pytest.raises(ValueError, match="smaller than"):
         png_from_pdf(pdf.getvalue(), (3000, 615), PNG_DPI)
+
+
+def _zlib_level(png: bytes) -> int:
+    """FLEVEL of the first IDAT chunk's zlib header: 0 fastest (level 1) ... 2 default, 3 best."""
+    start = png.index(b"IDAT") + 4
+    return png[start + 1] >> 6
+
+
+def test_the_png_is_compressed_at_the_fast_level_and_holds_the_pdfs_pixels_exactly():
+    with matplotlib.rc_context(_RC):
+        pdf = io.BytesIO()
+        _panel_figure().savefig(pdf, format="pdf", dpi=72)
+    size = pixel_size(7.16, 2.05, PNG_DPI)
+    png = png_from_pdf(pdf.getvalue(), size, PNG_DPI)
+    assert _zlib_level(png) == 0
+    default = io.BytesIO()
+    Image.fromarray(_pixels(png).astype(np.uint8)).save(default, format="png")
+    assert _zlib_level(default.getvalue()) == 2  # PIL's default, for contrast
+    assert np.array_equal(_pixels(png), _pixels(default.getvalue()))

@@ -43,6 +43,10 @@ _RC = {
     # beyond Latin-1 (θ, Δ, −) make a second subset of the same font, subset again by fontTools
     "ps.fonttype": 42,
     "font.family": "DejaVu Sans",
+    # Titles at the top of their axes, where matplotlib's automatic placement puts them when no
+    # tick labels are on top (no report figure has any): the automatic placement measures every
+    # tick label of every panel at each save, 4 % of a figure's CPU time.
+    "axes.titley": 1.0,
 }
 #: HarfBuzz features off in every figure text: no ligatures ("fl" in flex-sagittal), whose
 #: glyphs matplotlib puts in a second subset of the same font (fontTools subsets DejaVu Sans

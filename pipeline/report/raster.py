@@ -11,6 +11,9 @@ from __future__ import annotations
 import io
 
 _PT_PER_IN = 72.0
+#: zlib level of the PNG: 1 encodes the report's 8 figures in 0.73 s of CPU instead of 1.17 s
+#: (PIL's default, 6) for 11 % more bytes; PNG is lossless at every level.
+PNG_COMPRESS_LEVEL = 1
 
 
 def pixel_size(width_in: float, height_in: float, dpi: float) -> tuple[int, int]:
@@ -39,5 +42,7 @@ def png_from_pdf(pdf: bytes, size_px: tuple[int, int], dpi: float) -> bytes:
             f"smaller than {width}x{height}"
         )
     out = io.BytesIO()
-    Image.fromarray(pixels[:height, :width].copy()).save(out, format="png", dpi=(dpi, dpi))
+    Image.fromarray(pixels[:height, :width].copy()).save(
+        out, format="png", dpi=(dpi, dpi), compress_level=PNG_COMPRESS_LEVEL
+    )
     return out.getvalue()
