@@ -104,7 +104,6 @@ def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
 
     with dask_executor._connected(None, 1, 1) as client:
         env = client.run(lambda: dict(os.environ))
-        assert client.direct_to_workers  # results skip the scheduler (in the same process)
     (worker_env,) = env.values()
     assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"]
     assert "MALLOC_TRIM_THRESHOLD_" not in worker_env

@@ -142,9 +142,7 @@ def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[An
             dashboard_address=":0",
             silence_logs=logging.ERROR,
         )
-        # Results come straight from the workers, not through the scheduler, which also lives
-        # in this process (64 subjects: 4-5 s less CPU time in two interleaved pairs).
-        with cluster, Client(cluster, direct_to_workers=True) as client:
+        with cluster, Client(cluster) as client:
             yield client
 
 
