@@ -84,14 +84,21 @@ def _zlib_level(png: bytes) -> int:
     return png[start + 1] >> 6
 
 
-def test_the_png_is_compressed_at_the_fast_level_and_holds_the_pdfs_pixels_exactly():
+def test_the_png_is_compressed_at_the_fast_level_and_holds_pdfiums_pixels_exactly():
+    import pypdfium2 as pdfium
+
     with matplotlib.rc_context(_RC):
         pdf = io.BytesIO()
         _panel_figure().savefig(pdf, format="pdf", dpi=72)
-    size = pixel_size(7.16, 2.05, PNG_DPI)
-    png = png_from_pdf(pdf.getvalue(), size, PNG_DPI)
+    width, height = pixel_size(7.16, 2.05, PNG_DPI)
+    png = png_from_pdf(pdf.getvalue(), (width, height), PNG_DPI)
     assert _zlib_level(png) == 0
+    document = pdfium.PdfDocument(pdf.getvalue())
+    try:
+        rendered = document[0].render(scale=PNG_DPI / 72, rev_byteorder=True).to_numpy()
+    finally:
+        document.close()
+    assert np.array_equal(_pixels(png), rendered[:height, :width].astype(float))
     default = io.BytesIO()
-    Image.fromarray(_pixels(png).astype(np.uint8)).save(default, format="png")
-    assert _zlib_level(default.getvalue()) == 2  # PIL's default, for contrast
-    assert np.array_equal(_pixels(png), _pixels(default.getvalue()))
+    Image.fromarray(rendered).save(default, format="png")
+    assert _zlib_level(default.getvalue()) == 2  # PIL's default level (6), for contrast
