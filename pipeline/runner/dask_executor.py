@@ -153,8 +153,8 @@ def _local_settings(retries: int) -> dict:
         "distributed.scheduler.allowed-failures": retries,
         "distributed.nanny.pre-spawn-environ": _worker_environ(),
     }
-    if _fork_method():
-        settings["distributed.worker.multiprocessing-method"] = _fork_method()
+    if method := _fork_method():
+        settings["distributed.worker.multiprocessing-method"] = method
     return settings
 
 
