@@ -72,6 +72,19 @@ class Store:
 
     def get(self, key: str) -> object:
         """The value stored under ``key``; ``KeyError`` if absent, ``CorruptEntry`` if damaged."""
+        entry, data = self._verified(key)
+        try:
+            return codec.loads(data)
+        except codec.DecodeError as exc:
+            raise CorruptEntry(f"{entry}: {exc}") from None
+
+    def verify(self, key: str) -> None:
+        """Check that ``key``'s entry exists and matches its recorded sha256, without decoding
+        it; ``KeyError`` if absent, ``CorruptEntry`` if damaged (as ``get``)."""
+        self._verified(key)
+
+    def _verified(self, key: str) -> tuple[Path, bytes]:
+        """(the entry's path, its bytes), once they match the recorded sha256."""
         entry, digest = self._paths(key)
         try:
             data = entry.read_bytes()
@@ -82,10 +95,7 @@ class Store:
             raise CorruptEntry(f"{entry}: unreadable ({exc})") from None
         if hashlib.sha256(data).hexdigest() != recorded:
             raise CorruptEntry(f"{entry}: content does not match its recorded sha256")
-        try:
-            return codec.loads(data)
-        except codec.DecodeError as exc:
-            raise CorruptEntry(f"{entry}: {exc}") from None
+        return entry, data
 
     def put(self, key: str, value: object) -> None:
         """Store ``value`` under ``key`` (entry first, then its hash: a reader never sees a

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from pipeline.cache import Cache, CorruptEntry
+from pipeline.cache import Cache, CorruptEntry, Store
 from pipeline.errors import UsageError
 from pipeline.layout import Discovery
 from pipeline.runner.plan import TaskResult
@@ -54,23 +54,47 @@ def save_part(cache: Cache, part: SubjectPart, trial_sha256: Mapping[str, str]) 
         cache.store.put(part_key(cache, part.subject, trial_sha256), part)
 
 
-def load_parts(
+class StoredParts(Mapping[str, SubjectPart]):
+    """Subjects' parts in the store (subject -> part), each read from it when looked up and not
+    kept: a run that composes many stored subjects holds one part at a time."""
+
+    def __init__(self, store: Store, keys: Mapping[str, str]) -> None:
+        self._store, self._keys = store, dict(keys)
+
+    def __getitem__(self, subject: str) -> SubjectPart:
+        return self._store.get(self._keys[subject])
+
+    def __contains__(self, subject: object) -> bool:  # Mapping's would read the part
+        return subject in self._keys
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
+def find_parts(
     cache: Cache, trial_sha256: Mapping[str, Mapping[str, str]], subjects: Sequence[str]
-) -> dict[str, SubjectPart]:
+) -> Mapping[str, SubjectPart]:
     """The stored parts of ``subjects`` whose inputs are unchanged (``trial_sha256``: subject ->
-    file name -> sha256); a subject without one is left out. A damaged entry counts as absent
-    and is listed in ``cache.corrupt``."""
+    file name -> sha256), checked against their sha256 now and read when looked up
+    (``StoredParts``); a subject without one is left out. A damaged entry counts as absent and
+    is listed in ``cache.corrupt``."""
     if cache.store is None:
         return {}
-    found: dict[str, SubjectPart] = {}
+    found: dict[str, str] = {}
     for s in subjects:
+        key = part_key(cache, s, trial_sha256.get(s, {}))
         try:
-            found[s] = cache.store.get(part_key(cache, s, trial_sha256.get(s, {})))
+            cache.store.verify(key)
         except KeyError:
             continue
         except CorruptEntry as exc:
             cache.corrupt.append(f"{exc}; that subject's part is missing until it is rerun")
-    return found
+            continue
+        found[s] = key
+    return StoredParts(cache.store, found)
 
 
 def select_subjects(study_subjects: Sequence[str], wanted: Sequence[str] | None) -> list[str]:
@@ -100,12 +124,13 @@ def trial_sha256_by_subject(disc: Discovery, file_hashes: Mapping[str, str]) -> 
 class Selection:
     """Which subjects a run processes and which earlier runs' parts it reuses (study order).
 
-    ``selected``: processed by this run; ``stored``: the parts of the others found in the store;
-    ``present``: both; ``absent``: the study's subjects with neither.
+    ``selected``: processed by this run; ``stored``: the parts of the others found in the store
+    (``find_parts``: read when looked up); ``present``: both; ``absent``: the study's subjects
+    with neither.
     """
 
     selected: list[str]
-    stored: dict[str, SubjectPart]
+    stored: Mapping[str, SubjectPart]
     present: list[str]
     absent: list[str]
 
@@ -118,7 +143,7 @@ def select(
 ) -> Selection:
     """The selection of a run with ``--subjects wanted`` (None: the whole study)."""
     selected = select_subjects(study_subjects, wanted)
-    stored = load_parts(cache, trial_sha256, [s for s in study_subjects if s not in selected])
+    stored = find_parts(cache, trial_sha256, [s for s in study_subjects if s not in selected])
     present = [s for s in study_subjects if s in selected or s in stored]
     return Selection(selected, stored, present, [s for s in study_subjects if s not in present])
 
@@ -127,15 +152,20 @@ def in_subject_order(
     done: Iterable[SubjectPart], stored: Mapping[str, SubjectPart], present: Sequence[str]
 ) -> Iterator[SubjectPart]:
     """Every ``present`` subject's part in sorted label order (the tables' row order): the
-    ``stored`` ones and those ``done`` by this run, each held only until its turn."""
+    ``stored`` ones, looked up at their turn (``StoredParts`` reads each then), and those
+    ``done`` by this run, each held only until its turn."""
     order = iter(sorted(present))
-    waiting = dict(stored)
+    waiting: dict[str, SubjectPart] = {}
+
+    def take(subject: str) -> SubjectPart:
+        return waiting.pop(subject) if subject in waiting else stored[subject]
+
     turn = next(order, None)
     for part in done:
         waiting[part.subject] = part
-        while turn is not None and turn in waiting:
-            yield waiting.pop(turn)
+        while turn is not None and (turn in waiting or turn in stored):
+            yield take(turn)
             turn = next(order, None)
     while turn is not None:
-        yield waiting.pop(turn)
+        yield take(turn)
         turn = next(order, None)
