@@ -10,7 +10,10 @@ laid out while the last figures are drawn (docs/report.md), so the report costs 
 than its parts add up to. Then, on that run's tables, the report alone (``build_report``, 2
 processes) and its parts: figures (drawn once, saved as SVG + PDF, the PDF rasterised as the
 300-dpi PNG) with 1 and 2 worker processes and their CPU time per step, the HTML, and the PDF
-(WeasyPrint layout, then writing with the vector figures stamped in). All figures are medians
+(WeasyPrint layout, then writing with the vector figures stamped in). Last, the least time the
+report can add to a run on this machine's cores, given what waits for what (the figures for the
+statistics, the SPM figures and the PDF for the SPM), and the share of the run that leaves it.
+All figures are medians
 of ``--runs``; the machine's load average is printed, since on a shared machine it moves every
 number (CPU seconds move least).
 
@@ -59,34 +62,38 @@ def _cpu_s() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _figure_cpu(figures) -> dict[str, float]:
-    """CPU seconds of each step of drawing the figures, summed over them: creating the
+def _figure_cpu(figures) -> tuple[dict[str, float], dict[str, float]]:
+    """CPU seconds of each step of drawing the figures, summed over them, and of each figure
+    (fig_id -> seconds of the steps the report does). The steps: creating the
     ``Figure``, saving it as SVG and PDF (each save draws it again), and its 300-dpi PNG two
     ways: rasterised from that PDF by PDFium (what the report does) and, for comparison, saved
     by matplotlib's Agg backend (what it did before). Also for comparison, not used: the PDF
     saved again with TrueType (Type 42) fonts and with Type 3 fonts, which submission systems
-    refuse (the difference is the cost of subsetting TrueType)."""
+    refuse (the difference is the cost of subsetting TrueType); not in the per-figure seconds."""
     import matplotlib
 
     from pipeline.report.figure_output import _RC, PNG_DPI, _save, draw
     from pipeline.report.raster import pixel_size, png_from_pdf
 
     out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", *_COMPARED), 0.0)
+    per_figure = {}
     for f in figures:
         with matplotlib.rc_context(_RC):
             t0 = time.process_time()
             fig = draw(f)
             out["draw"] += time.process_time() - t0
             if fig is None:
+                per_figure[f.fig_id] = time.process_time() - t0
                 continue
             saved = {}
             for fmt in ("svg", "pdf"):
-                t0 = time.process_time()
+                t1 = time.process_time()
                 saved[fmt] = _save(fig, fmt)
-                out[fmt] += time.process_time() - t0
-            t0 = time.process_time()
+                out[fmt] += time.process_time() - t1
+            t1 = time.process_time()
             png_from_pdf(saved["pdf"], pixel_size(*fig.get_size_inches(), PNG_DPI), PNG_DPI)
-            out["png PDFium"] += time.process_time() - t0
+            out["png PDFium"] += time.process_time() - t1
+            per_figure[f.fig_id] = time.process_time() - t0
             t0 = time.process_time()
             fig.savefig(io.BytesIO(), format="png", dpi=PNG_DPI)
             out["png Agg (before)"] += time.process_time() - t0
@@ -96,7 +103,7 @@ def _figure_cpu(figures) -> dict[str, float]:
                 t0 = time.process_time()
                 _save(fig, "pdf")
                 out[key] += time.process_time() - t0
-    return out
+    return out, per_figure
 
 
 def _one_run(report: bool) -> None:
@@ -121,9 +128,10 @@ def _child_run(tree: Path | None, report: bool) -> dict[str, float]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _full_runs(before: str | None, runs: int) -> None:
+def _full_runs(before: str | None, runs: int) -> float:
     """Print the full run's wall and CPU time with and without the report, and the report's
-    share, for this code and (``before``: a git revision) that revision's, interleaved."""
+    share, for this code and (``before``: a git revision) that revision's, interleaved; return
+    this code's median wall seconds without the report."""
     trees: dict[str, Path | None] = {"after": None}
     with tempfile.TemporaryDirectory() as tmp:
         if before:
@@ -158,6 +166,7 @@ def _full_runs(before: str | None, runs: int) -> None:
     for label, values in rows.items():
         print(f"{label:>34}" + "".join(f"{v:>10.1f}" for v in values))
     print("target: the report's share of wall <= 30 %")
+    return rows["wall without (s)"][-1]
 
 
 def main() -> None:
@@ -171,11 +180,11 @@ def main() -> None:
         return _one_run(args.one_run == "with")
     study = cohort(8)
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    _full_runs(args.before, args.runs)
-    _parts(args, run_study(study, WORK / "out-report-tables", jobs=2, report=False))
+    without_s = _full_runs(args.before, args.runs)
+    _parts(args, run_study(study, WORK / "out-report-tables", jobs=2, report=False), without_s)
 
 
-def _parts(args, result) -> None:
+def _parts(args, result, without_s: float) -> None:
     """The report alone and its parts, on ``result``'s tables."""
     from pipeline.atomic import write_bytes, write_text
     from pipeline.provenance import run_provenance
@@ -219,7 +228,7 @@ def _parts(args, result) -> None:
         f"{print_s - layout_s:.2f} s, stamping the figures {stamp_s:.2f} s "
         f"({len(pdf) / 1e6:.2f} MB, {pages} pages)"
     )
-    cpu = _figure_cpu(report.figures)
+    cpu, per_figure = _figure_cpu(report.figures)
     print(
         "figure CPU by step (s, all figures): "
         + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items())
@@ -227,7 +236,58 @@ def _parts(args, result) -> None:
         f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF; "
         f"TrueType subsetting {cpu['pdf Type 42 again'] - cpu['pdf Type 3 (not used)']:.2f} s)"
     )
+    _after_last_statistic(result, per_figure, layout_s, print_s - layout_s, without_s)
     print(f"load average after: {os.getloadavg()[0]:.1f}; written to {args.out}")
+
+
+#: The tables of the cohort step's last part, the SPM (``pipeline.analysis.cohort_spm``).
+SPM_TABLES = ("spm_clusters.csv", "spm_curves.csv", "group_curves.csv")
+
+
+def _after_last_statistic(
+    result, per_figure: dict[str, float], layout_s: float, write_s: float, without_s: float
+) -> None:
+    """Print the least time the report can add to a run on this machine's cores, and the
+    share of the run that leaves it.
+
+    The run starts the figures once the statistics are done (each figure reads one of their
+    tables, or the representative subject they choose); the run without the report then has
+    only the SPM left (``spm_s``, in the main process). The report has to draw every figure
+    (``per_figure``, CPU seconds), those that read the SPM's tables after it, and lay out and
+    write the PDF (which needs every table). On ``cores`` cores (at most 3: two figure workers
+    and the main process) it adds at least the larger of: all that work and the SPM over the
+    cores, less the SPM; the SPM figures and the PDF over the cores; the PDF alone.
+    """
+    from pipeline import analysis
+    from pipeline.report.build import _figures
+    from pipeline.report.figure_output import _waits_for_tables, figure_key
+
+    t0 = time.process_time()
+    analysis.cohort_spm(result.tables, result.protocol)
+    spm_s = time.process_time() - t0
+    subjects = list(result.study.subjects)
+    early = {n: t for n, t in result.tables.items() if n not in SPM_TABLES}
+    started = {
+        figure_key(f)
+        for f in _figures(early, result.protocol, subjects, None)
+        if not _waits_for_tables(f)
+    }
+    late = [
+        f.fig_id
+        for f in _figures(result.tables, result.protocol, subjects, None)
+        if figure_key(f) not in started
+    ]
+    figures_s, late_s = sum(per_figure.values()), sum(per_figure.get(i, 0.0) for i in late)
+    pdf_s = layout_s + write_s
+    cores = min(os.cpu_count() or 1, 3)
+    least = max((figures_s + pdf_s + spm_s) / cores - spm_s, (late_s + pdf_s) / cores, pdf_s)
+    print(
+        f"least the report can add here: SPM {spm_s:.2f} s; figures {figures_s:.2f} s of CPU "
+        f"(after the SPM: {', '.join(late) or 'none'}, {late_s:.2f} s); PDF layout and "
+        f"writing {pdf_s:.2f} s: at least {least:.1f} s on {cores} cores, a share of at least "
+        f"{100 * least / (without_s + least):.1f} % of a run that takes {without_s:.1f} s "
+        "without the report"
+    )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,9 @@ On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE
   nothing executes.
 Timings are medians of ``--repeats`` runs (default 3) below 64 subjects and of
 ``--large-repeats`` (default 1, about 3 min a pair here) from 64 on; the machine is
-shared, so read ratios, not seconds. ``--sizes 8`` skips the 64-subject part (~5 min here).
+shared, so read ratios, not seconds; each interleaved pair's ratio is printed too, with their
+median, which a drift of the machine's speed over the benchmark moves least.
+``--sizes 8`` skips the 64-subject part (~5 min here).
 """
 
 from __future__ import annotations
@@ -189,6 +191,13 @@ def main() -> None:
             for a, b in zip(runs["local"], runs["dask"], strict=True)
         )
         print(f"{n:8d} | each run (local / dask): {walls}")
+        pairs = [
+            b["wall_s"] / a["wall_s"] - 1 for a, b in zip(runs["local"], runs["dask"], strict=True)
+        ]
+        print(
+            f"{n:8d} | Dask overhead of each pair: {', '.join(f'{r:+.0%}' for r in pairs)}; "
+            f"median pair {statistics.median(pairs):+.1%}"
+        )
         for ex in EXECUTORS:
             fig = {k: statistics.median(r[k] for r in runs[ex]) for k in runs[ex][0]}
             figures[(n, ex)] = fig
