@@ -1,5 +1,7 @@
 """Per-subject parts in the store: found again under the same inputs only."""
 
+import pytest
+
 from pipeline.cache import Cache
 from pipeline.runner.parts import SubjectPart, find_parts, part_of, save_part
 from pipeline.runner.plan import TaskResult
@@ -64,3 +66,18 @@ def test_stored_parts_are_read_at_their_turn_and_not_kept(tmp_path, monkeypatch)
         composed.append((part.subject, len(decoded)))
     assert composed == [("sub-01", 0), ("sub-02", 1), ("sub-03", 2)]
     assert [sel.stored[s] for s in subjects[1:]] == list(parts.values())
+    assert len(decoded) == 4  # read again: not kept
+
+
+def test_a_stored_part_gone_after_the_run_began_is_a_clear_error(tmp_path):
+    from pipeline.errors import StudyError
+    from pipeline.runner.parts import select
+
+    cache = Cache(tmp_path, protocol_sha256="p")
+    trials = {"sub-01": SITE_A, "sub-02": SITE_B}
+    save_part(cache, SubjectPart("sub-02"), SITE_B)
+    sel = select(cache, ["sub-01", "sub-02"], ["sub-01"], trials)
+    for f in (tmp_path / "store").rglob("*.json"):
+        f.unlink()
+    with pytest.raises(StudyError, match="sub-02: its stored part changed"):
+        sel.stored["sub-02"]

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from pipeline.cache import Cache, CorruptEntry, Store
-from pipeline.errors import UsageError
+from pipeline.errors import StudyError, UsageError
 from pipeline.layout import Discovery
 from pipeline.runner.plan import TaskResult
 
@@ -62,7 +62,13 @@ class StoredParts(Mapping[str, SubjectPart]):
         self._store, self._keys = store, dict(keys)
 
     def __getitem__(self, subject: str) -> SubjectPart:
-        return self._store.get(self._keys[subject])
+        key = self._keys[subject]
+        try:
+            return self._store.get(key)
+        except (KeyError, CorruptEntry) as exc:  # checked when the run began
+            raise StudyError(
+                f"{subject}: its stored part changed while this run read it ({exc}); run again"
+            ) from None
 
     def __contains__(self, subject: object) -> bool:  # Mapping's would read the part
         return subject in self._keys
