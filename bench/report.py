@@ -13,9 +13,8 @@ processes) and its parts: figures (drawn once, saved as SVG + PDF, the PDF raste
 (WeasyPrint layout, then writing with the vector figures stamped in). Last, the least time the
 report can add to a run on this machine's cores, given what waits for what (the figures for the
 statistics, the SPM figures and the PDF for the SPM), and the share of the run that leaves it.
-All figures are medians
-of ``--runs``; the machine's load average is printed, since on a shared machine it moves every
-number (CPU seconds move least).
+All figures are medians of ``--runs``; the machine's load average is printed, since on a shared
+machine it moves every number (CPU seconds move least).
 
     .venv/bin/python bench/report.py [--runs 3] [--before main] [--out /tmp/exocompat-bench-report]
 """
@@ -236,15 +235,11 @@ def _parts(args, result, without_s: float) -> None:
         f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF; "
         f"TrueType subsetting {cpu['pdf Type 42 again'] - cpu['pdf Type 3 (not used)']:.2f} s)"
     )
-    _after_last_statistic(result, per_figure, layout_s, print_s - layout_s, without_s)
+    _least_report_time(result, per_figure, layout_s, print_s - layout_s, without_s)
     print(f"load average after: {os.getloadavg()[0]:.1f}; written to {args.out}")
 
 
-#: The tables of the cohort step's last part, the SPM (``pipeline.analysis.cohort_spm``).
-SPM_TABLES = ("spm_clusters.csv", "spm_curves.csv", "group_curves.csv")
-
-
-def _after_last_statistic(
+def _least_report_time(
     result, per_figure: dict[str, float], layout_s: float, write_s: float, without_s: float
 ) -> None:
     """Print the least time the report can add to a run on this machine's cores, and the
@@ -255,7 +250,7 @@ def _after_last_statistic(
     only the SPM left (``spm_s``, in the main process). The report has to draw every figure
     (``per_figure``, CPU seconds), those that read the SPM's tables after it, and lay out and
     write the PDF (which needs every table). On ``cores`` cores (at most 3: two figure workers
-    and the main process) it adds at least the larger of: all that work and the SPM over the
+    and the main process) it adds at least the largest of: all that work and the SPM over the
     cores, less the SPM; the SPM figures and the PDF over the cores; the PDF alone.
     """
     from pipeline import analysis
@@ -263,10 +258,10 @@ def _after_last_statistic(
     from pipeline.report.figure_output import _waits_for_tables, figure_key
 
     t0 = time.process_time()
-    analysis.cohort_spm(result.tables, result.protocol)
+    spm_tables, _ = analysis.cohort_spm(result.tables, result.protocol)
     spm_s = time.process_time() - t0
     subjects = list(result.study.subjects)
-    early = {n: t for n, t in result.tables.items() if n not in SPM_TABLES}
+    early = {n: t for n, t in result.tables.items() if n not in spm_tables}
     started = {
         figure_key(f)
         for f in _figures(early, result.protocol, subjects, None)
