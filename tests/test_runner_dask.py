@@ -63,6 +63,63 @@ def test_one_subjects_trials_run_on_several_workers():
     assert len(pids) == 2
 
 
+def timed(a, *deps):
+    """``add``'s payload after 20 ms; its row holds when it started and ended (s)."""
+    start = time.time()
+    time.sleep(0.02)
+    return TaskResult(rows={"t.csv": [{"start": start, "end": time.time()}]}, payload=a)
+
+
+def root(a):
+    """A trial without dependencies (calib, cor, an MVC), timed."""
+    return timed(a)
+
+
+def trial(a, *deps):
+    """A task trial, timed."""
+    return timed(a, *deps)
+
+
+def metrics(a, *deps):
+    """A subject's metrics, timed."""
+    return timed(a, *deps)
+
+
+def shoulder_like_plan(n_subjects: int) -> list[Task]:
+    """Per subject, as the shoulder kind: five trials without dependencies (calib, cor, MVC),
+    four task trials that need all five, and the metrics that need the four."""
+    tasks = []
+    for n in range(1, n_subjects + 1):
+        s = f"sub-{n:02d}"
+        roots = [Task(f"{s}/r{i}", s, root, (i,)) for i in range(5)]
+        trials = [Task(f"{s}/t{i}", s, trial, (i,), tuple(r.key for r in roots)) for i in range(4)]
+        tasks += [*roots, *trials, Task(f"{s}/m", s, metrics, (0,), tuple(t.key for t in trials))]
+    return tasks
+
+
+@pytest.mark.slow
+def test_subjects_are_computed_in_plan_order():
+    """The first subject is done before the last one starts: its results reach the caller
+    (which writes them out) while the cluster works on, and the workers do not hold the whole
+    study's results to the end. Under one Dask task group for every stage, the first
+    subject's last root trials waited in the scheduler's queue until the workers ran dry."""
+    tasks = shoulder_like_plan(8)
+    results = run_dask(tasks, workers=2)
+    times = {k: r.rows["t.csv"][0] for k, r in results.items()}
+    first_done = max(t["end"] for k, t in times.items() if k.startswith("sub-01/"))
+    last_started = min(t["start"] for k, t in times.items() if k.startswith("sub-08/"))
+    assert first_done < last_started
+
+
+def test_each_stage_is_a_dask_task_group_of_its_own():
+    from dask.utils import key_split
+
+    tasks = shoulder_like_plan(1)
+    keys = [dask_executor.graph_key(t, "0123abcd") for t in tasks]
+    assert {key_split(k) for k in keys} == {"root", "trial", "metrics"}
+    assert [k[1] for k in keys] == [t.key for t in tasks]
+
+
 @pytest.mark.slow
 def test_a_killed_worker_is_replaced_and_the_results_are_complete(tmp_path):
     """A worker is killed (SIGKILL) while it runs a task; Dask reruns its tasks elsewhere."""
@@ -108,6 +165,24 @@ def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
     assert dask.config.get("distributed.nanny.pre-spawn-environ")["MALLOC_TRIM_THRESHOLD_"]
     assert "MALLOC_TRIM_THRESHOLD_" not in worker_env
     assert worker_env["OMP_NUM_THREADS"] == "1"
+
+
+@pytest.mark.slow
+def test_local_cluster_processes_keep_house_less_often():
+    """The workers and the scheduler run with ``QUIET``, not Dask's defaults (the worker's
+    profiler on, a 20-ms event-loop tick), and the caller's settings are back afterwards."""
+    import dask
+    import distributed  # noqa: F401  (its defaults join dask.config on import)
+
+    names = list(dask_executor.QUIET)
+    before = [dask.config.get(n) for n in names]
+    assert before != list(dask_executor.QUIET.values())
+    with dask_executor._connected(None, 1, 1) as client:
+        workers = client.run(lambda: [dask.config.get(n) for n in names])
+        scheduler = client.run_on_scheduler(lambda: [dask.config.get(n) for n in names])
+    assert list(workers.values()) == [list(dask_executor.QUIET.values())]
+    assert scheduler == list(dask_executor.QUIET.values())
+    assert [dask.config.get(n) for n in names] == before
 
 
 _PRELOAD_CHECK = """

@@ -57,6 +57,18 @@ def require_distributed() -> None:
         ) from None
 
 
+def graph_key(task: Task, run_id: str) -> tuple[str, str]:
+    """The Dask key of ``task``: (``<fn>-<run_id>``, the plan's key).
+
+    Dask groups tasks by the key's first part, so each stage (``calib_task``, ``task_trial``,
+    ...) is a group of its own: the scheduler then holds back only the tasks without
+    dependencies (its root-task queue) and sends a subject's trials as soon as their inputs
+    exist. Under one group name for all, the first subject's MVC trials waited in that queue
+    until the workers ran dry, and each subject's results were gathered only at the end.
+    """
+    return f"{task.fn.__name__}-{run_id}", task.key
+
+
 def _run_task(task: Task, *deps: tuple[TaskResult, int]) -> tuple[TaskResult, int]:
     """A graph node: run ``task`` with its dependencies' payloads (``deps`` are their nodes'
     values); its result and the size in bytes of that result pickled, as sent back."""
@@ -146,10 +158,23 @@ def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[An
             yield client
 
 
+# Housekeeping of a local cluster's processes, less often than Dask's defaults (10 ms, 20 ms,
+# 500 ms): each wake-up takes the GIL from the task running in that process. Together they
+# cut the workers' context switches from about 8,000 to 2,400 in an 8-subject run, and its
+# wall time by 9 % (three interleaved pairs, docs/scale.md). What they feed is the
+# dashboard's profile and system plots, and the warning about a blocked event loop.
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+
+
 def _local_settings(retries: int) -> dict:
     """Dask settings of a local cluster, while it starts and while it runs (a nanny restarting
     a killed worker reads them again)."""
     settings = {
+        **QUIET,
         "distributed.scheduler.allowed-failures": retries,
         "distributed.nanny.pre-spawn-environ": _worker_environ(),
     }
@@ -209,14 +234,15 @@ def iter_dask(
             if on_dashboard and stats.dashboard:
                 on_dashboard(stats.dashboard)
         futures: dict[str, Any] = {}
-        for t in tasks:
+        for i, t in enumerate(tasks):
             futures[t.key] = client.submit(
                 _run_task,
                 t,
                 *[futures[d] for d in t.deps],
-                key=f"exocompat-{run_id}-{t.key}",
+                key=graph_key(t, run_id),
                 pure=False,
                 retries=retries,
+                priority=len(tasks) - i,  # plan order: each subject done before the next
             )
         for subject, group in by_subject(tasks).items():
             values = client.gather([futures.pop(t.key) for t in group])
