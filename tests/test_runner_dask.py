@@ -12,7 +12,7 @@ import pytest
 
 from pipeline.errors import UsageError
 from pipeline.runner import dask_executor
-from pipeline.runner.dask_executor import DaskStats, run_dask
+from pipeline.runner.dask_executor import DaskStats, iter_dask, run_dask
 from pipeline.runner.plan import Task, TaskResult, run_serial
 from tests.test_runner_plan import add, plan
 
@@ -109,6 +109,32 @@ def test_subjects_are_computed_in_plan_order():
     first_done = max(t["end"] for k, t in times.items() if k.startswith("sub-01/"))
     last_started = min(t["start"] for k, t in times.items() if k.startswith("sub-08/"))
     assert first_done < last_started
+
+
+@pytest.mark.slow
+def test_the_scheduler_holds_a_few_subjects_at_a_time(monkeypatch):
+    """With room for two subjects per worker thread, the scheduler holds the subject just
+    handed over (its release is on its way) and the next one, never a subject further ahead,
+    while eight are run; at the end it holds nothing, and the results equal the serial
+    reference."""
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(dask_executor, "IN_FLIGHT_PER_THREAD", 2)
+    monkeypatch.setattr(dask_executor, "MIN_IN_FLIGHT", 1)
+    tasks = shoulder_like_plan(8)
+    held, results = [], {}
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        for _, subject_results in iter_dask(tasks, scheduler=cluster.scheduler_address):
+            held.append({int(key[1][4:6]) for key in list(cluster.scheduler.tasks)})
+            results.update(subject_results)
+        deadline = time.monotonic() + 10
+        while cluster.scheduler.tasks and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not cluster.scheduler.tasks
+    assert [r.payload for r in results.values()] == [r.payload for r in run_serial(tasks).values()]
+    for n, subjects in enumerate(held, start=1):  # sub-n was handed over
+        assert subjects <= {n, n + 1}
+    assert 2 in held[0]  # the next subject was waiting
 
 
 def test_each_stage_is_a_dask_task_group_of_its_own():
@@ -223,6 +249,9 @@ def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch
         run_dask(plan(), workers=0)
     with pytest.raises(UsageError, match="cannot connect"):
         run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1)
+    cross = [Task("x/a", "x", add, (1,)), Task("y/b", "y", add, (1,), ("x/a",))]
+    with pytest.raises(ValueError, match="another subject"):  # before any cluster starts
+        run_dask(cross, scheduler="tcp://127.0.0.1:9", workers=1)
 
 
 @pytest.mark.slow

@@ -29,10 +29,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pipeline.errors import UsageError
-from pipeline.runner.plan import Task, TaskResult, by_subject, call, check_plan, collect
+from pipeline.runner.plan import (
+    Task,
+    TaskResult,
+    by_subject,
+    call,
+    check_plan,
+    check_within_subjects,
+    collect,
+)
 
 CONNECT_TIMEOUT = "20s"  # to reach a --scheduler address before giving up
 RETRIES = 3  # reruns of a task whose worker died; a task that raises is not retried by Dask
+# Subjects submitted ahead of the one handed over, per worker thread: a subject has at most
+# nine trials to run at once, and its first ones need its calib, cor and MVC trials done.
+IN_FLIGHT_PER_THREAD = 4
+MIN_IN_FLIGHT = 8  # for a cluster whose workers are still starting (a batch queue)
 
 
 @dataclass
@@ -55,6 +67,13 @@ def require_distributed() -> None:
         raise UsageError(
             "--executor dask needs dask and distributed: pip install 'exocompat[dask]'"
         ) from None
+
+
+def subjects_in_flight(client: Any) -> int:
+    """How many subjects' tasks the cluster may hold: ``IN_FLIGHT_PER_THREAD`` per worker
+    thread it has now (read again as workers come and go), at least ``MIN_IN_FLIGHT``."""
+    threads = sum(client.nthreads().values())
+    return max(MIN_IN_FLIGHT, IN_FLIGHT_PER_THREAD * threads)
 
 
 def graph_key(task: Task, run_id: str) -> tuple[str, str]:
@@ -220,10 +239,13 @@ def iter_dask(
 
     ``workers`` is the number of worker processes of the local cluster (ignored with a
     ``scheduler`` address); ``on_dashboard(address)`` is called once when a local cluster
-    starts. A subject's futures are released once gathered, so neither the cluster nor the
-    caller keeps the results of the subjects already handed over.
+    starts. The cluster holds the tasks of ``subjects_in_flight`` subjects at a time: the next
+    subject's are submitted as one is handed over and its futures released, so neither the
+    scheduler nor the caller grows with the cohort. A task may depend only on tasks of its own
+    subject.
     """
     check_plan(tasks)
+    check_within_subjects(tasks)
     if workers < 1:
         raise UsageError("--workers must be at least 1")
     stats = stats if stats is not None else DaskStats()
@@ -233,18 +255,29 @@ def iter_dask(
             stats.dashboard = client.dashboard_link or ""
             if on_dashboard and stats.dashboard:
                 on_dashboard(stats.dashboard)
+        priority = {t.key: len(tasks) - i for i, t in enumerate(tasks)}
         futures: dict[str, Any] = {}
-        for i, t in enumerate(tasks):
-            futures[t.key] = client.submit(
-                _run_task,
-                t,
-                *[futures[d] for d in t.deps],
-                key=graph_key(t, run_id),
-                pure=False,
-                retries=retries,
-                priority=len(tasks) - i,  # plan order: each subject done before the next
-            )
-        for subject, group in by_subject(tasks).items():
+
+        def submit(group: list[Task]) -> None:
+            for t in group:
+                futures[t.key] = client.submit(
+                    _run_task,
+                    t,
+                    *[futures[d] for d in t.deps],
+                    key=graph_key(t, run_id),
+                    pure=False,
+                    retries=retries,
+                    priority=priority[t.key],  # plan order: each subject done before the next
+                )
+
+        groups = list(by_subject(tasks).values())
+        submitted = 0
+        for done, group in enumerate(groups):
+            ahead = done + subjects_in_flight(client)
+            while submitted < min(ahead, len(groups)):
+                submit(groups[submitted])
+                submitted += 1
+            subject = group[0].subject
             values = client.gather([futures.pop(t.key) for t in group])
             results: dict[str, TaskResult] = {}
             for t, (result, size) in zip(group, values, strict=True):

@@ -64,6 +64,15 @@ def check_plan(tasks: Sequence[Task]) -> None:
         seen.add(t.key)
 
 
+def check_within_subjects(tasks: Sequence[Task]) -> None:
+    """Raise ValueError if a task depends on another subject's task: executors ship and
+    release a subject's tasks together."""
+    subject_of = {t.key: t.subject for t in tasks}
+    for t in tasks:
+        if any(subject_of[d] != t.subject for d in t.deps):
+            raise ValueError(f"plan: task {t.key!r} depends on another subject's task")
+
+
 def call(task: Task, dep_payloads: Iterable[Any]) -> TaskResult:
     """Run one task with its dependencies' payloads."""
     return task.fn(*task.args, *dep_payloads)
@@ -107,11 +116,8 @@ def iter_local(
     A subject's results are handed over and dropped, so the caller holds one at a time.
     """
     check_plan(tasks)
+    check_within_subjects(tasks)
     groups = by_subject(tasks)
-    subject_of = {t.key: t.subject for t in tasks}
-    for t in tasks:
-        if any(subject_of[d] != t.subject for d in t.deps):
-            raise ValueError(f"plan: task {t.key!r} depends on another subject's task")
     if jobs <= 1 or len(groups) <= 1:
         for subject, group in groups.items():
             yield subject, run_serial(group)
