@@ -14,7 +14,8 @@ On the paper cohort with 8 and 64 subjects (generated once under EXOCOMPAT_SCALE
   the store);
 - a simulated 1000-subject plan: its number of tasks and dependencies, its pickled size, and
   the scheduler's memory with the whole graph submitted to a cluster with no workers, so
-  nothing executes.
+  nothing executes (a run submits a window of subjects at a time, ``subjects_in_flight``:
+  this is what a scheduler holding the whole plan would need).
 Timings are medians of ``--repeats`` runs (default 3) below 64 subjects and of
 ``--large-repeats`` (default 1, about 3 min a pair here) from 64 on; the machine is
 shared, so read ratios, not seconds; each interleaved pair's ratio is printed too, with their
@@ -222,10 +223,13 @@ def main() -> None:
         f"{back / 1e3:.0f} kB of results back"
     )
     sim = simulated_plan(args.simulate, cohort(sizes[0]))
+    from pipeline.runner import dask_executor
+
     print(
         f"simulated {args.simulate}-subject plan: {sim['tasks']} tasks, {sim['edges']} "
         f"dependencies, {sim['graph_mb']:.1f} MB pickled; submitted in {sim['submit_s']:.0f} s, "
-        f"scheduler (and client) process +{sim['scheduler_mb']:.0f} MB (nothing executed)"
+        f"scheduler (and client) process +{sim['scheduler_mb']:.0f} MB (nothing executed; "
+        f"a run holds {dask_executor.MIN_IN_FLIGHT}+ subjects at a time, not the whole plan)"
     )
 
 

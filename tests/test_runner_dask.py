@@ -195,19 +195,19 @@ def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
 
 @pytest.mark.slow
 def test_local_cluster_processes_keep_house_less_often():
-    """The workers and the scheduler run with ``QUIET``, not Dask's defaults (the worker's
-    profiler on, a 20-ms event-loop tick), and the caller's settings are back afterwards."""
+    """The workers and the scheduler run with ``HOUSEKEEPING``, not Dask's defaults (the worker's
+    profiler on, a 20-ms event-loop tick, 1,000-entry logs), and the caller's settings are back afterwards."""
     import dask
     import distributed  # noqa: F401  (its defaults join dask.config on import)
 
-    names = list(dask_executor.QUIET)
+    names = list(dask_executor.HOUSEKEEPING)
     before = [dask.config.get(n) for n in names]
-    assert before != list(dask_executor.QUIET.values())
+    assert before != list(dask_executor.HOUSEKEEPING.values())
     with dask_executor._connected(None, 1, 1) as client:
         workers = client.run(lambda: [dask.config.get(n) for n in names])
         scheduler = client.run_on_scheduler(lambda: [dask.config.get(n) for n in names])
-    assert list(workers.values()) == [list(dask_executor.QUIET.values())]
-    assert scheduler == list(dask_executor.QUIET.values())
+    assert list(workers.values()) == [list(dask_executor.HOUSEKEEPING.values())]
+    assert scheduler == list(dask_executor.HOUSEKEEPING.values())
     assert [dask.config.get(n) for n in names] == before
 
 

@@ -1,8 +1,9 @@
 """Run a plan on Dask: one graph node per task, the plan's dependencies as the graph's edges.
 
-``run_dask(tasks, scheduler=None, workers=N)`` submits every task of the plan (one per trial,
+``run_dask(tasks, scheduler=None, workers=N)`` submits the tasks of the plan (one per trial,
 plus each subject's metrics) to a ``distributed`` cluster, each with the futures of its
-dependencies, so one subject's trials spread over all workers. Without a scheduler address it
+dependencies, so one subject's trials spread over all workers; a few subjects at a time
+(``subjects_in_flight``), in plan order (each task's priority). Without a scheduler address it
 starts a ``LocalCluster`` of ``workers`` single-threaded worker processes; with one
 (``tcp://host:8786``) it connects to that running cluster, whose workers must see the study
 folder at the same path (docs/scale.md).
@@ -181,11 +182,15 @@ def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[An
 # 500 ms): each wake-up takes the GIL from the task running in that process. Together they
 # cut the workers' context switches from about 8,000 to 2,400 in an 8-subject run, and its
 # wall time by 9 % (three interleaved pairs, docs/scale.md). What they feed is the
-# dashboard's profile and system plots, and the warning about a blocked event loop.
-QUIET = {
+# dashboard's profile and system plots, and the warning about a blocked event loop. Dask's
+# debugging logs keep their last 50 entries, not 1,000: the log of messages sent to the
+# workers held every task's arguments (a protocol each), and the main process grew by 45 MB
+# over a 64-subject run (16 MB with 50).
+HOUSEKEEPING = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.low-level-log-length": 50,
 }
 
 
@@ -193,7 +198,7 @@ def _local_settings(retries: int) -> dict:
     """Dask settings of a local cluster, while it starts and while it runs (a nanny restarting
     a killed worker reads them again)."""
     settings = {
-        **QUIET,
+        **HOUSEKEEPING,
         "distributed.scheduler.allowed-failures": retries,
         "distributed.nanny.pre-spawn-environ": _worker_environ(),
     }
