@@ -64,10 +64,12 @@ def test_one_subjects_trials_run_on_several_workers():
 
 
 def timed(a, *deps):
-    """``add``'s payload after 20 ms; its row holds when it started and ended (s)."""
+    """``add``'s payload (``a`` plus the deps') after 20 ms; its row holds when it started and
+    ended (s)."""
     start = time.time()
     time.sleep(0.02)
-    return TaskResult(rows={"t.csv": [{"start": start, "end": time.time()}]}, payload=a)
+    row = {"start": start, "end": time.time()}
+    return TaskResult(rows={"t.csv": [row]}, payload=a + sum(deps))
 
 
 def root(a):
@@ -195,8 +197,9 @@ def test_local_cluster_workers_keep_glibcs_own_trim_threshold():
 
 @pytest.mark.slow
 def test_local_cluster_processes_keep_house_less_often():
-    """The workers and the scheduler run with ``HOUSEKEEPING``, not Dask's defaults (the worker's
-    profiler on, a 20-ms event-loop tick, 1,000-entry logs), and the caller's settings are back afterwards."""
+    """The workers and the scheduler run with ``HOUSEKEEPING``, not Dask's defaults (the
+    worker's profiler on, a 20-ms event-loop tick, 1,000-entry logs), and the caller's
+    settings are back afterwards."""
     import dask
     import distributed  # noqa: F401  (its defaults join dask.config on import)
 
