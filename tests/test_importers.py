@@ -250,17 +250,17 @@ def test_csv_map_scale_rate_and_unmapped_columns(tmp_path):
 
 
 def test_c3d_events_become_markers_in_time_order():
-    from pipeline.importers.c3d import _events
+    from pipeline.importers.c3d_file import _events
 
     event = {
         "TIMES": {"value": np.array([[0.0, 0.0, 1.0], [1.5, 0.5, 2.0]])},  # (minutes, seconds)
         "LABELS": {"value": ["Start", "Stop", "Late"]},
         "CONTEXTS": {"value": ["General", "General", "Right"]},
     }
-    (topic,) = _events({"parameters": {"EVENT": event}})
-    assert topic.kind == "marker" and topic.time_s.tolist() == [0.5, 1.5, 62.0]
-    assert topic.data[:, 0].tolist() == ["General Stop", "General Start", "Right Late"]
-    assert _events({"parameters": {}}) == []
+    seconds, texts = _events({"EVENT": event})
+    assert seconds.tolist() == [0.5, 1.5, 62.0]
+    assert texts == ("General Stop", "General Start", "Right Late")
+    assert _events({})[1] == ()
 
 
 # -- the shared real XDF files -----------------------------------------------------------------
@@ -580,6 +580,8 @@ def _write_c3d(path: Path, rec) -> None:
     w.set_analog_labels(labels)
     w.set_analog_scales(np.ones(len(labels)))  # ezc3d needs one scale and offset per channel
     w.set_analog_offsets(np.zeros(len(labels), dtype=np.int16))
+    units, width = c3d.Writer.pack_labels(["V"] * len(labels))  # an EMG export states its unit
+    w.analog_group.add_str("UNITS", "Analog units.", units, width, len(labels))
     n = analog.shape[1] // per * per
     w.add_frames([(point, analog[:, k : k + per]) for k in range(0, n, per)])
     with open(path, "wb") as fh:

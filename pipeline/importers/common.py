@@ -124,6 +124,21 @@ def setting(cfg: dict, key: str, kind: type | tuple):
 NDI_MARKERS = ("Q0", "Qx", "Tx", "State")
 
 
+def _is_c3d(path: Path, head: bytes) -> bool:
+    """A C3D header: key 0x50 in byte 2, the parameter section's block (>= 2) in byte 1, and
+    there a processor type (84 Intel, 85 DEC, 86 MIPS) in the section's byte 4. A CSV whose
+    text starts with ``"P`` has the key byte too, so the key alone is not enough."""
+    if len(head) < 512 or head[1] != 0x50 or head[0] < 2:
+        return False
+    at = (head[0] - 1) * 512
+    if at + 4 <= len(head):
+        return head[at + 3] in (84, 85, 86)
+    with open(path, "rb") as fh:
+        fh.seek(at)
+        section = fh.read(4)
+    return len(section) == 4 and section[3] in (84, 85, 86)
+
+
 def detect_format(path: Path) -> str:
     """The source format from the file's content: XDF magic, C3D header key, or a CSV header."""
     try:
@@ -133,7 +148,7 @@ def detect_format(path: Path) -> str:
         raise SourceError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if head.startswith(b"XDF:"):
         return "xdf"
-    if len(head) >= 512 and head[1] == 0x50:  # C3D: parameter-section key 80 in byte 2
+    if _is_c3d(path, head):
         return "c3d"
     try:
         first = head.decode("utf-8-sig").splitlines()[0] if head else ""

@@ -27,8 +27,12 @@ class Imported:
     notes: tuple[str, ...]
 
 
-def read_source(path: Path, fmt: str, cfg: dict, protocol: Protocol) -> Part:
-    """One source file as a Part, by its format's importer (imported only when used)."""
+def read_source(
+    path: Path, fmt: str, cfg: dict, protocol: Protocol, allow_missing: bool = False
+) -> Part:
+    """One source file as a Part, by its format's importer (imported only when used).
+
+    allow_missing: a C3D muscle without a channel is a note, not an error (a foreign file)."""
     if fmt == "xdf":
         from pipeline.importers.xdf import read_xdf
 
@@ -41,7 +45,7 @@ def read_source(path: Path, fmt: str, cfg: dict, protocol: Protocol) -> Part:
     if fmt == "c3d":
         from pipeline.importers.c3d import read_c3d
 
-        return read_c3d(path, cfg, protocol.devices.emg.muscles)
+        return read_c3d(path, cfg, protocol.devices.emg.muscles, allow_missing=allow_missing)
     from pipeline.importers.csv_table import read_csv
 
     return read_csv(path, cfg)
@@ -104,7 +108,7 @@ def import_trial(
         if not path.is_file():
             raise SourceError(f"{path}: no such source file")
         fmt = fmt or detect_format(path)
-        parts.append(read_source(path, fmt, maps[fmt], proto))
+        parts.append(read_source(path, fmt, maps[fmt], proto, allow_missing))
     info = {
         "subject": trial.subject,
         "condition": trial.condition,
