@@ -148,9 +148,7 @@ def _emg(f: C3DContent, cfg: dict, muscles: Sequence[str], allow_missing: bool, 
     return found, cols, used
 
 
-def read_c3d(
-    path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bool = False
-) -> Part:
+def read_c3d(path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bool = False) -> Part:
     """EMG, trigger, analogs, points and events of one C3D file as a Part; cfg: the c3d map.
 
     allow_missing: a muscle without a channel is left out with a note instead of an error
@@ -196,7 +194,14 @@ def read_c3d(
         text = np.array(f.event_texts, dtype=object)[:, None]
         part.topics.append(
             Topic(
-                "c3d", "/markers/c3d-events", "marker", ("text",), ("",), None, f.event_times_s, text
+                "c3d",
+                "/markers/c3d-events",
+                "marker",
+                ("text",),
+                ("",),
+                None,
+                f.event_times_s,
+                text,
             )
         )
     if any(t.device == "emg" for t in part.topics):
@@ -236,7 +241,9 @@ def _points(f: C3DContent, cfg: dict, t0: float, part: Part) -> list[Topic]:
     ):
         if group:
             if not outputs:
-                skipped.setdefault(f"model outputs POINT:{group} ({unit or 'no unit'})", []).append(lab)
+                skipped.setdefault(f"model outputs POINT:{group} ({unit or 'no unit'})", []).append(
+                    lab
+                )
                 continue
             scale, units = 1.0, (unit,) * 3
         else:
@@ -273,7 +280,9 @@ def describe(path: Path) -> list[SourceStream]:
         notes = tuple(point_notes) if not group else ("x, y, z per label; never positions",)
         streams.append(SourceStream(name, kind, chans, f.point_rate_hz, f.n_frames, notes))
     if f.analog_labels:
-        chans = tuple(SourceChannel(a, u) for a, u in zip(f.analog_labels, f.analog_units, strict=True))
+        chans = tuple(
+            SourceChannel(a, u) for a, u in zip(f.analog_labels, f.analog_units, strict=True)
+        )
         streams.append(SourceStream("ANALOG", "analog", chans, f.analog_rate_hz, f.analogs.shape[1], tuple(analog_notes)))  # fmt: skip
     if len(f.event_times_s):
         kinds = ", ".join(dict.fromkeys(f.event_texts))
