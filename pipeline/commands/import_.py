@@ -13,6 +13,9 @@ Whole study: ``exocompat import --batch IMPORT.toml`` with one ``[[trial]]`` tab
 A BIDS dataset written by ``exocompat export --to bids``: ``exocompat import --format bids DIR
 --out STUDY`` rebuilds the whole study (docs/export.md).
 
+``exocompat import FILE --list`` prints what FILE holds; ``--write-map MAP.toml`` writes a
+starting map for it (docs/import.md).
+
 Exit 0 when every trial was imported, 1 when a source could not be imported, 2 for usage errors.
 """
 
@@ -60,6 +63,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--protocol", default="nesm-gamma", help="protocol of a new study (default nesm-gamma)"
     )
     parser.add_argument("--force", action="store_true", help="replace existing recordings")
+    parser.add_argument(
+        "--list",
+        action="store_true",
+        help="print each FILE's streams, channels, units, rates and sample counts; import nothing",
+    )
+    parser.add_argument(
+        "--write-map",
+        type=Path,
+        metavar="MAP.toml",
+        help="write a starting map for FILE, every channel named and commented; import nothing",
+    )
     parser.add_argument(
         "--allow-missing",
         action="store_true",
@@ -142,6 +156,10 @@ def _batch(args) -> int:
 
 
 def run(args) -> int:
+    if args.list or args.write_map is not None:
+        from pipeline.commands.import_list import run_list
+
+        return run_list(args)
     if args.format in DATASET_FORMATS:
         if len(args.files) != 1 or not args.out:
             raise UsageError(f"--format {args.format} takes one DIR and --out STUDY")
