@@ -23,6 +23,7 @@ from __future__ import annotations
 import struct
 import subprocess
 import sys
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,13 +122,16 @@ def _strings(group: Mapping, key: str) -> list[str]:
 
 @dataclass(frozen=True)
 class RawHeader:
-    """The header words ezc3d rewrites to what it read, and the stored parameter names."""
+    """The header words ezc3d rewrites to what it read, and where each parameter is stored."""
 
     first_frame: int  # as stored, from 1
     last_frame: int
     analog_words_per_frame: int  # ANALOG:USED x analog samples per frame
     data_start_block: int
-    parameters: frozenset[str]  # "GROUP:NAME" of every parameter the file stores
+    processor: int  # 84 Intel, 85 DEC, 86 MIPS
+    analog_used: int  # ANALOG:USED as stored (ezc3d sets it to 0 when ANALOG:RATE is 0)
+    #: "GROUP:NAME" of every parameter the file stores -> (byte offset of its data, type, count)
+    parameters: Mapping[str, tuple[int, int, int]]
 
 
 def raw_header(path: Path) -> RawHeader:
@@ -137,7 +141,8 @@ def raw_header(path: Path) -> RawHeader:
             head = fh.read(512)
             if len(head) < 512 or head[1] != 0x50 or head[0] < 2:
                 raise source_error(path, "not a C3D file (no C3D header key)")
-            fh.seek((head[0] - 1) * 512)
+            start = (head[0] - 1) * 512
+            fh.seek(start)
             first = fh.read(4)
             if len(first) < 4 or first[3] not in PROCESSORS:
                 raise source_error(path, "not a C3D file (no parameter section)")
@@ -147,15 +152,18 @@ def raw_header(path: Path) -> RawHeader:
     end = PROCESSORS[first[3]]
     words = struct.unpack(f"{end}6H", head[2:14])
     (data_start,) = struct.unpack(f"{end}H", head[16:18])
-    return RawHeader(
-        words[2], words[3], words[1], data_start, frozenset(_parameter_names(body, end))
-    )
+    found = _parameters(body, end)
+    params = {k: (start + at, kind, n) for k, (at, kind, n) in found.items()}
+    at, kind, _ = found.get("ANALOG:USED", (0, 0, 0))
+    used = struct.unpack_from(f"{end}H", body, at)[0] if kind == 2 and at + 2 <= len(body) else 0
+    return RawHeader(words[2], words[3], words[1], data_start, first[3], used, params)
 
 
-def _parameter_names(body: bytes, end: str) -> list[str]:
-    """``GROUP:NAME`` of each parameter of a parameter section (names only, values skipped)."""
+def _parameters(body: bytes, end: str) -> dict[str, tuple[int, int, int]]:
+    """``GROUP:NAME`` -> (offset of the data in ``body``, type, element count) of a parameter
+    section (type -1 char, 1 byte, 2 int16, 4 float)."""
     groups: dict[int, str] = {}
-    params: list[tuple[int, str]] = []
+    params: list[tuple[int, str, int, int, int]] = []
     i = 4
     while i + 2 <= len(body):
         n, gid = struct.unpack_from("bb", body, i)
@@ -163,17 +171,30 @@ def _parameter_names(body: bytes, end: str) -> list[str]:
             break
         n = abs(n)
         name = body[i + 2 : i + 2 + n].decode("latin-1").strip().upper()
-        if i + 4 + n > len(body):
+        if i + 6 + n > len(body):
             break
         (offset,) = struct.unpack_from(f"{end}h", body, i + 2 + n)
         if gid < 0:
             groups[-gid] = name
         else:
-            params.append((gid, name))
+            kind, ndims = struct.unpack_from("bB", body, i + 4 + n)
+            dims = body[i + 6 + n : i + 6 + n + ndims]
+            count = int(np.prod(list(dims))) if ndims else 1
+            params.append((gid, name, i + 6 + n + ndims, kind, count))
         if offset <= 0:
             break
         i += 2 + n + offset
-    return [f"{groups.get(g, '?')}:{p}" for g, p in params]
+    return {f"{groups.get(g, '?')}:{p}": (at, kind, count) for g, p, at, kind, count in params}
+
+
+def _float_bytes(value: float, processor: int) -> bytes:
+    """``value`` as a C3D float of the file's processor (DEC: x 4, 16-bit halves swapped)."""
+    if processor == 86:
+        return struct.pack(">f", value)
+    if processor == 85:
+        b = struct.pack("<f", value * 4.0)
+        return b[2:4] + b[0:2]
+    return struct.pack("<f", value)
 
 
 # ezc3d 1.7 dies with SIGSEGV on some malformed files (e.g. an empty ANALOG:SCALE, as the `c3d`
@@ -183,8 +204,8 @@ _PROBE = "import sys, ezc3d; ezc3d.c3d(sys.argv[1])"
 PROBE_TIMEOUT_S = 120.0
 
 
-def _probe(path: Path) -> None:
-    """SourceError when reading ``path`` with ezc3d kills the reading process."""
+def _probe(path: Path, shown: Path) -> None:
+    """SourceError (naming ``shown``) when reading ``path`` with ezc3d kills the process."""
     try:
         done = subprocess.run(
             [sys.executable, "-c", _PROBE, str(path)],
@@ -193,23 +214,40 @@ def _probe(path: Path) -> None:
         )
     except subprocess.TimeoutExpired:
         raise source_error(
-            path, f"ezc3d did not read the file within {PROBE_TIMEOUT_S:g} s"
+            shown, f"ezc3d did not read the file within {PROBE_TIMEOUT_S:g} s"
         ) from None
     if done.returncode < 0:
         raise source_error(
-            path,
+            shown,
             f"not a readable C3D file (ezc3d crashed reading it, signal {-done.returncode}; "
             "check the ANALOG:SCALE and ANALOG:OFFSET parameters)",
         )
 
 
-def _open(path: Path):
+def _open(path: Path, shown: Path | None = None):
     ezc3d = import_driver("ezc3d", "c3d", "c3d", "ezc3d (C3D reader)")
-    _probe(path)
+    _probe(path, shown or path)
     try:
         return ezc3d.c3d(str(path))
     except Exception as exc:  # ezc3d raises RuntimeError / IOError from C++
-        raise source_error(path, f"not a readable C3D file ({exc})") from None
+        raise source_error(shown or path, f"not a readable C3D file ({exc})") from None
+
+
+def _open_with_rate(path: Path, raw: RawHeader, rate_hz: float):
+    """ezc3d's reading of a temporary copy of ``path`` whose ANALOG:RATE is ``rate_hz``.
+
+    ezc3d lays the analog samples out by ANALOG:RATE / POINT:RATE: with a rate of 0 it reads no
+    analog sample and takes the analog words for the next frames' points. The source file is
+    only read; the copy is deleted after reading."""
+    at, kind, count = raw.parameters["ANALOG:RATE"]
+    if kind != 4 or count < 1:
+        raise source_error(path, "ANALOG:RATE is not a float parameter", "ANALOG")
+    buf = bytearray(path.read_bytes())
+    buf[at : at + 4] = _float_bytes(rate_hz, raw.processor)
+    with tempfile.TemporaryDirectory(prefix="exocompat-c3d-") as tmp:
+        copy = Path(tmp) / path.name
+        copy.write_bytes(bytes(buf))
+        return _open(copy, shown=path)
 
 
 def _check_length(path: Path, raw: RawHeader, n_read: int, point_float: bool, n_points: int):
@@ -228,9 +266,8 @@ def _check_length(path: Path, raw: RawHeader, n_read: int, point_float: bool, n_
         )
 
 
-def _analog_rate(path: Path, an: Mapping, raw: RawHeader, point_rate: float, n_channels: int):
+def _analog_rate(path: Path, an: Mapping, raw: RawHeader, point_rate: float, per_frame: float):
     """(rate Hz, notes): ANALOG:RATE, or the header's point rate x samples per frame."""
-    per_frame = raw.analog_words_per_frame / n_channels if n_channels else 0.0
     header_rate = point_rate * per_frame
     stored = "ANALOG:RATE" in raw.parameters
     rate = _scalar(an, "RATE") if stored else 0.0
@@ -295,14 +332,29 @@ def load_c3d(path: Path) -> C3DContent:
     """The checked content of the C3D file at ``path``; SourceError naming file and reason."""
     raw = raw_header(path)
     c = _open(path)
+    pt, an = c["parameters"]["POINT"], c["parameters"]["ANALOG"]
+    point_rate = _scalar(pt, "RATE") or float(c["header"]["points"]["frame_rate"])
+    stored_used = "ANALOG:USED" in raw.parameters
+    n_used = raw.analog_used if stored_used else int(_scalar(an, "USED", 0.0))
+    per_frame = raw.analog_words_per_frame / n_used if n_used else 0.0
+    rate, notes = _analog_rate(path, an, raw, point_rate, per_frame) if n_used else (0.0, [])
+    if notes and "ANALOG:RATE" in raw.parameters:  # stored, not positive: ezc3d misreads
+        c = _open_with_rate(path, raw, rate)
+        pt, an = c["parameters"]["POINT"], c["parameters"]["ANALOG"]
     params = c["parameters"]
-    pt, an = params["POINT"], params["ANALOG"]
     points = np.asarray(c["data"]["points"], dtype=np.float64)[:3]  # (3, points, frames)
     analogs = np.asarray(c["data"]["analogs"], dtype=np.float64)
     analogs = analogs[0] if analogs.ndim == 3 and analogs.shape[0] else np.zeros((0, 0))
     n_points = points.shape[1]
     _check_length(path, raw, points.shape[2], _scalar(pt, "SCALE", -1.0) < 0, n_points)
-    notes = []
+    want = (n_used, round(points.shape[2] * per_frame))
+    if n_used and analogs.shape != want:
+        raise source_error(
+            path,
+            f"ezc3d read {analogs.shape[0]} x {analogs.shape[1]} analog samples where the "
+            f"header's layout holds {want[0]} x {want[1]} (check ANALOG:RATE and ANALOG:USED)",
+            "ANALOG",
+        )
     labels = _strings(pt, "LABELS")
     if len(labels) > n_points:
         notes.append(
@@ -313,7 +365,6 @@ def load_c3d(path: Path) -> C3DContent:
         (labels[j] if j < len(labels) else "") or f"point{j + 1}" for j in range(n_points)
     ]
     groups, point_units = _point_kinds(pt, point_labels)
-    point_rate = _scalar(pt, "RATE") or float(c["header"]["points"]["frame_rate"])
     names = _strings(an, "LABELS")
     n_channels = analogs.shape[0]
     ignored = tuple(names[n_channels:])
@@ -325,10 +376,6 @@ def load_c3d(path: Path) -> C3DContent:
     names = [(names[i] if i < len(names) else "") or f"analog{i + 1}" for i in range(n_channels)]
     units = _strings(an, "UNITS")
     units = [units[i] if i < len(units) else "" for i in range(n_channels)]
-    rate = 0.0
-    if n_channels:
-        rate, rate_notes = _analog_rate(path, an, raw, point_rate, n_channels)
-        notes += rate_notes
     event_times, event_texts = _events(params)
     return C3DContent(
         path=path,
