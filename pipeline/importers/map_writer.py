@@ -52,9 +52,8 @@ def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
         '   # analog channel of the robot\'s trigger -> /emg/digital; "" for none',
         f"points = true               # the {markers} markers -> /c3d/<label> (m)",
         "analogs = true              # analog channels no muscle uses -> /c3d/analogs, own units",
-        "model_outputs = true        # "
-        + (", ".join(f"{s.name} ({len(s.channels)})" for s in outputs) or "none in this file")
-        + " -> /c3d/<label> in their units",
+        "model_outputs = true        # model outputs -> /c3d/<label> in their units: "
+        + (", ".join(f"{s.name} ({len(s.channels)})" for s in outputs) or "none in this file"),
         "# start_s = 0.0             # EMG-clock time (s) of the first sample",
         "",
         f"[c3d.labels]                # muscle -> analog label (protocol muscles: {', '.join(muscles)})",
