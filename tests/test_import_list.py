@@ -1,0 +1,105 @@
+"""``exocompat import FILE --list`` and ``--write-map``: the listing of a C3D written with the
+`c3d` package, the starting map accepted unchanged (values equal ezc3d), the maps for the other
+formats valid TOML the map loader accepts, and the one-line refusals."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from pipeline.cli import main
+from pipeline.importers.common import load_map
+from pipeline.importers.listing import SourceChannel, SourceStream
+from pipeline.importers.map_writer import starting_map
+from pipeline.recording.reader import load_recording
+from tests.hostile.test_import_c3d import write_c3d
+
+ezc3d = pytest.importorskip("ezc3d")
+
+LABELS = ["EMG1 TD", "EMG2 MD", "Fx1", "Spare"]
+UNITS = ("mV", "V", "N", "")
+
+
+@pytest.fixture
+def source(tmp_path):
+    path = tmp_path / "emg.c3d"
+    write_c3d(path, labels=LABELS, units=UNITS)
+    return path
+
+
+def test_list_prints_channels_units_rates_and_samples(source, capsys):
+    assert main(["import", str(source), "--list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{source}: c3d, 2 stream(s)"
+    assert "  POINT [points] 1 channel(s), 100 Hz, 50 sample(s)" in out
+    assert "  ANALOG [analog] 4 channel(s), 1000 Hz, 500 sample(s)" in out
+    assert ["    EMG1 TD (mV)", "    EMG2 MD (V)", "    Fx1 (N)", "    Spare"] == out[-4:]
+
+
+def test_written_map_imports_unchanged_with_values_equal_to_ezc3d(source, tmp_path, capsys):
+    mapfile = tmp_path / "map.toml"
+    assert main(["import", str(source), "--write-map", str(mapfile)]) == 0
+    text = mapfile.read_text(encoding="utf-8")
+    assert 'TD = "EMG1 TD"' in text and 'MD = "EMG2 MD"' in text  # matched by name
+    assert '# AD = ""' in text and '# "Spare" = "V"' in text
+    for label in LABELS:
+        assert f"# {label}" in text or f"#     {label}" in text  # every channel named
+    cfg = load_map(mapfile)
+    assert cfg["analogs"] is True and cfg["labels"] == {"TD": "EMG1 TD", "MD": "EMG2 MD"}
+    argv = ["import", str(source), "--map", str(mapfile), "--subject", "sub-01", "--task", "mvc-TD"]
+    assert main([*argv, "--out", str(tmp_path / "s"), "--allow-missing"]) == 0
+    rec = load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-mvc-TD.mcap")
+    ref = ezc3d.c3d(str(source))["data"]["analogs"][0]
+    emg = rec.stream("/emg/raw")
+    assert emg.channels == ("TD", "MD") and emg.nominal_rate_hz == 1000.0
+    np.testing.assert_array_equal(emg.data[:, 0], np.float32(ref[0] * 1e-3))  # mV -> V
+    np.testing.assert_array_equal(emg.data[:, 1], np.float32(ref[1]))
+    rest = rec.stream("/c3d/analogs")
+    assert rest.channels == ("Fx1", "Spare") and rest.units == ("N", "")  # never called V
+    np.testing.assert_array_equal(rest.data, np.float32(ref[2:].T))
+    np.testing.assert_allclose(rec.stream("/c3d/REF").data[0], [0.1, 0.2, 0.3], rtol=1e-6)
+
+
+def test_write_map_never_replaces_a_file_unasked(source, tmp_path, capsys):
+    mapfile = tmp_path / "map.toml"
+    mapfile.write_text("mine")
+    assert main(["import", str(source), "--write-map", str(mapfile)]) == 2
+    assert "exists (use --force" in capsys.readouterr().err and mapfile.read_text() == "mine"
+    assert main(["import", str(source), "--write-map", str(mapfile), "--force"]) == 0
+    assert load_map(mapfile)["format"] == "c3d"
+
+
+def test_list_of_a_format_without_describe_is_one_line(source, monkeypatch, capsys):
+    import pipeline.importers.c3d as module
+
+    monkeypatch.delattr(module, "describe")
+    assert main(["import", str(source), "--list"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["exocompat import: error: --list is not available for c3d yet"]
+
+
+def test_list_of_a_cut_file_is_one_line(source, capsys):
+    source.write_bytes(source.read_bytes()[:3000])
+    assert main(["import", str(source), "--list"]) == 1
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "emg.c3d" in err and "truncated" in err
+
+
+STREAMS = [
+    SourceStream(
+        'EMG "A"', "EMG", (SourceChannel("TD", "uV"), SourceChannel('x"y', "")), 2000.0, 10
+    ),
+    SourceStream("Port 0x01: probe s/n:123", "tool", (SourceChannel("Tx", "mm"),), 40.0, 5),
+]
+
+
+@pytest.mark.parametrize("fmt", ["xdf", "ndi-csv", "csv"])
+def test_maps_of_the_other_formats_load(fmt, tmp_path):
+    text = starting_map("src", fmt, STREAMS, ("TD",), ("SC",))
+    tomllib.loads(text)
+    path = tmp_path / "m.toml"
+    path.write_text(text, encoding="utf-8")
+    assert load_map(path)["format"] == fmt
+    assert 'x"y' in text and "Port 0x01: probe s/n:123" in text  # every channel named
