@@ -103,8 +103,8 @@ def imported(request, tmp_path_factory):
     with contextlib.redirect_stdout(out):
         code = main([*argv, "--out", str(study), "--allow-missing"])
     assert code == 0, out.getvalue()
-    rec = load_recording(study / "sub-01" / "sub-01_task-mvc-TD.mcap")
-    return name, Reference(src), rec, out.getvalue()
+    path = study / "sub-01" / "sub-01_task-mvc-TD.mcap"
+    return name, Reference(src), load_recording(path), out.getvalue(), path
 
 
 def _index(labels: list[str], label: str) -> int:
@@ -112,7 +112,7 @@ def _index(labels: list[str], label: str) -> int:
 
 
 def test_emg_in_volts_equals_both_readers(imported):
-    name, ref, rec, _ = imported
+    name, ref, rec, _, _ = imported
     muscles = EMG.get(name)
     if not muscles:
         assert "/emg/raw" not in rec.streams
@@ -133,7 +133,7 @@ def test_emg_in_volts_equals_both_readers(imported):
 
 
 def test_other_analogs_keep_their_units_and_values(imported):
-    name, ref, rec, _ = imported
+    name, ref, rec, _, _ = imported
     labels, units = ref.strings("ANALOG", "LABELS"), ref.strings("ANALOG", "UNITS")
     n = ref.analogs.shape[0]
     rest = [i for i in range(n) if labels[i] not in EMG.get(name, {}).values()]
@@ -152,7 +152,7 @@ def test_other_analogs_keep_their_units_and_values(imported):
 
 
 def test_markers_in_metres_and_model_outputs_in_their_units(imported):
-    name, ref, rec, _ = imported
+    name, ref, rec, _, _ = imported
     labels = ref.strings("POINT", "LABELS")[: ref.points.shape[1]]
     outputs = {}
     for group, unit_key in (("ANGLES", "ANGLE_UNITS"), ("FORCES", "FORCE_UNITS"), ("MOMENTS", "MOMENT_UNITS"), ("POWERS", "POWER_UNITS")):  # fmt: skip
@@ -176,10 +176,17 @@ def test_markers_in_metres_and_model_outputs_in_their_units(imported):
 
 
 def test_notes_name_what_was_handled(imported):
-    name, _, _, stdout = imported
+    name, _, _, stdout, _ = imported
     if name in NOTES:
         assert NOTES[name] in stdout
     assert "unmapped" not in stdout  # the written map routes every channel somewhere
+
+
+def test_inspect_reads_the_imported_foreign_file(imported, capsys):
+    name, _, rec, _, path = imported
+    assert main(["inspect", str(path)]) in (0, 1)  # 1: problems listed (e.g. missing points)
+    out = capsys.readouterr()
+    assert "Traceback" not in out.out + out.err and "/c3d/analogs" in out.out
 
 
 def test_list_shows_model_outputs_apart(capsys):

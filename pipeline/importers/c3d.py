@@ -229,7 +229,10 @@ def _analog_topic(f: C3DContent, rest: list[int], t: np.ndarray) -> Topic:
 
 def _points(f: C3DContent, cfg: dict, t0: float, part: Part) -> list[Topic]:
     """Markers (m) and, when the map asks, model outputs (own units) as ``/c3d/<label>``."""
-    if not f.point_labels or f.point_rate_hz <= 0 or f.n_frames == 0:
+    if not f.point_labels or f.n_frames == 0:
+        return []
+    if f.point_rate_hz <= 0:
+        part.unmapped.append(f"points (no POINT:RATE): {_shown(f.point_labels)}")
         return []
     markers = setting(cfg, "points", bool)
     outputs = _optional(cfg, "model_outputs", bool, False)
