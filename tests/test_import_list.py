@@ -103,3 +103,17 @@ def test_maps_of_the_other_formats_load(fmt, tmp_path):
     path.write_text(text, encoding="utf-8")
     assert load_map(path)["format"] == fmt
     assert 'x"y' in text and "Port 0x01: probe s/n:123" in text  # every channel named
+
+
+def test_map_states_a_channel_unit_for_every_analog(source, tmp_path):
+    from pipeline.importers.c3d import read_c3d
+    from pipeline.importers.common import maps_by_format
+
+    cfg = {**maps_by_format([])["c3d"], "analogs": True, "trigger_label": ""}
+    cfg["units"] = {"Spare": "uV", "EMG2 MD": "mV"}
+    part = read_c3d(source, cfg, ("TD", "MD"))
+    ref = ezc3d.c3d(str(source))["data"]["analogs"][0]
+    emg, rest = (t for t in part.topics if t.topic in ("/emg/raw", "/c3d/analogs"))
+    np.testing.assert_array_equal(emg.data[:, 1], np.float32(ref[1] * 1e-3))  # stated mV
+    assert rest.channels == ("Fx1", "Spare") and rest.units == ("N", "V")
+    np.testing.assert_array_equal(rest.data[:, 1], np.float32(ref[3] * 1e-6))

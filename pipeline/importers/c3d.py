@@ -182,16 +182,18 @@ def read_c3d(path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bo
             Topic("emg", "/emg/digital", "digital", ("trigger",), ("1",), rate, t, level[:, None])
         )
     rest = [i for i in range(len(f.analog_labels)) if i not in used]
+    stated = _table(cfg, "units")
+    units = [stated.get(lab, u) for lab, u in zip(f.analog_labels, f.analog_units, strict=True)]
     if rest and _optional(cfg, "analogs", bool, False):
-        part.topics.append(_analog_topic(f, rest, t))
+        part.topics.append(_analog_topic(f, rest, units, t))
     else:
         part.unmapped += [
-            f"analog channel {f.analog_labels[i]!r} ({f.analog_units[i] or 'no unit'})"
-            for i in rest
+            f"analog channel {f.analog_labels[i]!r} ({units[i] or 'no unit'})" for i in rest
         ]
     part.topics += _points(f, cfg, t0, part)
     if len(f.event_times_s):
         text = np.array(f.event_texts, dtype=object)[:, None]
+        events_s = f.event_times_s + (t0 - f.start_s)  # on the samples' clock when start_s moves it
         part.topics.append(
             Topic(
                 "c3d",
@@ -200,7 +202,7 @@ def read_c3d(path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bo
                 ("text",),
                 ("",),
                 None,
-                f.event_times_s,
+                events_s,
                 text,
             )
         )
@@ -215,16 +217,16 @@ def read_c3d(path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bo
     return part
 
 
-def _analog_topic(f: C3DContent, rest: list[int], t: np.ndarray) -> Topic:
-    """The analog channels no muscle or trigger uses, each in its own unit (voltages in V)."""
-    cols, units = [], []
+def _analog_topic(f: C3DContent, rest: list[int], units: list[str], t: np.ndarray) -> Topic:
+    """The analog channels ``rest`` (indices), each in its unit ``units[i]`` (voltages in V)."""
+    cols, out = [], []
     for i in rest:
-        factor = volts(f.analog_units[i])
+        factor = volts(units[i])
         cols.append(f.analogs[i] * (factor or 1.0))
-        units.append("V" if factor else f.analog_units[i])
+        out.append("V" if factor else units[i])
     data = as_float32(f.path, "ANALOG", np.column_stack(cols))
     names = tuple(f.analog_labels[i] for i in rest)
-    return Topic("c3d", "/c3d/analogs", "emg", names, tuple(units), f.analog_rate_hz, t, data)
+    return Topic("c3d", "/c3d/analogs", "emg", names, tuple(out), f.analog_rate_hz, t, data)
 
 
 def _points(f: C3DContent, cfg: dict, t0: float, part: Part) -> list[Topic]:
