@@ -55,7 +55,9 @@ def volts(unit: str) -> float | None:
     return UNIT_TO_V.get(unit.strip().lower())
 
 
-def _match(labels: Sequence[str], wanted: str) -> int | None:
+def match_label(labels: Sequence[str], wanted: str) -> int | None:
+    """Index of the first label equal to ``wanted`` or ending with it after a separator
+    (``"EMG1 TD"``, ``"R_TD"``, ``"Sensor.TD"`` for ``TD``); None when there is none."""
     for i, lab in enumerate(labels):
         text = lab.strip()
         if text == wanted or re.search(rf"(^|[\s_\-.:]){re.escape(wanted)}$", text):
@@ -119,7 +121,7 @@ def _emg(f: C3DContent, cfg: dict, muscles: Sequence[str], allow_missing: bool, 
         if m in labels:
             i = channels.named(labels[m], f"muscle {m}")
         else:
-            i = _match(f.analog_labels, m)
+            i = match_label(f.analog_labels, m)
         if i is None:
             if allow_missing:
                 part.notes.append(f"no analog channel for muscle {m}: left out (--allow-missing)")
@@ -168,7 +170,7 @@ def read_c3d(path: Path, cfg: dict, muscles: Sequence[str], *, allow_missing: bo
             Topic("emg", "/emg/raw", "emg", tuple(found), ("V",) * len(found), rate, t, data)
         )
     trigger = setting(cfg, "trigger_label", str)
-    i = _match(f.analog_labels, trigger) if trigger else None
+    i = match_label(f.analog_labels, trigger) if trigger else None
     if trigger and i is None and allow_missing and trigger not in f.ignored_analog_labels:
         part.notes.append(f"no analog channel {trigger!r} for the trigger: left out")
     elif trigger:

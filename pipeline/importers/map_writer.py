@@ -34,14 +34,14 @@ def _listed(path: str, fmt: str, streams: list[SourceStream]) -> list[str]:
 
 
 def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
-    from pipeline.importers.c3d import _match, volts
+    from pipeline.importers.c3d import match_label, volts
 
     analog = next((s for s in streams if s.name == "ANALOG"), None)
     labels = [c.label for c in analog.channels] if analog else []
     units = {c.label: c.unit for c in analog.channels} if analog else {}
     markers = sum(len(s.channels) for s in streams if s.kind == "points")
     outputs = [s for s in streams if s.kind == "model-output"]
-    trigger = _match(labels, "Trigger")
+    trigger = match_label(labels, "Trigger")
     out = [
         "[map]",
         'format = "c3d"',
@@ -59,7 +59,7 @@ def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
         f"[c3d.labels]                # muscle -> analog label (protocol muscles: {', '.join(muscles)})",
     ]
     for m in muscles:
-        i = _match(labels, m)
+        i = match_label(labels, m)
         if i is not None and volts(units[labels[i]]) is not None:
             out.append(f"{m} = {_q(labels[i])}   # matched by name ({units[labels[i]]})")
         else:
