@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
-REAL_DATA = SHARED / "real-data"
+# $EXOCOMPAT_REAL_DATA points elsewhere (a worktree whose sibling is not shared/)
+REAL_DATA = Path(os.environ.get("EXOCOMPAT_REAL_DATA") or SHARED / "real-data")
 
 
 @pytest.fixture

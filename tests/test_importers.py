@@ -45,8 +45,12 @@ def _chunk(tag: int, content: bytes) -> bytes:
     return b"\x08" + struct.pack("<Q", len(body)) + body
 
 
-def _info_xml(name, stype, channels, rate, fmt) -> bytes:
-    labels = "".join(f"<channel><label>{c}</label></channel>" for c in channels)
+def _info_xml(name, stype, channels, rate, fmt, units=None) -> bytes:
+    units = units or ("",) * len(channels)
+    labels = "".join(
+        f"<channel><label>{c}</label>" + (f"<unit>{u}</unit>" if u else "") + "</channel>"
+        for c, u in zip(channels, units, strict=True)
+    )
     return (
         f"<?xml version='1.0'?><info><name>{name}</name><type>{stype}</type>"
         f"<channel_count>{len(channels)}</channel_count><nominal_srate>{rate!r}</nominal_srate>"
@@ -56,11 +60,14 @@ def _info_xml(name, stype, channels, rate, fmt) -> bytes:
 
 
 def write_xdf(path: Path, streams: list[dict]) -> None:
-    """streams: name, type, channels, rate (0: irregular), format (double64, float32, string),
-    time_s (n,), data (n, c); optional clock [(time, offset)] measurements."""
+    """streams: name, type, channels, rate (0: irregular), format (double64, float32, int32,
+    string), time_s (n,), data (n, c); optional units (one per channel) and clock
+    [(time, offset)] measurements."""
     out = [b"XDF:", _chunk(1, b"<?xml version='1.0'?><info><version>1.0</version></info>")]
     for sid, s in enumerate(streams, start=1):
-        head = _info_xml(s["name"], s["type"], s["channels"], s["rate"], s["format"])
+        head = _info_xml(
+            s["name"], s["type"], s["channels"], s["rate"], s["format"], s.get("units")
+        )
         out.append(_chunk(2, struct.pack("<I", sid) + head))
     for sid, s in enumerate(streams, start=1):
         t = np.asarray(s["time_s"], dtype=np.float64)
@@ -68,10 +75,12 @@ def write_xdf(path: Path, streams: list[dict]) -> None:
             rows = []
             for i in range(i0, min(i0 + 500, len(t))):
                 if s["format"] == "string":
-                    raw = str(s["data"][i][0]).encode()
-                    vals = b"\x08" + struct.pack("<Q", len(raw)) + raw
+                    vals = b""
+                    for cell in s["data"][i]:
+                        raw = str(cell).encode()
+                        vals += b"\x08" + struct.pack("<Q", len(raw)) + raw
                 else:
-                    dtype = "<f8" if s["format"] == "double64" else "<f4"
+                    dtype = {"double64": "<f8", "int32": "<i4"}.get(s["format"], "<f4")
                     vals = np.asarray(s["data"][i], dtype=dtype).tobytes()
                 rows.append(b"\x08" + struct.pack("<d", t[i]) + vals)
             n = len(rows)
@@ -113,6 +122,7 @@ def _xdf_streams(rec, shift=None) -> list[dict]:
                 format=fmt,
                 time_s=time_s,
                 data=data,
+                units=s.units,
             )
         )
     return out

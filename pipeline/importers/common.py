@@ -47,6 +47,7 @@ class Topic:
     valid: (n,) bool, False where the device flagged the sample missing (None: all valid).
     rate_hz: nominal rate (Hz); None for event topics (trigger, marker).
     device: the device (key of the devices metadata) the topic came from.
+    sample_format: "float32" or "float64" (EMG stored without rounding, e.g. from XDF double64).
     """
 
     device: str
@@ -58,6 +59,7 @@ class Topic:
     time_s: np.ndarray
     data: np.ndarray
     valid: np.ndarray | None = None
+    sample_format: str = "float32"
 
 
 @dataclass
@@ -207,6 +209,13 @@ def write_trial(
         )
     if out_path.exists() and not overwrite:
         raise SourceError(f"{out_path}: exists (raw recordings are not replaced; use --force)")
+    for t in topics:  # the writer's check would be a traceback; name the source instead
+        bad = int(np.count_nonzero(~np.isfinite(np.asarray(t.time_s, dtype=np.float64))))
+        if bad:
+            raise SourceError(
+                f"{sources_of(parts, t)} [{t.topic}]: {bad} of {len(t.time_s)} time stamps "
+                "are not finite (NaN or inf)"
+            )
     starts = [float(t.time_s[0]) for t in topics if len(t.time_s)]
     t_min = min(starts) if starts else 0.0
     with atomic_path(out_path) as tmp:
@@ -218,6 +227,7 @@ def write_trial(
                     channels=t.channels,
                     units=t.units,
                     nominal_rate_hz=t.rate_hz,
+                    sample_format=t.sample_format,
                 )
             w.write_streams(
                 {
@@ -231,6 +241,11 @@ def write_trial(
                 }
             )
     return topics
+
+
+def sources_of(parts: Sequence[Part], topic: Topic) -> str:
+    """The source file(s) that provide ``topic`` (for an error line)."""
+    return ", ".join(str(p.source) for p in parts if any(t is topic for t in p.topics)) or "import"
 
 
 def read_csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:

@@ -5,7 +5,19 @@ resets handled (``handle_clock_resets``) and, as the live LSL inlet does, de-jit
 every stream's times are then on the recording host's LSL clock. Streams are routed by LSL type
 and channel labels with ``pipeline.acquisition.lsl.route``, the live LSL device's own routing, so
 a live recording and an import of the same session agree. String-marker streams become
-``marker`` topics (``/markers/<stream name>``); empty streams are reported, not fatal.
+``marker`` topics, one per channel (``/markers/<stream name>`` for a one-channel stream,
+``/markers/<stream name>-<channel label>`` for each channel of a wider one); empty streams are
+reported, not fatal.
+
+Each channel's ``<unit>`` is read. An EMG stream's units must be V, mV or µV (scaled to V); counts,
+another unit or none is refused unless the map gives ``[xdf.streams."<name>"] scale`` (the factor
+to V). Other streams keep the units the file states. double64, int32 and int64 channels are
+stored as float64 (float32 would round them); float32, int16 and int8 as float32. Time stamps
+must be finite (a NaN stamp is refused, naming the stream).
+
+Per LSL stream the device gets ``lsl_streams[<name>]``: its channel format, the nominal rate, the
+rate pyxdf's de-jittering fits (``dejittered_rate_hz``, None with ``dejitter = false``) and the
+rate measured from the time stamps as recorded, (n − 1) / (last − first) (``measured_rate_hz``).
 
 Each device gets ``clock_offset_residual_s``: the RMS residual (s) of a straight line through
 each clock segment's offset measurements (the measurements pyxdf's synchronisation fits), the
@@ -30,14 +42,65 @@ def _first(info: dict, key: str, default: str = "") -> str:
     return str(value[0] if value[0] is not None else default)
 
 
-def _labels(info: dict, n: int) -> list[str]:
-    """Channel labels from the stream description (empty unless every channel has one)."""
+#: Voltage units an EMG channel may state, and the factor to V.
+VOLT_SCALE = {"V": 1.0, "mV": 1e-3, "µV": 1e-6, "μV": 1e-6, "uV": 1e-6}
+#: XDF channel formats float32 cannot hold exactly: stored as float64.
+FLOAT64_FORMATS = ("double64", "int32", "int64")
+
+
+def _desc_channels(info: dict) -> list:
     try:
-        chans = info["desc"][0]["channels"][0]["channel"]
-        out = [str(c["label"][0]) for c in chans]
+        return list(info["desc"][0]["channels"][0]["channel"])
     except (KeyError, IndexError, TypeError):
         return []
+
+
+def _channel_field(chan, key: str) -> str:
+    try:
+        value = chan[key][0]
+    except (KeyError, IndexError, TypeError):
+        return ""
+    return str(value).strip() if value is not None else ""
+
+
+def _labels(info: dict, n: int) -> list[str]:
+    """Channel labels from the stream description (empty unless every channel has one)."""
+    out = [_channel_field(c, "label") for c in _desc_channels(info)]
     return out if len(out) == n and all(out) else []
+
+
+def channel_units(info: dict, n: int) -> list[str]:
+    """(n,) the ``<unit>`` of each channel as the file states it ("" where it states none)."""
+    out = [_channel_field(c, "unit") for c in _desc_channels(info)]
+    return out if len(out) == n else [""] * n
+
+
+def emg_scale(units: list[str], over: dict, what: str, path: Path) -> np.ndarray:
+    """(n,) factor to V of each channel of an EMG stream; SourceError for a non-voltage unit.
+
+    over: the map's ``[xdf.streams."<name>"]`` table; its ``scale`` (a number, to V) wins.
+    """
+    if "scale" in over:
+        scale = over["scale"]
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
+            raise source_error(path, f"{what}: map scale must be a positive number, got {scale!r}")
+        return np.full(len(units), float(scale))
+    bad = [u for u in units if u not in VOLT_SCALE]
+    if bad:
+        raise source_error(
+            path,
+            f"{what}: routed as EMG but a channel's unit is {bad[0] or 'not given'!r} "
+            '(not V, mV or µV); give [xdf.streams."<name>"] scale = <factor to V> in a map',
+        )
+    return np.array([VOLT_SCALE[u] for u in units])
+
+
+def measured_rate_hz(stamps: np.ndarray) -> float | None:
+    """(n − 1) / (last − first) of time stamps (s) as recorded; None for fewer than 2 or a
+    non-increasing span."""
+    if len(stamps) < 2 or not stamps[-1] > stamps[0]:
+        return None
+    return float((len(stamps) - 1) / (stamps[-1] - stamps[0]))
 
 
 def offset_residual_s(clock_times, clock_values, reset_jump_s: float) -> float:
@@ -87,12 +150,8 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "-" for c in name) or "stream"
 
 
-def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
-    """The streams of one XDF file as a Part (see the module docstring); cfg: the xdf map."""
-    pyxdf = import_driver("pyxdf", "xdf", "xdf", "pyxdf (XDF reader)")
-    dejitter = setting(cfg, "dejitter", bool)
-    reset_jump_s = float(setting(cfg, "clock_reset_jump_s", (int, float)))
-    overrides = cfg.get("streams", {})
+def _load(pyxdf, path: Path, dejitter: bool) -> list[dict]:
+    """pyxdf's streams of ``path`` (clocks synchronised, resets handled); SourceError if broken."""
     with _pyxdf_log() as log:
         try:
             streams, _ = pyxdf.load_xdf(
@@ -108,6 +167,30 @@ def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
     errors = [r.getMessage() for r in log if r.levelno >= logging.ERROR]
     if errors:
         raise source_error(path, f"truncated or corrupt XDF file ({errors[0]})")
+    return streams
+
+
+def _stream_id(s: dict):
+    return s["info"].get("stream_id", id(s))
+
+
+def _marker_topics(name: str, n: int, info: dict) -> list[str]:
+    """One marker topic per channel: /markers/<name>, or /markers/<name>-<label> when n > 1."""
+    if n <= 1:
+        return [f"/markers/{_safe(name)}"]
+    labels = _labels(info, n) or [f"ch{j + 1}" for j in range(n)]
+    return [f"/markers/{_safe(name)}-{_safe(label)}" for label in labels]
+
+
+def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
+    """The streams of one XDF file as a Part (see the module docstring); cfg: the xdf map."""
+    pyxdf = import_driver("pyxdf", "xdf", "xdf", "pyxdf (XDF reader)")
+    dejitter = setting(cfg, "dejitter", bool)
+    reset_jump_s = float(setting(cfg, "clock_reset_jump_s", (int, float)))
+    overrides = cfg.get("streams", {})
+    raw = _load(pyxdf, path, False)  # the time stamps as recorded: the measured rate
+    streams = _load(pyxdf, path, True) if dejitter else raw
+    raw_stamps = {_stream_id(s): np.asarray(s["time_stamps"], dtype=np.float64) for s in raw}
     part = Part(path, "xdf")
     for s in streams:
         info = s["info"]
@@ -124,6 +207,12 @@ def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
         if len(stamps) == 0:
             part.notes.append(f"{what}: empty stream, nothing imported")
             continue
+        bad = int(np.count_nonzero(~np.isfinite(raw_stamps.get(_stream_id(s), stamps))))
+        bad = bad or int(np.count_nonzero(~np.isfinite(stamps)))
+        if bad:
+            raise source_error(
+                path, f"{bad} of {len(stamps)} time stamps are not finite (NaN or inf)", name
+            )
         residual = offset_residual_s(s["clock_times"], s["clock_values"], reset_jump_s)
         extra = {
             "clock": "LSL local_clock of the recording host (LabRecorder clock offsets applied)",
@@ -132,17 +221,29 @@ def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
             "hostname": _first(info, "hostname"),
         }
         if fmt == "string":
-            texts = np.array([str(x[0]) for x in s["time_series"]], dtype=object)[:, None]
-            topic = f"/markers/{_safe(name)}"
             dev = f"lsl-{_safe(name)}"
-            part.topics.append(Topic(dev, topic, "marker", ("text",), ("",), None, stamps, texts))
+            for j, topic in enumerate(_marker_topics(name, n, info)):
+                texts = np.array([str(x[j]) for x in s["time_series"]], dtype=object)[:, None]
+                part.topics.append(
+                    Topic(dev, topic, "marker", ("text",), ("",), None, stamps, texts)
+                )
             part.devices[dev] = {"model": f"LSL {stype or 'stream'} '{name}'", **extra}
             part.devices[dev]["serial"] = _first(info, "source_id") or _first(info, "uid")
             continue
         device, (topic, kind, chans, units) = route(
             over.get("type", stype), name, n, _labels(info, n), muscles
         )
+        stated = channel_units(info, n)
         values = np.asarray(s["time_series"], dtype=np.float64).reshape(len(stamps), n)
+        if kind == "emg" and topic == "/emg/raw":
+            values = values * emg_scale(stated, over, what, path)[None, :]
+        elif topic.startswith("/lsl/"):
+            units = tuple(stated)  # no exocompat meaning: keep what the file says
+        elif any(u and u != want for u, want in zip(stated, units, strict=True)):
+            got = ", ".join(u or "-" for u in stated)
+            raise source_error(
+                path, f"{what}: routed to {topic} in {', '.join(units)} but states {got}"
+            )
         if kind == "trigger":
             rate_hz = None
         elif rate > 0:
@@ -153,9 +254,22 @@ def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
         if topic.startswith("/lsl/"):
             part.unmapped.append(f"{what}: no exocompat topic for its type; kept as {topic}")
         valid = np.all(np.isfinite(values), axis=1)  # XDF has no missing flag: NaN marks one
-        part.topics.append(Topic(device, topic, kind, chans, units, rate_hz, stamps, values, valid))
+        sample = "float64" if kind == "emg" and fmt in FLOAT64_FORMATS else "float32"
+        part.topics.append(
+            Topic(device, topic, kind, chans, units, rate_hz, stamps, values, valid, sample)
+        )
+        rates = {
+            "topic": topic,
+            "channel_format": fmt,
+            "nominal_rate_hz": rate,
+            "dejittered_rate_hz": float(info["effective_srate"]) if dejitter else None,
+            "measured_rate_hz": measured_rate_hz(raw_stamps.get(_stream_id(s), stamps)),
+        }
         dev = part.devices.setdefault(device, {"model": f"LSL {stype or 'stream'}", **extra})
         dev["serial"] = _first(info, "source_id") or _first(info, "uid")
         dev["nominal_rate_hz"] = rate
+        dev["dejittered_rate_hz"] = rates["dejittered_rate_hz"]
+        dev["measured_rate_hz"] = rates["measured_rate_hz"]
+        dev.setdefault("lsl_streams", {})[name] = rates
         dev["clock_offset_residual_s"] = max(dev["clock_offset_residual_s"], residual)
     return part

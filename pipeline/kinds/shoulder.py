@@ -77,7 +77,12 @@ def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
         return (emg.raw_topic,)
     topics = tuple(aurora.topic(s) for s in aurora.sensors) + (emg.raw_topic,)
     if trial.condition in protocol.robot_conditions:
-        topics += (robot.joints_topic, robot.trigger_topic, emg.digital_topic)
+        topics += (robot.joints_topic,)
+        # The robot-EMG link reads the wired trigger unless it is `common-clock` (as
+        # analysis._task_clocks does): then neither trigger topic is needed.
+        emg_link = [k for k in protocol.sync.links_for(trial.condition) if k.target == "emg"]
+        if not emg_link or emg_link[0].method != "common-clock":
+            topics += (robot.trigger_topic, emg.digital_topic)
     return topics
 
 

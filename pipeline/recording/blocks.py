@@ -24,6 +24,7 @@ from pipeline.recording.schema import (
     F_T0,
     F_TIME,
     F_VALUES,
+    F_VALUES64,
     FIRST_COLUMN,
     MESSAGE_CLASSES,
     KindSpec,
@@ -123,6 +124,7 @@ def _layout(buf: bytes, start: int, length: int, spec: KindSpec, c: int) -> _Lay
     names: list[str] = []
     structural = np.ones(length, dtype=bool)
     columns = spec.layout == "columns"
+    values_field = F_VALUES64 if spec.layout == "float64" else F_VALUES
     period = 0.0
     for f, wt, a, n in wire.scan(buf, start, start + length):
         rel = a - start
@@ -139,7 +141,7 @@ def _layout(buf: bytes, start: int, length: int, spec: KindSpec, c: int) -> _Lay
             continue  # names stay structural: every block must carry the same ones
         elif f == F_TIME or f == F_MISSING or (columns and FIRST_COLUMN <= f < FIRST_COLUMN + c):
             key = {F_TIME: "time", F_MISSING: "missing"}.get(f, ("col", f - FIRST_COLUMN))
-        elif f == F_VALUES and not columns:
+        elif f == values_field and not columns:
             key = "values"
         else:
             continue  # a field this version does not know: keep it structural, ignore it
@@ -156,7 +158,7 @@ def _layout(buf: bytes, start: int, length: int, spec: KindSpec, c: int) -> _Lay
             raise _Slow
         k = nbytes // 8
     else:
-        itemsize = 4 if spec.layout == "float32" else 1
+        itemsize = {"float32": 4, "float64": 8}.get(spec.layout, 1)
         nbytes = fields.get("values", (0, 0))[1]
         if nbytes % (itemsize * c):
             raise _Slow
@@ -218,6 +220,8 @@ def _extract(u8, mv, members: np.ndarray, lay: _Layout, spec: KindSpec, c: int) 
         data = np.stack([field(("col", j), "<f8") for j in range(c)], axis=-1)
     elif spec.layout == "float32":
         data = field("values", "<f4").reshape(m, k, c)
+    elif spec.layout == "float64":
+        data = field("values", "<f8").reshape(m, k, c)
     else:
         raw = field("values", "u1")
         if raw.size and raw.max() > 1:
@@ -239,8 +243,9 @@ def _decode_one(payload: bytes, spec: KindSpec, c: int) -> Group | None:
         if len({col.size for col in cols}) != 1:
             return None
         data = np.stack(cols, axis=-1).astype(np.float64)
-    elif spec.layout == "float32":
-        flat = np.asarray(msg.samples, dtype=np.float32)
+    elif spec.layout in ("float32", "float64"):
+        values = msg.samples if spec.layout == "float32" else msg.samples_f64
+        flat = np.asarray(values, dtype=np.float32 if spec.layout == "float32" else np.float64)
         if flat.size % c:
             return None
         data = flat.reshape(-1, c)

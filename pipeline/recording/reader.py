@@ -21,6 +21,7 @@ from pipeline.recording import wire
 from pipeline.recording.blocks import ImplausibleSequence, decode_blocks, time_problems
 from pipeline.recording.mcapscan import Channel, Scan, Schema, read_bytes, scan_file
 from pipeline.recording.schema import (
+    EMG_FLOAT64,
     F_EVENT_LEVEL,
     F_EVENT_TIME,
     F_SEQUENCE,
@@ -108,6 +109,11 @@ def _decode_channel(
     kind = ch.metadata.get("kind", spec.kind)
     if KIND_SPECS.get(kind) is not spec:
         raise _Unsupported(f"kind {kind!r} does not match schema {schema.name!r}")
+    sample_format = ch.metadata.get("sample_format", "float32")
+    if sample_format == "float64" and kind == "emg":
+        spec = EMG_FLOAT64
+    elif sample_format != "float32":
+        raise _Unsupported(f"sample_format {sample_format!r} is not one this reader knows")
     starts, stops = scan.messages.get(ch.id, ([], []))
     channels = _json_tuple(ch.metadata.get("channels")) or spec.channels
     units = _json_tuple(ch.metadata.get("units"))

@@ -42,8 +42,8 @@ MARKER_UNITS = ("",)
 F_SEQUENCE, F_T0, F_PERIOD, F_TIME, F_MISSING = 1, 2, 3, 4, 5
 # Named-column kinds: column j is field FIRST_COLUMN + j (packed doubles).
 FIRST_COLUMN = 8
-# Channel-array kinds (emg, digital): names and sample-major values.
-F_NAMES, F_VALUES = 8, 9
+# Channel-array kinds (emg, digital): names and sample-major values; float64 EMG values.
+F_NAMES, F_VALUES, F_VALUES64 = 8, 9, 10
 # TriggerEvent fields.
 F_EVENT_TIME, F_EVENT_LEVEL = 2, 3
 # MarkerEvent fields (sequence and time as in TriggerEvent).
@@ -57,7 +57,8 @@ class KindSpec:
     message: full protobuf message name (the MCAP schema name).
     layout: "columns" (one packed double field per fixed channel), "float32" (EMG),
     "levels" (packed varint 0/1), "event" (one message per event) or "text" (one string marker
-    per message).
+    per message). An EMG channel whose metadata says ``sample_format`` "float64" is read with
+    ``EMG_FLOAT64`` (layout "float64": the ``samples_f64`` field).
     channels, units: fixed channel names and default units (None: chosen by the writer).
     """
 
@@ -79,6 +80,10 @@ KIND_SPECS = {
     "marker": KindSpec("marker", f"{PACKAGE}.MarkerEvent", "text", MARKER_CHANNELS, MARKER_UNITS),
 }
 SPEC_BY_MESSAGE = {spec.message: spec for spec in KIND_SPECS.values()}
+#: An EMG stream stored as float64 (an imported double64 / int32 source), same message.
+EMG_FLOAT64 = KindSpec("emg", f"{PACKAGE}.EmgBlock", "float64", None, None)
+#: Sample formats of a channel's ``sample_format`` metadata (absent: the kind's own layout).
+SAMPLE_FORMATS = ("float32", "float64")
 
 #: Python classes of the compiled messages, by full name (used by the slow decoding path).
 MESSAGE_CLASSES = {

@@ -36,9 +36,11 @@ from pipeline.recording.schema import (
     F_T0,
     F_TIME,
     F_VALUES,
+    F_VALUES64,
     FIRST_COLUMN,
     FORMAT,
     KIND_SPECS,
+    SAMPLE_FORMATS,
     file_descriptor_set,
 )
 
@@ -136,6 +138,7 @@ class RecordingWriter:
         channels: Iterable[str] | None = None,
         units: Iterable[str] | None = None,
         nominal_rate_hz: float | None = None,
+        sample_format: str = "float32",
     ) -> None:
         """Register a topic.
 
@@ -146,6 +149,9 @@ class RecordingWriter:
         units: one unit string per channel; None takes the kind's defaults where it has them.
         nominal_rate_hz: the device's nominal rate (Hz); required except for events (trigger,
             marker).
+        sample_format: "float32" (the EMG default) or "float64" (EMG only: an imported source
+            whose values float32 would round, e.g. XDF double64 or int32). float64 is recorded
+            as the channel metadata ``sample_format`` and written to ``samples_f64``.
         """
         self._check_open()
         if topic in self._streams:
@@ -167,6 +173,9 @@ class RecordingWriter:
             raise ValueError(f"{topic}: kind {kind!r} needs one unit per channel")
         if len(unit_t) != len(chans):
             raise ValueError(f"{topic}: {len(chans)} channels but {len(unit_t)} units")
+        if sample_format not in SAMPLE_FORMATS or (sample_format == "float64" and kind != "emg"):
+            raise ValueError(f"{topic}: sample_format {sample_format!r} (float64 is for emg only)")
+        layout = "float64" if sample_format == "float64" else spec.layout
         if spec.layout in ("event", "text"):
             rate = None
             block_samples = 1
@@ -189,20 +198,22 @@ class RecordingWriter:
                 "units": json.dumps(list(unit_t)),
                 "nominal_rate_hz": "" if rate is None else repr(rate),
                 "block_samples": str(block_samples),
+                # only when not the default, so that float32 recordings stay byte-identical
+                **({"sample_format": sample_format} if layout == "float64" else {}),
             },
         )
         names = b"".join(wire.string_field(F_NAMES, c) for c in chans)
         self._streams[topic] = _StreamState(
             topic=topic,
             kind=kind,
-            layout=spec.layout,
+            layout=layout,
             channel_id=channel_id,
             channels=chans,
             units=unit_t,
             nominal_rate_hz=rate,
             period_s=0.0 if rate is None else 1.0 / rate,
             block_samples=block_samples,
-            names_field=names if spec.layout in ("float32", "levels") else b"",
+            names_field=names if layout in ("float32", "float64", "levels") else b"",
         )
 
     def write_block(
@@ -399,6 +410,9 @@ def _encode_block(st: _StreamState, sequence: int, t, d, v) -> bytes:
     elif st.layout == "float32":
         parts.append(st.names_field)
         parts.append(wire.bytes_field(F_VALUES, wire.packed_f32(d)))
+    elif st.layout == "float64":
+        parts.append(st.names_field)
+        parts.append(wire.bytes_field(F_VALUES64, wire.packed_f64(d)))
     else:  # levels
         parts.append(st.names_field)
         parts.append(wire.bytes_field(F_VALUES, wire.packed_small_varints(d)))
