@@ -269,3 +269,93 @@ def test_one_clock_study_imports_without_allow_missing(tmp_path, capsys):
     assert main([*argv, "--out", str(study)]) == 0
     rec = load_recording(study / "sub-01" / "sub-01_cond-locked_task-abd-frontal.mcap")
     assert "/robot/trigger" not in rec.streams and "/robot/joints" in rec.streams
+
+
+# -- NDI Track's own layout ------------------------------------------------------------------
+
+SENTINEL_TEXT = "-3.697314E28"
+
+
+def _ndi_track_csv(path: Path) -> dict:
+    """An NDI Track export built from the layout's facts: Tools, then per tool ``Port 0x0N:
+    <tool> s/n:<serial>``, Frame, Time [sec], Face, State, Q0..Qz, Tx..Tz, Error, Markers and per
+    marker State, Tx, Ty, Tz; three tools side by side, two markers each; frames 2 and 3 of the
+    second tool are Missing / Too Few Markers with the sentinel in every numeric cell.
+    Returns {tool cell: [(time, ok, (tx, ty, tz mm, q0, qx, qy, qz, error))]} as written."""
+    tools = ["Port 0x01: 8700339 s/n:3A1B", "Port 0x02: probe s/n:77F0", "Port 0x0A: spare s/n:1"]
+    group = ["Frame", "Time [sec]", "Face", "State", "Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz"]
+    group += ["Error", "Markers"] + ["State", "Tx", "Ty", "Tz"] * 2
+    header = ["Tools"] + [c for tool in tools for c in [tool, *group]]
+    truth: dict[str, list] = {t: [] for t in tools}
+    lines = [",".join(header)]
+    for frame in range(1, 6):
+        row = [str(len(tools))]
+        for k, tool in enumerate(tools):
+            t = 10.0 + frame * 0.025
+            bad = k == 1 and frame in (2, 3)
+            state = ("Missing" if frame == 2 else "Too Few Markers") if bad else "OK"
+            pose = (100.0 + frame, -50.5 * (k + 1), 250.25, 0.5, 0.5, -0.5, 0.5, 0.13 + k / 100)
+            nums = [SENTINEL_TEXT] * 8 if bad else [repr(v) for v in (*pose[3:7], *pose[:3])]
+            if not bad:
+                nums.append(repr(pose[7]))
+            markers = ["OK", "1.5", "2.5", "3.5", "OK", SENTINEL_TEXT, "0", "0"]
+            row += [tool, str(frame), repr(t), "0", state, *nums, "2", *markers]
+            truth[tool].append((t, not bad, pose))
+        lines.append(",".join(row))
+    path.write_text("\n".join(lines) + "\n")
+    return truth
+
+
+def test_ndi_track_layout_every_tool_and_the_sentinel(tmp_path):
+    from pipeline.importers.ndi_csv import read_ndi_csv
+
+    src = tmp_path / "track.csv"
+    truth = _ndi_track_csv(src)
+    cfg = {**maps_by_format([])["ndi-csv"], "tools": {"8700339": "SC", "2": "UA"}}
+    part = read_ndi_csv(src, cfg, ("SC", "UA", "AM"))
+    by = {t.topic: t for t in part.topics}
+    assert set(by) == {"/aurora/SC", "/aurora/UA"}
+    for topic, tool in (("/aurora/SC", 0), ("/aurora/UA", 1)):
+        rows = truth[list(truth)[tool]]
+        got = by[topic]
+        assert got.time_s.tolist() == [r[0] for r in rows]
+        assert got.valid.tolist() == [r[1] for r in rows]
+        for i, (_, ok, pose) in enumerate(rows):
+            if ok:
+                want = [pose[0] / 1e3, pose[1] / 1e3, pose[2] / 1e3, *pose[3:]]
+                np.testing.assert_allclose(got.data[i], want, rtol=1e-15)
+            else:  # the sentinel is never a position
+                assert np.isnan(got.data[i, :7]).all()
+    assert np.nanmax(np.abs(by["/aurora/UA"].data)) < 1.0
+    assert part.unmapped == ["tool 'Port 0x0A: spare s/n:1': not in [ndi-csv.tools]"]
+    assert part.devices["aurora"]["tools"] == {
+        "Port 0x01: 8700339 s/n:3A1B": "SC",
+        "Port 0x02: probe s/n:77F0": "UA",
+    }
+
+
+def test_ndi_sentinel_in_an_ok_row_is_missing(tmp_path):
+    """ToolBox layout, state OK but a sentinel in one position cell: missing, not -3.7e25 m."""
+    from pipeline.importers.ndi_csv import read_ndi_csv
+
+    src = tmp_path / "tools.csv"
+    src.write_text(
+        "Port,Frame,Timestamp,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error\n"
+        "1,1,0.0,OK,1,0,0,0,10,20,30,0.1\n"
+        f"1,2,0.025,OK,1,0,0,0,{SENTINEL_TEXT},20,30,0.1\n"
+    )
+    (sc,) = read_ndi_csv(src, maps_by_format([])["ndi-csv"], ("SC",)).topics
+    assert sc.valid.tolist() == [True, False] and np.isnan(sc.data[1, 0])
+
+
+def test_ndi_describe_lists_every_tool(tmp_path):
+    from pipeline.importers.ndi_csv import describe
+
+    src = tmp_path / "track.csv"
+    truth = _ndi_track_csv(src)
+    streams = describe(src)
+    assert [s.name for s in streams] == list(truth)
+    assert [s.n_samples for s in streams] == [5, 5, 5]
+    assert streams[1].notes == ("2 of 5 frames missing (state or sentinel)",)
+    assert [c.label for c in streams[0].channels][:3] == ["x", "y", "z"]
+    assert streams[0].channels[0].unit == "mm" and streams[0].rate_hz == 40.0

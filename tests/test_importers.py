@@ -227,7 +227,7 @@ def test_ndi_csv_map_settings(tmp_path):
     assert ua.topic == "/aurora/UA" and ua.valid.tolist() == [True, False, False]
     assert ua.data[0].tolist() == [0.1, 0.2, 0.3, 1.0, 0.0, 0.0, 0.0, 0.12]  # m; error in mm
     assert np.allclose(ua.time_s, np.array([10, 11, 12]) / 40.0)  # frame / frame_rate_hz
-    assert part.unmapped == ["tool on port '7': not in [ndi-csv.tools]"]
+    assert part.unmapped == ["tool 'other (port 7)': not in [ndi-csv.tools]"]
     metres = read_ndi_csv(src, {**cfg, "position_unit": "m"}, ("UA",))
     assert metres.topics[0].data[0, :3].tolist() == [100.0, 200.0, 300.0]
 

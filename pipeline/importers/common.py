@@ -199,6 +199,13 @@ def write_trial(
     from pipeline.recording.writer import RecordingWriter
 
     topics, devices = merge(parts)
+    if not topics:  # even with --allow-missing: an empty recording is lost data, not a trial
+        sources = ", ".join(str(p.source) for p in parts)
+        unmapped = sum(len(p.unmapped) for p in parts)
+        raise SourceError(
+            f"{sources}: no topic found for {out_path.name} ({unmapped} unmapped "
+            "stream(s) or column(s)); check the map file (--map) or the format (--format)"
+        )
     have = {t.topic for t in topics}
     missing = [t for t in required if t not in have]
     if missing:
