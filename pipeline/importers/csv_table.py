@@ -6,22 +6,83 @@ the recording's unit (e.g. deg to rad). Time comes from ``time_column`` (s) or, 
 empty, from ``start_s`` and ``rate_hz``. A file provides every topic whose columns it has; a
 file with only some of a topic's columns is an error naming the missing one. Trigger topics take
 one event per row (time, level). Columns no topic uses are listed as unmapped.
+
+The header row is ``header_row`` (its line number in the file) when the map gives it, else the
+first row that holds every column of one of the map's topics, so a preamble (a date, a device
+line) above the header is skipped; data rows are those after it. ``describe`` lists a file's
+columns without a map (see ``find_table``).
 """
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.importers.common import Part, Topic, read_csv_rows, setting, source_error
+from pipeline.importers.common import Part, Topic, setting, source_error
+from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
 
 _DEFAULT_UNITS = {"emg": "V", "digital": "1"}
 
 
-def _column(path: Path, rows: list[list[str]], j: int, name: str) -> np.ndarray:
+def read_lines(path: Path) -> list[tuple[int, list[str]]]:
+    """(line number, stripped cells) of every non-empty row; SourceError if unreadable."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise source_error(path, f"cannot read as CSV ({exc})") from None
+    return [(n, r) for n, r in rows if any(r)]
+
+
+def _numeric(cells: list[str]) -> bool:
+    try:
+        [float(c) for c in cells if c]
+    except ValueError:
+        return False
+    return any(cells)
+
+
+def find_table(lines: list[tuple[int, list[str]]]) -> tuple[int, list[str]] | None:
+    """(line number, cells) of the header a map-less reader would take: the row with the most
+    cells (the last on ties) above the first three numeric rows of equal length, where ``#``
+    lines are comments; None when no row above the data holds a name."""
+    lines = [(n, r) for n, r in lines if not r[0].startswith("#")]
+    for i in range(len(lines)):
+        block = [r for _, r in lines[i : i + 3]]
+        if all(_numeric(r) and len(r) == len(block[0]) for r in block):
+            above = lines[:i]
+            if not above:
+                return None
+            best = max(range(len(above)), key=lambda k: (sum(map(bool, above[k][1])), k))
+            return above[best]
+    return None
+
+
+def _header(path: Path, cfg: dict, lines) -> int:
+    """Index in ``lines`` of the header row (see the module docstring)."""
+    if "header_row" in cfg:
+        line = cfg["header_row"]
+        if isinstance(line, bool) or not isinstance(line, int) or line < 1:
+            raise source_error(cfg["path"], f"csv.header_row: a line number >= 1, got {line!r}")
+        for i, (n, _) in enumerate(lines):
+            if n == line:
+                return i
+        raise source_error(path, f"header_row {line}: no such non-empty line")
+    wanted = [
+        {str(c) for c in spec.get("columns", {}).values()} for spec in setting(cfg, "topics", list)
+    ]
+    for i, (_, cells) in enumerate(lines):
+        if any(w and w <= set(cells) for w in wanted):
+            return i
+    return 0
+
+
+def _column(path: Path, rows: list[list[str]], j: int, name: str, lines: list[int]) -> np.ndarray:
     out = np.empty(len(rows))
     for i, row in enumerate(rows):
         text = row[j].strip() if j < len(row) else ""
@@ -29,12 +90,14 @@ def _column(path: Path, rows: list[list[str]], j: int, name: str) -> np.ndarray:
             out[i] = float(text) if text else np.nan
         except ValueError:
             raise source_error(
-                path, f"line {i + 2}: {text!r} is not a number", stream=name
+                path, f"line {lines[i]}: {text!r} is not a number", stream=name
             ) from None
     return out
 
 
-def _topic(path: Path, spec: dict, header: list[str], rows, used: set[str]) -> Topic | None:
+def _topic(
+    path: Path, spec: dict, header: list[str], rows, lines: list[int], used: set[str]
+) -> Topic | None:
     """The topic ``spec`` from this file, None when the file has none of its columns."""
     name = setting(spec, "topic", str)
     kind = setting(spec, "kind", str)
@@ -55,7 +118,10 @@ def _topic(path: Path, spec: dict, header: list[str], rows, used: set[str]) -> T
         )
     scale = {str(k): float(v) for k, v in spec.get("scale", {}).items()}
     data = np.column_stack(
-        [_column(path, rows, header.index(columns[c]), name) * scale.get(c, 1.0) for c in chans]
+        [
+            _column(path, rows, header.index(columns[c]), name, lines) * scale.get(c, 1.0)
+            for c in chans
+        ]
     )
     used.update(columns.values())
     time_col = str(spec.get("time_column", ""))
@@ -63,7 +129,7 @@ def _topic(path: Path, spec: dict, header: list[str], rows, used: set[str]) -> T
     if time_col:
         if time_col not in header:
             raise source_error(path, f"missing time column {time_col!r}", stream=name)
-        t = _column(path, rows, header.index(time_col), name)
+        t = _column(path, rows, header.index(time_col), name, lines)
         used.add(time_col)
     elif rate:
         t = regular_times(float(spec.get("start_s", 0.0)), rate, len(rows))
@@ -77,16 +143,25 @@ def _topic(path: Path, spec: dict, header: list[str], rows, used: set[str]) -> T
         return Topic(device, name, kind, chans, units, None, t, data)
     if rate is None:
         raise source_error(spec["path"], f"csv.topics {name}: rate_hz (nominal rate) is required")
-    return Topic(device, name, kind, chans, units, rate, t, data, valid)
+    # a text cell is exact in float64, float32 would round it (EMG is float32 by default)
+    sample = "float64" if kind == "emg" else "float32"
+    return Topic(device, name, kind, chans, units, rate, t, data, valid, sample)
 
 
 def read_csv(path: Path, cfg: dict) -> Part:
     """Every mapped topic one CSV file has, as a Part; cfg: the csv map."""
-    header, rows = read_csv_rows(path)
+    lines = read_lines(path)
+    at = _header(path, cfg, lines)
+    if len(lines) < at + 2:
+        raise source_error(path, "no data rows")
+    header = lines[at][1]
+    rows = [r for _, r in lines[at + 1 :]]
+    numbers = [n for n, _ in lines[at + 1 :]]
     part = Part(path, "csv")
     used: set[str] = set()
     for spec in setting(cfg, "topics", list):
-        topic = _topic(path, {"path": cfg["path"], "format": "csv", **spec}, header, rows, used)
+        spec = {"path": cfg["path"], "format": "csv", **spec}
+        topic = _topic(path, spec, header, rows, numbers, used)
         if topic is None:
             continue
         part.topics.append(topic)
@@ -94,5 +169,23 @@ def read_csv(path: Path, cfg: dict) -> Part:
             topic.device, {"model": str(spec.get("model", f"CSV {topic.device}")), "serial": "csv"}
         )
         dev["nominal_rate_hz"] = topic.rate_hz or dev.get("nominal_rate_hz", 0.0)
-    part.unmapped += [f"column {h!r}" for h in header if h not in used]
+    part.unmapped += [f"column {h!r}" for h in header if h and h not in used]
     return part
+
+
+def describe(path: Path) -> list[SourceStream]:
+    """The file's columns as one SourceStream (kind ``columns``, named by the file's stem),
+    header found by ``find_table``; no rate (a CSV states none), samples = data rows."""
+    lines = read_lines(path)
+    found = find_table(lines)
+    if found is None:
+        data = [r for _, r in lines if not r[0].startswith("#")]
+        width = max((len(r) for r in data), default=0)
+        chans = tuple(SourceChannel(f"column {j + 1}") for j in range(width))
+        note = ("no header row: columns are numbered",)
+        return [SourceStream(path.stem, "columns", chans, None, len(data), note)]
+    line, header = found
+    rows = [r for n, r in lines if n > line and not r[0].startswith("#")]
+    chans = tuple(SourceChannel(h or f"column {j + 1}") for j, h in enumerate(header))
+    notes = (f"header on line {line}",) if line != 1 else ()
+    return [SourceStream(path.stem, "columns", chans, None, len(rows), notes)]

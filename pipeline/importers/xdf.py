@@ -35,6 +35,7 @@ import numpy as np
 from pipeline.acquisition.device import import_driver
 from pipeline.acquisition.lsl import route
 from pipeline.importers.common import Part, Topic, setting, source_error
+from pipeline.importers.listing import SourceChannel, SourceStream
 
 
 def _first(info: dict, key: str, default: str = "") -> str:
@@ -273,3 +274,32 @@ def read_xdf(path: Path, cfg: dict, muscles=()) -> Part:
         dev.setdefault("lsl_streams", {})[name] = rates
         dev["clock_offset_residual_s"] = max(dev["clock_offset_residual_s"], residual)
     return part
+
+
+def describe(path: Path) -> list[SourceStream]:
+    """One SourceStream per XDF stream: its LSL name, type (``markers`` for a string stream),
+    channel labels and ``<unit>``, nominal rate (None when irregular) and sample count, with
+    its channel format and measured rate as notes. Time stamps as recorded (no de-jittering)."""
+    pyxdf = import_driver("pyxdf", "xdf", "xdf", "pyxdf (XDF reader)")
+    out = []
+    for s in _load(pyxdf, path, False):
+        info = s["info"]
+        n = int(_first(info, "channel_count", "0"))
+        fmt = _first(info, "channel_format")
+        labels = _labels(info, n) or [f"ch{j + 1}" for j in range(n)]
+        chans = tuple(
+            SourceChannel(lab, u) for lab, u in zip(labels, channel_units(info, n), strict=True)
+        )
+        stamps = np.asarray(s["time_stamps"], dtype=np.float64)
+        rate = float(_first(info, "nominal_srate", "0"))
+        notes = [f"channel format {fmt}"]
+        measured = measured_rate_hz(stamps)
+        if measured is not None and fmt != "string":
+            notes.append(f"measured rate {measured:.6g} Hz")
+        if len(stamps) == 0:
+            notes.append("empty stream")
+        kind = "markers" if fmt == "string" else _first(info, "type") or "-"
+        out.append(
+            SourceStream(_first(info, "name"), kind, chans, rate or None, len(stamps), tuple(notes))
+        )
+    return out
