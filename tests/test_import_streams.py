@@ -359,3 +359,39 @@ def test_ndi_describe_lists_every_tool(tmp_path):
     assert streams[1].notes == ("2 of 5 frames missing (state or sentinel)",)
     assert [c.label for c in streams[0].channels][:3] == ["x", "y", "z"]
     assert streams[0].channels[0].unit == "mm" and streams[0].rate_hz == 40.0
+
+
+def test_ndi_csv_after_a_preamble_is_detected_and_read(tmp_path):
+    from pipeline.importers.common import detect_format
+    from pipeline.importers.ndi_csv import read_ndi_csv
+
+    src = tmp_path / "tools.csv"
+    src.write_text(
+        "NDI ToolBox export\nDate:,2021-02-02\n\n"
+        "Port,Frame,Timestamp,State,Q0,Qx,Qy,Qz,Tx,Ty,Tz,Error\n"
+        "1,1,0.0,OK,1,0,0,0,10,20,30,0.1\n1,2,0.025,OK,1,0,0,0,11,21,31,0.1\n"
+    )
+    assert detect_format(src) == "ndi-csv"
+    cfg = maps_by_format([])["ndi-csv"]
+    (sc,) = read_ndi_csv(src, cfg, ("SC",)).topics
+    assert sc.data[:, 0].tolist() == [0.01, 0.011] and sc.time_s.tolist() == [0.0, 0.025]
+    assert read_ndi_csv(src, {**cfg, "header_row": 4}, ("SC",)).topics[0].data.shape == (2, 8)
+    with pytest.raises(SourceError, match="no 'Port' column"):
+        read_ndi_csv(src, {**cfg, "header_row": 2}, ("SC",))
+
+
+def test_csv_header_row_past_a_preamble(tmp_path):
+    from pipeline.importers.csv_table import read_csv
+
+    src = tmp_path / "log.csv"
+    src.write_text("device,robot\nrate,100\ntime_s,trigger_level\n0.5,1\n0.7,0\n")
+    cfg = maps_by_format([])["csv"]
+    (trig,) = read_csv(src, cfg).topics
+    assert trig.topic == "/robot/trigger" and trig.time_s.tolist() == [0.5, 0.7]
+    assert trig.data[:, 0].tolist() == [1.0, 0.0]
+    with pytest.raises(SourceError, match="line 3: 'trigger_level' is not a number"):
+        read_csv(src, {**cfg, "header_row": 1, "topics": [_first_column_topic("robot")]})
+
+
+def _first_column_topic(column: str) -> dict:
+    return dict(topic="/x/emg", kind="emg", rate_hz=100.0, start_s=0.0, columns={"a": column})

@@ -107,11 +107,12 @@ def test_real_xdf_readme_values():
 
 def test_real_ndi_combinedapi_preamble_is_one_line(tmp_path, capsys):
     """A 4-line preamble, then Xa..qza per sensor (no port, state or error column): not an NDI
-    Track/ToolBox export. Detected by content it is refused in one line; as --format csv with the
-    robot map it has no topic, which is an error (was: exit 0 with an empty recording)."""
+    Track/ToolBox export. Detected (past the preamble) as a generic CSV, the robot map finds no
+    topic in it, which is an error even with --allow-missing (was: "unknown format", and with
+    --format csv exit 0 and an empty recording); as ndi-csv it has no port column."""
     src = _need("ndi", "aurora-4-sensors-combinedapi-preamble.csv")
     assert main(_import(src, tmp_path / "a")) == 1
-    _one_line(capsys, src.name, "unknown format")
+    _one_line(capsys, src.name, "no topic found")
     assert main(_import(src, tmp_path / "b", "--format", "csv", "--allow-missing")) == 1
     _one_line(capsys, src.name, "no topic found")
     assert main(_import(src, tmp_path / "c", "--format", "ndi-csv")) == 1

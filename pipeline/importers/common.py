@@ -138,12 +138,17 @@ def detect_format(path: Path) -> str:
     if len(head) >= 512 and head[1] == 0x50:  # C3D: parameter-section key 80 in byte 2
         return "c3d"
     try:
-        first = head.decode("utf-8-sig").splitlines()[0] if head else ""
+        lines = head.decode("utf-8-sig").splitlines()
     except UnicodeDecodeError:
-        first = ""
-    cells = {c.strip().strip('"') for c in first.split(",")}
-    if len(cells) > 1:
-        return "ndi-csv" if all(m in cells for m in NDI_MARKERS) else "csv"
+        lines = []
+    if len(head) == 4096:
+        lines = lines[:-1]  # cut by the read: not a whole line
+    # the header may follow a preamble (a date, a device line): look at every line read
+    rows = [{c.strip().strip('"') for c in line.split(",")} for line in lines]
+    if any(all(m in cells for m in NDI_MARKERS) for cells in rows):
+        return "ndi-csv"
+    if any(len(cells) > 1 for cells in rows):
+        return "csv"
     raise SourceError(f"{path}: unknown format (not XDF, C3D or CSV); give --format")
 
 
@@ -255,16 +260,30 @@ def sources_of(parts: Sequence[Part], topic: Topic) -> str:
     return ", ".join(str(p.source) for p in parts if any(t is topic for t in p.topics)) or "import"
 
 
-def read_csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
-    """(header cells stripped, non-empty data rows) of a CSV file; SourceError if unreadable."""
+def read_lines(path: Path) -> list[tuple[int, list[str]]]:
+    """(line number, stripped cells) of every non-empty CSV row; SourceError if unreadable."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            rows = [r for r in csv.reader(fh) if r]
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise source_error(path, f"cannot read as CSV ({exc})") from None
-    if len(rows) < 2:
-        raise source_error(path, "no data rows")
-    return [h.strip() for h in rows[0]], rows[1:]
+    return [(n, r) for n, r in rows if any(r)]
+
+
+def header_at(path: Path, cfg: dict, lines, is_header) -> int:
+    """Index in ``lines`` of the header row: the map's ``header_row`` (a line number of the
+    file) when given, else the first row ``is_header(cells)`` accepts, else the first row."""
+    if "header_row" in cfg:
+        line = cfg["header_row"]
+        if isinstance(line, bool) or not isinstance(line, int) or line < 1:
+            key = f"{cfg['path']}:{cfg['format']}.header_row"
+            raise SourceError(f"{key}: a line number >= 1, got {line!r}")
+        for i, (n, _) in enumerate(lines):
+            if n == line:
+                return i
+        raise source_error(path, f"header_row {line}: no such non-empty line")
+    return next((i for i, (_, cells) in enumerate(lines) if is_header(cells)), 0)
 
 
 def source_error(path: Path, reason: str, stream: str | None = None) -> SourceError:

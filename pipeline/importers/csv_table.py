@@ -15,28 +15,23 @@ columns without a map (see ``find_table``).
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
-from pipeline.importers.common import Part, Topic, setting, source_error
+from pipeline.importers.common import (
+    Part,
+    Topic,
+    header_at,
+    read_lines,
+    setting,
+    source_error,
+)
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
 
 _DEFAULT_UNITS = {"emg": "V", "digital": "1"}
-
-
-def read_lines(path: Path) -> list[tuple[int, list[str]]]:
-    """(line number, stripped cells) of every non-empty row; SourceError if unreadable."""
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise source_error(path, f"cannot read as CSV ({exc})") from None
-    return [(n, r) for n, r in rows if any(r)]
 
 
 def _numeric(cells: list[str]) -> bool:
@@ -65,21 +60,10 @@ def find_table(lines: list[tuple[int, list[str]]]) -> tuple[int, list[str]] | No
 
 def _header(path: Path, cfg: dict, lines) -> int:
     """Index in ``lines`` of the header row (see the module docstring)."""
-    if "header_row" in cfg:
-        line = cfg["header_row"]
-        if isinstance(line, bool) or not isinstance(line, int) or line < 1:
-            raise source_error(cfg["path"], f"csv.header_row: a line number >= 1, got {line!r}")
-        for i, (n, _) in enumerate(lines):
-            if n == line:
-                return i
-        raise source_error(path, f"header_row {line}: no such non-empty line")
     wanted = [
         {str(c) for c in spec.get("columns", {}).values()} for spec in setting(cfg, "topics", list)
     ]
-    for i, (_, cells) in enumerate(lines):
-        if any(w and w <= set(cells) for w in wanted):
-            return i
-    return 0
+    return header_at(path, cfg, lines, lambda cells: any(w and w <= set(cells) for w in wanted))
 
 
 def _column(path: Path, rows: list[list[str]], j: int, name: str, lines: list[int]) -> np.ndarray:

@@ -27,7 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.importers.common import Part, Topic, read_csv_rows, setting, source_error
+from pipeline.importers.common import (
+    Part,
+    Topic,
+    header_at,
+    read_lines,
+    setting,
+    source_error,
+)
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import POSE_CHANNELS, POSE_UNITS
 
@@ -137,11 +144,18 @@ def _tool_rows(path: Path, cfg: dict):
     """{tool key: [(time s, ok, pose (8,))]} and {tool key: label} of the file, where the key is
     the tool name when the map names it, else the port number."""
     cols, rate, _, missing_states, tools = _settings(cfg)
-    header, rows = read_csv_rows(path)
+    lines = read_lines(path)
+    port_names = _names(cols["port"])
+    at = header_at(
+        path, cfg, lines, lambda cells: any(_is_port_header(h, port_names) for h in cells)
+    )
+    if len(lines) < at + 2:
+        raise source_error(path, "no data rows")
+    header = lines[at][1]
     groups = _groups(header, cols, path)
     records: dict[str, list] = {}
     labels: dict[str, str] = {}
-    for line, row in enumerate(rows, start=2):
+    for line, row in lines[at + 1 :]:
         for idx in groups:
             if max(idx.values()) >= len(row):
                 if not any(c.strip() for c in row[idx["port"] :]):
