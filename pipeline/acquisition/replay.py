@@ -119,6 +119,8 @@ def _block(info: StreamInfo, msg, release_s: float) -> SourceBlock:
     if spec.layout == "columns":
         cols = [np.array(getattr(msg, ch), dtype=np.float64) for ch in spec.channels]
         d = np.column_stack(cols) if cols[0].size else np.empty((0, c))
+    elif spec.layout == "float32" and len(msg.samples_f64):  # sample_format float64 (import)
+        d = np.array(msg.samples_f64, dtype=np.float64).reshape(-1, c)
     elif spec.layout == "float32":
         d = np.array(msg.samples, dtype=np.float32).reshape(-1, c)
     else:
