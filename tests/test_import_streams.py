@@ -394,4 +394,24 @@ def test_csv_header_row_past_a_preamble(tmp_path):
 
 
 def _first_column_topic(column: str) -> dict:
-    return dict(topic="/x/emg", kind="emg", rate_hz=100.0, start_s=0.0, columns={"a": column})
+    return dict(
+        topic="/x/emg", kind="emg", rate_hz=100.0, start_s=0.0, columns={"a": column}, units=["V"]
+    )
+
+
+def test_csv_emg_units_row_scales_to_volts_or_refuses(tmp_path):
+    from pipeline.importers.csv_table import read_csv
+
+    src = tmp_path / "vicon.csv"
+    src.write_text("Devices\n2000\nFrame,EMG1,EMG2\n,mV,V\n1,2.5,0.5\n2,-1.5,0.25\n")
+    spec = dict(topic="/emg/raw", kind="emg", rate_hz=2000.0, start_s=0.0)
+    spec["columns"] = {"TD": "EMG1", "MD": "EMG2"}
+    cfg = {**maps_by_format([])["csv"], "topics": [spec], "units_row": 4}
+    (emg,) = read_csv(src, cfg).topics
+    assert emg.units == ("V", "V")
+    assert emg.data.tolist() == [[2.5e-3, 0.5], [-1.5e-3, 0.25]]
+    src.write_text("Frame,EMG1,EMG2\n,counts,V\n1,2,0.5\n")
+    with pytest.raises(SourceError, match="EMG channel TD: unit 'counts'"):
+        read_csv(src, {**cfg, "units_row": 2})
+    with pytest.raises(SourceError, match="EMG channel TD: unit 'not given'"):
+        read_csv(src, {**cfg, "units_row": 2, "topics": [{**spec, "columns": {"TD": "Frame"}}]})

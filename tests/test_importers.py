@@ -248,6 +248,7 @@ def test_csv_map_scale_rate_and_unmapped_columns(tmp_path):
                 "rate_hz": 4.0,
                 "start_s": 2.0,
                 "columns": {"TD": "a_deg", "MD": "b_deg"},
+                "units": ["V", "V"],
                 "scale": {"TD": 0.5},
             }
         ],

@@ -155,11 +155,31 @@ def test_real_emg_kineticstoolkit_equals_pandas(tmp_path):
 
 def test_real_emg_pyomeca_units_row_is_one_line(tmp_path, capsys):
     """Vicon/Delsys: device and rate rows, groups, names, then a units row: the header is found
-    (line 4), and the units row is refused by line, not read as data."""
+    (line 4), and without ``units_row`` the units row is refused by line, not read as data."""
     src = _need("emg", "pyomeca-shoulder-analogs-2000hz.csv")
     emap = _emg_map(tmp_path, "EMG1", 2000.0)
     assert main(_import(src, tmp_path / "s", "--allow-missing", "--map", str(emap))) == 1
     _one_line(capsys, src.name, "line 5: 'V' is not a number")
+
+
+def test_real_emg_pyomeca_with_its_units_row_equals_pandas(tmp_path):
+    """With ``units_row = 5`` (the units come from the file: V) every EMG column imports,
+    equal to pandas reading the same file with the preamble and units rows skipped."""
+    src = _need("emg", "pyomeca-shoulder-analogs-2000hz.csv")
+    want = pd.read_csv(src, skiprows=[0, 1, 2, 4])
+    emg = [c for c in want.columns if c.startswith("EMG")]
+    columns = "".join(f'{c} = "{c}"\n' for c in emg)
+    emap = tmp_path / "vicon.toml"
+    emap.write_text(
+        '[map]\nformat = "csv"\n\n[csv]\nunits_row = 5\n\n[[csv.topics]]\ntopic = "/emg/raw"\n'
+        f'kind = "emg"\ndevice = "emg"\nrate_hz = 2000.0\nstart_s = 0.0\n'
+        f"[csv.topics.columns]\n{columns}"
+    )
+    assert main(_import(src, tmp_path / "s", "--allow-missing", "--map", str(emap))) == 0
+    got = load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-cor.mcap").stream("/emg/raw")
+    assert got.channels == tuple(emg) and got.units == ("V",) * len(emg)
+    np.testing.assert_array_equal(got.data, want[emg].to_numpy(dtype=np.float64))
+    np.testing.assert_allclose(np.diff(got.time_s), 1 / 2000.0, rtol=1e-9)
 
 
 def test_real_emg_biosppy_counts_is_one_line(tmp_path, capsys):

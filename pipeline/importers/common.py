@@ -32,6 +32,10 @@ DEFAULT_MAPS = {
 }
 
 
+#: Voltage units a source may state for EMG, and the factor to V.
+VOLT_SCALE = {"V": 1.0, "mV": 1e-3, "µV": 1e-6, "μV": 1e-6, "uV": 1e-6}
+
+
 class SourceError(ExocompatError):
     """A source cannot be imported; the message names the file, the stream and the reason."""
 

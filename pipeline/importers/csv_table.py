@@ -9,8 +9,12 @@ one event per row (time, level). Columns no topic uses are listed as unmapped.
 
 The header row is ``header_row`` (its line number in the file) when the map gives it, else the
 first row that holds every column of one of the map's topics, so a preamble (a date, a device
-line) above the header is skipped; data rows are those after it. ``describe`` lists a file's
-columns without a map (see ``find_table``).
+line) above the header is skipped; data rows are those after it and after ``units_row`` (the
+line of the columns' units, e.g. a Vicon export's), when the map gives one. EMG is in V: its
+unit comes from the topic's ``units`` or the units row and must be V, mV or µV (scaled to V),
+unless ``scale`` gives the factor to V; counts or no unit is an error. A units row's unit for a
+fixed-unit kind (joints, pose) must be the recording's unless ``scale`` converts it.
+``describe`` lists a file's columns without a map (see ``find_table``).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.importers.common import (
+    VOLT_SCALE,
     Part,
     Topic,
     header_at,
@@ -31,7 +36,7 @@ from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
 
-_DEFAULT_UNITS = {"emg": "V", "digital": "1"}
+_DEFAULT_UNITS = {"digital": "1"}
 
 
 def _numeric(cells: list[str]) -> bool:
@@ -79,8 +84,59 @@ def _column(path: Path, rows: list[list[str]], j: int, name: str, lines: list[in
     return out
 
 
+def _units(path: Path, spec: dict, kind: str, chans, stated: dict[str, str]):
+    """(units, factor per channel) of a topic: EMG scaled to V (see the module docstring)."""
+    name = spec["topic"]
+    scale = spec.get("scale", {})
+    if not isinstance(scale, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in scale.values()
+    ):
+        raise source_error(spec["path"], f"csv.topics {name}: scale must map channels to numbers")
+    given = spec.get("units")
+    if given is not None and (
+        not isinstance(given, list)
+        or len(given) != len(chans)
+        or not all(isinstance(u, str) for u in given)
+    ):
+        raise source_error(spec["path"], f"csv.topics {name}: units must list {len(chans)} units")
+    own = dict(zip(chans, given, strict=True)) if given else {}
+    unit = {c: own.get(c, stated.get(c, "")) for c in chans}
+    if kind == "emg":
+        factor = {}
+        for c in chans:
+            if c in scale:
+                factor[c] = float(scale[c])
+            elif unit[c] in VOLT_SCALE:
+                factor[c] = VOLT_SCALE[unit[c]]
+            else:
+                raise source_error(
+                    path,
+                    f"EMG channel {c}: unit {unit[c] or 'not given'!r} (not V, mV or µV); give "
+                    "the map's units or scale (factor to V)",
+                    stream=name,
+                )
+        return ("V",) * len(chans), [factor[c] for c in chans]
+    fixed = KIND_SPECS[kind].units
+    if fixed is not None:
+        for c, want in zip(chans, fixed, strict=True):
+            if stated.get(c) and stated[c] != want and c not in scale:
+                raise source_error(
+                    path, f"channel {c}: the units row says {stated[c]!r}, {kind} is in {want}"
+                )
+        units = fixed if not own else tuple(own[c] for c in chans)
+    else:
+        units = tuple(unit[c] or _DEFAULT_UNITS.get(kind, "") for c in chans)
+    return tuple(units), [float(scale.get(c, 1.0)) for c in chans]
+
+
 def _topic(
-    path: Path, spec: dict, header: list[str], rows, lines: list[int], used: set[str]
+    path: Path,
+    spec: dict,
+    header: list[str],
+    rows,
+    lines: list[int],
+    used: set[str],
+    units_row: list[str] | None = None,
 ) -> Topic | None:
     """The topic ``spec`` from this file, None when the file has none of its columns."""
     name = setting(spec, "topic", str)
@@ -100,11 +156,15 @@ def _topic(
         raise source_error(
             spec["path"], f"csv.topics {name}: {kind} needs the channels {', '.join(chans)}"
         )
-    scale = {str(k): float(v) for k, v in spec.get("scale", {}).items()}
+    stated = {}
+    if units_row is not None:
+        cells = {h: units_row[j] if j < len(units_row) else "" for j, h in enumerate(header)}
+        stated = {c: cells[columns[c]] for c in chans}
+    units, factor = _units(path, spec, kind, chans, stated)
     data = np.column_stack(
         [
-            _column(path, rows, header.index(columns[c]), name, lines) * scale.get(c, 1.0)
-            for c in chans
+            _column(path, rows, header.index(columns[c]), name, lines) * f
+            for c, f in zip(chans, factor, strict=True)
         ]
     )
     used.update(columns.values())
@@ -119,8 +179,6 @@ def _topic(
         t = regular_times(float(spec.get("start_s", 0.0)), rate, len(rows))
     else:
         raise source_error(spec["path"], f"csv.topics {name}: give time_column or rate_hz")
-    units = KIND_SPECS[kind].units or (_DEFAULT_UNITS.get(kind, ""),) * len(chans)
-    units = tuple(spec.get("units", units))
     valid = np.all(np.isfinite(data), axis=1)
     device = str(spec.get("device", name.strip("/").split("/")[0]))
     if kind == "trigger":
@@ -139,13 +197,22 @@ def read_csv(path: Path, cfg: dict) -> Part:
     if len(lines) < at + 2:
         raise source_error(path, "no data rows")
     header = lines[at][1]
-    rows = [r for _, r in lines[at + 1 :]]
-    numbers = [n for n, _ in lines[at + 1 :]]
+    first, units_row = at + 1, None
+    if "units_row" in cfg:
+        line = cfg["units_row"]
+        found = [i for i, (n, _) in enumerate(lines) if n == line and i > at]
+        if isinstance(line, bool) or not isinstance(line, int) or not found:
+            raise source_error(path, f"units_row {line!r}: no such line below the header")
+        units_row, first = lines[found[0]][1], found[0] + 1
+    rows = [r for _, r in lines[first:]]
+    numbers = [n for n, _ in lines[first:]]
+    if not rows:
+        raise source_error(path, "no data rows")
     part = Part(path, "csv")
     used: set[str] = set()
     for spec in setting(cfg, "topics", list):
         spec = {"path": cfg["path"], "format": "csv", **spec}
-        topic = _topic(path, spec, header, rows, numbers, used)
+        topic = _topic(path, spec, header, rows, numbers, used, units_row)
         if topic is None:
             continue
         part.topics.append(topic)

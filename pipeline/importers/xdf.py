@@ -34,7 +34,7 @@ import numpy as np
 
 from pipeline.acquisition.device import import_driver
 from pipeline.acquisition.lsl import route
-from pipeline.importers.common import Part, Topic, setting, source_error
+from pipeline.importers.common import VOLT_SCALE, Part, Topic, setting, source_error
 from pipeline.importers.listing import SourceChannel, SourceStream
 
 
@@ -43,8 +43,6 @@ def _first(info: dict, key: str, default: str = "") -> str:
     return str(value[0] if value[0] is not None else default)
 
 
-#: Voltage units an EMG channel may state, and the factor to V.
-VOLT_SCALE = {"V": 1.0, "mV": 1e-3, "µV": 1e-6, "μV": 1e-6, "uV": 1e-6}
 #: XDF channel formats float32 cannot hold exactly: stored as float64.
 FLOAT64_FORMATS = ("double64", "int32", "int64")
 
