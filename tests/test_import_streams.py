@@ -415,3 +415,41 @@ def test_csv_emg_units_row_scales_to_volts_or_refuses(tmp_path):
         read_csv(src, {**cfg, "units_row": 2})
     with pytest.raises(SourceError, match="EMG channel TD: unit 'not given'"):
         read_csv(src, {**cfg, "units_row": 2, "topics": [{**spec, "columns": {"TD": "Frame"}}]})
+
+
+def test_xdf_describe_lists_streams_channels_units_and_rates(tmp_path):
+    from pipeline.importers.xdf import describe
+
+    src = tmp_path / "s.xdf"
+    stamps = T[0] + np.arange(T.size) / 98.0
+    marker = dict(
+        name="M",
+        type="Markers",
+        channels=("a", "b"),
+        rate=0.0,
+        format="string",
+        time_s=T[:2],
+        data=[["x", "y"], ["z", "w"]],
+    )
+    write_xdf(src, [{**_emg("double64", units=("mV", "µV")), "time_s": stamps}, marker])
+    emg, markers = describe(src)
+    assert (emg.name, emg.kind, emg.rate_hz, emg.n_samples) == ("E", "EMG", 100.0, 50)
+    assert [(c.label, c.unit) for c in emg.channels] == [("TD", "mV"), ("MD", "µV")]
+    assert emg.notes == ("channel format double64", f"measured rate {98.0:.6g} Hz")
+    assert (markers.kind, markers.rate_hz, markers.n_samples) == ("markers", None, 2)
+    assert [c.label for c in markers.channels] == ["a", "b"]
+
+
+def test_csv_describe_finds_the_header_past_a_preamble(tmp_path):
+    from pipeline.importers.csv_table import describe
+
+    src = tmp_path / "log.csv"
+    src.write_text("Test Date:\nday, month\n2, 2\n\nSample:,Xa,Ya\n1,0,0\n2,1.5,2\n3,0,0\n")
+    (stream,) = describe(src)
+    assert [c.label for c in stream.channels] == ["Sample:", "Xa", "Ya"]
+    assert (stream.kind, stream.rate_hz, stream.n_samples) == ("columns", None, 3)
+    assert stream.notes == ("header on line 5",)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("time_s,theta1\n0,1\n0.01,2\n0.02,3\n")
+    (stream,) = describe(plain)
+    assert [c.label for c in stream.channels] == ["time_s", "theta1"] and stream.notes == ()
