@@ -453,3 +453,33 @@ def test_csv_describe_finds_the_header_past_a_preamble(tmp_path):
     plain.write_text("time_s,theta1\n0,1\n0.01,2\n0.02,3\n")
     (stream,) = describe(plain)
     assert [c.label for c in stream.channels] == ["time_s", "theta1"] and stream.notes == ()
+
+
+def test_float64_blocks_decode_the_same_by_the_message_class(tmp_path):
+    """The vectorised reader and the compiled protobuf class agree on samples_f64 blocks."""
+    from pipeline.recording import blocks
+    from pipeline.recording.mcapscan import read_bytes, scan_file
+    from pipeline.recording.schema import EMG_FLOAT64
+
+    d = np.column_stack([1 + 1e-12 * np.arange(300), np.arange(300) + 2**24 + 1.0])
+    path = tmp_path / "f64.mcap"
+    with RecordingWriter(path, trial=_trial(), devices=_devices()) as w:
+        w.add_stream(
+            "/emg/raw",
+            kind="emg",
+            channels=("TD", "MD"),
+            units=("V", "V"),
+            nominal_rate_hz=100,
+            sample_format="float64",
+        )
+        w.write_stream("/emg/raw", np.arange(300) / 100, d)
+    np.testing.assert_array_equal(load_recording(path).stream("/emg/raw").data, d)
+    scan = scan_file(path, read_bytes(path))
+    (ch,) = scan.channels.values()
+    assert ch.metadata["sample_format"] == "float64"
+    starts, stops = scan.messages[ch.id]
+    groups = [
+        blocks._decode_one(bytes(scan.data[a:b]), EMG_FLOAT64, 2)
+        for a, b in zip(starts, stops, strict=True)
+    ]
+    np.testing.assert_array_equal(np.concatenate([g.data[0] for g in groups]), d)
