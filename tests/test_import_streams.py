@@ -121,7 +121,10 @@ def _devices() -> dict:
     return {"emg": dict(model="m", serial="s", nominal_rate_hz=100.0, channels=[], units=[])}
 
 
-@pytest.mark.parametrize(("unit", "factor"), [("V", 1.0), ("mV", 1e-3), ("µV", 1e-6), ("uV", 1e-6)])
+@pytest.mark.parametrize(
+    ("unit", "factor"),
+    [("V", 1.0), ("mV", 1e-3), ("µV", 1e-6), ("uV", 1e-6), ("microvolts", 1e-6)],
+)
 def test_emg_units_are_scaled_to_volts(tmp_path, unit, factor):
     part = _one(tmp_path, [_emg(units=(unit, unit))])
     (topic,) = part.topics
