@@ -180,6 +180,13 @@ def test_real_emg_pyomeca_with_its_units_row_equals_pandas(tmp_path):
     assert got.channels == tuple(emg) and got.units == ("V",) * len(emg)
     np.testing.assert_array_equal(got.data, want[emg].to_numpy(dtype=np.float64))
     np.testing.assert_allclose(np.diff(got.time_s), 1 / 2000.0, rtol=1e-9)
+    from pipeline.importers.csv_table import describe
+
+    (listed,) = describe(src)  # what --list shows: the header, its units row, the data rows
+    assert [c.label for c in listed.channels] == list(want.columns)
+    assert {c.unit for c in listed.channels if c.label in emg} == {"V"}
+    assert listed.n_samples == len(want)
+    assert listed.notes == ("header on line 4", "units on line 5 (units_row)")
 
 
 def test_real_emg_biosppy_counts_is_one_line(tmp_path, capsys):

@@ -19,6 +19,7 @@ fixed-unit kind (joints, pose) must be the recording's unless ``scale`` converts
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +48,24 @@ def _numeric(cells: list[str]) -> bool:
     return any(cells)
 
 
-def find_table(lines: list[tuple[int, list[str]]]) -> tuple[int, list[str]] | None:
-    """(line number, cells) of the header a map-less reader would take: the row with the most
-    cells (the last on ties) above the first three numeric rows of equal length, where ``#``
-    lines are comments; None when no row above the data holds a name."""
+@dataclass(frozen=True)
+class Table:
+    """Where a map-less reader finds a CSV file's table (line numbers of the file).
+
+    header_line, header: the column names' row; units: the row under it when one non-numeric
+    row separates it from the data (a Vicon export's units), else None; data: the data rows.
+    """
+
+    header_line: int
+    header: list[str]
+    units: tuple[int, list[str]] | None
+    data: list[list[str]]
+
+
+def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
+    """The table of a CSV file: the data start at the first three numeric rows of equal length,
+    the header is the row with the most cells above them (the last on ties), ``#`` lines are
+    comments; None when no row above the data holds a name."""
     lines = [(n, r) for n, r in lines if not r[0].startswith("#")]
     for i in range(len(lines)):
         block = [r for _, r in lines[i : i + 3]]
@@ -59,7 +74,10 @@ def find_table(lines: list[tuple[int, list[str]]]) -> tuple[int, list[str]] | No
             if not above:
                 return None
             best = max(range(len(above)), key=lambda k: (sum(map(bool, above[k][1])), k))
-            return above[best]
+            between = above[best + 1 :]
+            units = between[0] if len(between) == 1 else None
+            line, header = above[best]
+            return Table(line, header, units, [r for _, r in lines[i:]])
     return None
 
 
@@ -226,17 +244,22 @@ def read_csv(path: Path, cfg: dict) -> Part:
 
 def describe(path: Path) -> list[SourceStream]:
     """The file's columns as one SourceStream (kind ``columns``, named by the file's stem),
-    header found by ``find_table``; no rate (a CSV states none), samples = data rows."""
+    table found by ``find_table``, units from its units row; no rate (a CSV states none),
+    samples = data rows."""
     lines = read_lines(path)
-    found = find_table(lines)
-    if found is None:
+    table = find_table(lines)
+    if table is None:
         data = [r for _, r in lines if not r[0].startswith("#")]
         width = max((len(r) for r in data), default=0)
         chans = tuple(SourceChannel(f"column {j + 1}") for j in range(width))
         note = ("no header row: columns are numbered",)
         return [SourceStream(path.stem, "columns", chans, None, len(data), note)]
-    line, header = found
-    rows = [r for n, r in lines if n > line and not r[0].startswith("#")]
-    chans = tuple(SourceChannel(h or f"column {j + 1}") for j, h in enumerate(header))
-    notes = (f"header on line {line}",) if line != 1 else ()
-    return [SourceStream(path.stem, "columns", chans, None, len(rows), notes)]
+    units = table.units[1] if table.units else []
+    chans = tuple(
+        SourceChannel(h or f"column {j + 1}", units[j] if j < len(units) else "")
+        for j, h in enumerate(table.header)
+    )
+    notes = [f"header on line {table.header_line}"] if table.header_line != 1 else []
+    if table.units:
+        notes.append(f"units on line {table.units[0]} (units_row)")
+    return [SourceStream(path.stem, "columns", chans, None, len(table.data), tuple(notes))]
