@@ -486,3 +486,44 @@ def test_float64_blocks_decode_the_same_by_the_message_class(tmp_path):
         for a, b in zip(starts, stops, strict=True)
     ]
     np.testing.assert_array_equal(np.concatenate([g.data[0] for g in groups]), d)
+
+
+def test_ndi_track_row_with_fewer_tools_is_read_by_its_port_cells(tmp_path):
+    """Tools = 1 in a row: the second tool's group starts where the first one's did (tool 1 has
+    two markers, tool 2 one). Its port cell names the tool, and every group has the same
+    columns up to Markers, so its values are read, under the right tool."""
+    from pipeline.importers.ndi_csv import read_ndi_csv
+
+    one = ["Frame", "Time [sec]", "Face", "State", "Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz"]
+    one += ["Error", "Markers"]
+    a, b = "Port 0x01: a s/n:1", "Port 0x02: b s/n:2"
+    header = [
+        "Tools",
+        a,
+        *one,
+        *["State", "Tx", "Ty", "Tz"] * 2,
+        b,
+        *one,
+        "State",
+        "Tx",
+        "Ty",
+        "Tz",
+    ]
+
+    def group(tool, frame, x, markers):
+        pose = ["1", "0", "0", "0", x, "0", "0", "0.1"]
+        return [tool, str(frame), f"{frame / 40}", "0", "OK", *pose, str(markers)]
+
+    rows = [
+        ["2", *group(a, 1, "10", 2), *["OK", "1", "1", "1"] * 2]
+        + [*group(b, 1, "20", 1), "OK", "1", "1", "1"],
+        ["1", *group(b, 2, "21", 1), "OK", "1", "1", "1"],
+    ]
+    assert len(rows[0]) == len(header)
+    src = tmp_path / "track.csv"
+    src.write_text("\n".join(",".join(r) for r in [header, *rows]) + "\n")
+    cfg = {**maps_by_format([])["ndi-csv"], "tools": {"a": "SC", "b": "UA"}}
+    by = {t.topic: t for t in read_ndi_csv(src, cfg, ("SC", "UA")).topics}
+    assert by["/aurora/SC"].data[:, 0].tolist() == [0.01]
+    assert by["/aurora/UA"].data[:, 0].tolist() == [0.02, 0.021]
+    assert by["/aurora/UA"].time_s.tolist() == [1 / 40, 2 / 40]
