@@ -489,9 +489,9 @@ def test_float64_blocks_decode_the_same_by_the_message_class(tmp_path):
 
 
 def test_ndi_track_row_with_fewer_tools_is_read_by_its_port_cells(tmp_path):
-    """Tools = 1 in a row: the second tool's group starts where the first one's did (tool 1 has
-    two markers, tool 2 one). Its port cell names the tool, and every group has the same
-    columns up to Markers, so its values are read, under the right tool."""
+    """Tools = 1 in a row: the second tool's group starts where the first one's did, and tool 1
+    has one marker, tool 2 two, so the row is not the header's layout cut short. Each group is
+    read where its port cell is, under that tool."""
     from pipeline.importers.ndi_csv import read_ndi_csv
 
     one = ["Frame", "Time [sec]", "Face", "State", "Q0", "Qx", "Qy", "Qz", "Tx", "Ty", "Tz"]
@@ -501,13 +501,13 @@ def test_ndi_track_row_with_fewer_tools_is_read_by_its_port_cells(tmp_path):
         "Tools",
         a,
         *one,
-        *["State", "Tx", "Ty", "Tz"] * 2,
-        b,
-        *one,
         "State",
         "Tx",
         "Ty",
         "Tz",
+        b,
+        *one,
+        *["State", "Tx", "Ty", "Tz"] * 2,
     ]
 
     def group(tool, frame, x, markers):
@@ -515,9 +515,9 @@ def test_ndi_track_row_with_fewer_tools_is_read_by_its_port_cells(tmp_path):
         return [tool, str(frame), f"{frame / 40}", "0", "OK", *pose, str(markers)]
 
     rows = [
-        ["2", *group(a, 1, "10", 2), *["OK", "1", "1", "1"] * 2]
-        + [*group(b, 1, "20", 1), "OK", "1", "1", "1"],
-        ["1", *group(b, 2, "21", 1), "OK", "1", "1", "1"],
+        ["2", *group(a, 1, "10", 1), "OK", "1", "1", "1"]
+        + [*group(b, 1, "20", 2), *["OK", "1", "1", "1"] * 2],
+        ["1", *group(b, 2, "21", 2), *["OK", "1", "1", "1"] * 2],
     ]
     assert len(rows[0]) == len(header)
     src = tmp_path / "track.csv"

@@ -82,7 +82,7 @@ def parse_port(cell: str) -> tuple[str, str, str] | None:
 
 def _is_port_header(h: str, port_names: tuple[str, ...]) -> bool:
     """A group's first header: the port column's name, or NDI Track's "Port 0x01: ..." cell."""
-    return h in port_names or (h.lower().startswith("port ") and parse_port(h) is not None)
+    return h in port_names or _is_track_port(h)
 
 
 def _groups(header: list[str], cols: dict, path: Path) -> list[dict[str, int]]:
@@ -111,6 +111,29 @@ def _groups(header: list[str], cols: dict, path: Path) -> list[dict[str, int]]:
                 )
         out.append(idx)
     return out
+
+
+def _row_groups(path: Path, line: int, header: list[str], groups: list[dict], row: list[str]):
+    """The tool groups of one row. NDI Track names each tool in its row ("Port 0x01: ..."), and
+    a row with fewer tools (the Tools column) moves the next ones left, by the width of the
+    absent tools' groups (which differ with their marker counts): each group is placed where its
+    tool's cell is, with the header group of that tool. Other layouts: as the header.
+    """
+    if not all(_is_track_port(header[g["port"]]) for g in groups):
+        return groups
+    by_tool = {header[g["port"]]: g for g in groups}
+    out = []
+    for j, cell in enumerate(row):
+        if _is_track_port(cell):
+            g = by_tool.get(cell)
+            if g is None:
+                raise source_error(path, f"line {line}: tool {cell!r} is not in the header")
+            out.append({role: j + (i - g["port"]) for role, i in g.items()})
+    return out
+
+
+def _is_track_port(cell: str) -> bool:
+    return cell.lower().startswith("port ") and parse_port(cell) is not None
 
 
 def _settings(cfg: dict) -> tuple[dict, float, float, set[str], dict[str, str]]:
@@ -156,7 +179,7 @@ def _tool_rows(path: Path, cfg: dict):
     records: dict[str, list] = {}
     labels: dict[str, str] = {}
     for line, row in lines[at + 1 :]:
-        for idx in groups:
+        for idx in _row_groups(path, line, header, groups, row):
             if max(idx.values()) >= len(row):
                 if not any(c.strip() for c in row[idx["port"] :]):
                     continue  # fewer tools in this row (NDI Track's Tools count)
