@@ -32,6 +32,20 @@ DEFAULT_MAPS = {
 }
 
 
+#: Voltage units a source may state for EMG, and the factor to V (the XDF meta-data
+#: convention spells them out: "microvolts").
+VOLT_SCALE = {
+    "V": 1.0,
+    "mV": 1e-3,
+    "µV": 1e-6,  # micro sign
+    "μV": 1e-6,  # Greek mu
+    "uV": 1e-6,
+    "volts": 1.0,
+    "millivolts": 1e-3,
+    "microvolts": 1e-6,
+}
+
+
 class SourceError(ExocompatError):
     """A source cannot be imported; the message names the file, the stream and the reason."""
 
@@ -47,6 +61,7 @@ class Topic:
     valid: (n,) bool, False where the device flagged the sample missing (None: all valid).
     rate_hz: nominal rate (Hz); None for event topics (trigger, marker).
     device: the device (key of the devices metadata) the topic came from.
+    sample_format: "float32" or "float64" (EMG stored without rounding, e.g. from XDF double64).
     """
 
     device: str
@@ -58,6 +73,7 @@ class Topic:
     time_s: np.ndarray
     data: np.ndarray
     valid: np.ndarray | None = None
+    sample_format: str = "float32"
 
 
 @dataclass
@@ -151,12 +167,17 @@ def detect_format(path: Path) -> str:
     if _is_c3d(path, head):
         return "c3d"
     try:
-        first = head.decode("utf-8-sig").splitlines()[0] if head else ""
+        lines = head.decode("utf-8-sig").splitlines()
     except UnicodeDecodeError:
-        first = ""
-    cells = {c.strip().strip('"') for c in first.split(",")}
-    if len(cells) > 1:
-        return "ndi-csv" if all(m in cells for m in NDI_MARKERS) else "csv"
+        lines = []
+    if len(head) == 4096:
+        lines = lines[:-1]  # cut by the read: not a whole line
+    # the header may follow a preamble (a date, a device line): look at every line read
+    rows = [{c.strip().strip('"') for c in line.split(",")} for line in lines]
+    if any(all(m in cells for m in NDI_MARKERS) for cells in rows):
+        return "ndi-csv"
+    if any(len(cells) > 1 for cells in rows):
+        return "csv"
     raise SourceError(f"{path}: unknown format (not XDF, C3D or CSV); give --format")
 
 
@@ -212,6 +233,13 @@ def write_trial(
     from pipeline.recording.writer import RecordingWriter
 
     topics, devices = merge(parts)
+    if not topics:  # even with --allow-missing: an empty recording is lost data, not a trial
+        sources = ", ".join(str(p.source) for p in parts)
+        unmapped = sum(len(p.unmapped) for p in parts)
+        raise SourceError(
+            f"{sources}: no topic found for {out_path.name} ({unmapped} unmapped "
+            "stream(s) or column(s)); check the map file (--map) or the format (--format)"
+        )
     have = {t.topic for t in topics}
     missing = [t for t in required if t not in have]
     if missing:
@@ -222,6 +250,13 @@ def write_trial(
         )
     if out_path.exists() and not overwrite:
         raise SourceError(f"{out_path}: exists (raw recordings are not replaced; use --force)")
+    for t in topics:  # the writer's check would be a traceback; name the source instead
+        bad = int(np.count_nonzero(~np.isfinite(np.asarray(t.time_s, dtype=np.float64))))
+        if bad:
+            raise SourceError(
+                f"{sources_of(parts, t)} [{t.topic}]: {bad} of {len(t.time_s)} time stamps "
+                "are not finite (NaN or inf)"
+            )
     starts = [float(t.time_s[0]) for t in topics if len(t.time_s)]
     t_min = min(starts) if starts else 0.0
     with atomic_path(out_path) as tmp:
@@ -233,6 +268,7 @@ def write_trial(
                     channels=t.channels,
                     units=t.units,
                     nominal_rate_hz=t.rate_hz,
+                    sample_format=t.sample_format,
                 )
             w.write_streams(
                 {
@@ -248,16 +284,35 @@ def write_trial(
     return topics
 
 
-def read_csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
-    """(header cells stripped, non-empty data rows) of a CSV file; SourceError if unreadable."""
+def sources_of(parts: Sequence[Part], topic: Topic) -> str:
+    """The source file(s) that provide ``topic`` (for an error line)."""
+    return ", ".join(str(p.source) for p in parts if any(t is topic for t in p.topics)) or "import"
+
+
+def read_lines(path: Path) -> list[tuple[int, list[str]]]:
+    """(line number, stripped cells) of every non-empty CSV row; SourceError if unreadable."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            rows = [r for r in csv.reader(fh) if r]
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, [c.strip() for c in r]) for r in reader]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise source_error(path, f"cannot read as CSV ({exc})") from None
-    if len(rows) < 2:
-        raise source_error(path, "no data rows")
-    return [h.strip() for h in rows[0]], rows[1:]
+    return [(n, r) for n, r in rows if any(r)]
+
+
+def header_at(path: Path, cfg: dict, lines, is_header) -> int:
+    """Index in ``lines`` of the header row: the map's ``header_row`` (a line number of the
+    file) when given, else the first row ``is_header(cells)`` accepts, else the first row."""
+    if "header_row" in cfg:
+        line = cfg["header_row"]
+        if isinstance(line, bool) or not isinstance(line, int) or line < 1:
+            key = f"{cfg['path']}:{cfg['format']}.header_row"
+            raise SourceError(f"{key}: a line number >= 1, got {line!r}")
+        for i, (n, _) in enumerate(lines):
+            if n == line:
+                return i
+        raise source_error(path, f"header_row {line}: no such non-empty line")
+    return next((i for i, (_, cells) in enumerate(lines) if is_header(cells)), 0)
 
 
 def source_error(path: Path, reason: str, stream: str | None = None) -> SourceError:
