@@ -12,12 +12,14 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.errors import StudyError
+from pipeline import labels
+from pipeline.errors import StudyError, UsageError
 from pipeline.protocol import Protocol
 
+# The file name is made of the labels' own rule (pipeline.labels), so a name parses back.
 _NAME_RE = re.compile(
-    r"^(?P<subject>sub-[A-Za-z0-9]+)(?:_cond-(?P<condition>[a-z]+))?_task-(?P<task>[A-Za-z0-9-]+)"
-    r"\.mcap$"
+    rf"^(?P<subject>{labels.SUBJECT})(?:_cond-(?P<condition>{labels.CONDITION}))?"
+    rf"_task-(?P<task>{labels.TASK})\.mcap$"
 )
 
 
@@ -63,6 +65,60 @@ def required_topics(protocol: Protocol, trial: TrialId) -> tuple[str, ...]:
     from pipeline import kinds
 
     return kinds.of(protocol).required_topics(protocol, trial)
+
+
+def trial_problems(protocol: Protocol | None, trial: TrialId, run: object = 1) -> dict[str, str]:
+    """label key (subject, task, condition, run) -> the rule it breaks, naming the value.
+
+    The characters first (``pipeline.labels``), then the protocol (None: characters only): the
+    task must be one it defines, with a condition exactly where its trials have one (``cor``
+    takes none, ``abd-frontal`` one of the protocol's conditions).
+    """
+    problems = labels.label_problems(trial.subject, trial.task, trial.condition, run)
+    if protocol is None or problems.keys() & {"subject", "task", "condition"}:
+        return problems
+    expected = expected_trials(protocol, trial.subject)
+    if trial in expected:
+        return problems
+    tasks = sorted({t.task for t in expected})
+    conditions = sorted({t.condition for t in expected if t.task == trial.task})
+    if not conditions:
+        problems["task"] = (
+            f"{trial.task!r} is not a task of protocol {protocol.name} (one of {', '.join(tasks)})"
+        )
+    elif conditions == [""]:
+        problems["condition"] = f"task {trial.task} takes no condition, got {trial.condition!r}"
+    elif not trial.condition:
+        problems["condition"] = f"task {trial.task} needs one of {', '.join(conditions)}"
+    else:
+        problems["condition"] = (
+            f"{trial.condition!r} is not a condition of task {trial.task} in protocol "
+            f"{protocol.name} (one of {', '.join(c for c in conditions if c)})"
+        )
+    return problems
+
+
+def check_trial(protocol: Protocol | None, trial: TrialId, run: object, where) -> None:
+    """``UsageError`` listing every label of the trial that breaks the rule (``trial_problems``).
+
+    where: label key -> how the user gave it, e.g. ``--subject`` or ``IMPORT.toml:trial[0].task``.
+    """
+    problems = trial_problems(protocol, trial, run)
+    if problems:
+        raise UsageError("\n".join(f"{where(k)}: {rule}" for k, rule in problems.items()))
+
+
+def check_inside(root: Path, path: Path) -> Path:
+    """``path`` resolved (symlinks included); ``StudyError`` when that lies outside ``root``.
+
+    Labels are checked where they enter; this is the last line before a write, so that no
+    label, symlinked subject folder or ``..`` can place a file outside the study or OUT.
+    """
+    resolved_root = Path(root).resolve()
+    resolved = Path(path).resolve()
+    if resolved != resolved_root and resolved_root not in resolved.parents:
+        raise StudyError(f"{path}: resolves to {resolved}, outside {resolved_root}; not written")
+    return resolved
 
 
 @dataclass(frozen=True)

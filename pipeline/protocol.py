@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
 import tomllib
 import types
 import typing
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 from pipeline.errors import ProtocolError, StudyError
+from pipeline.labels import SUBJECT_RE
 from pipeline.protocol_keys import about
 from pipeline.stages.emg_mvc import ContractionSettings
 from pipeline.stages.emg_qc import EmgQcSettings
@@ -30,7 +30,6 @@ PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
 
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
-SUBJECT_RE = re.compile(r"^sub-[A-Za-z0-9]+$")
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,7 @@ def _one(args, maps) -> int:
         protocol=args.protocol,
         overwrite=args.force,
         allow_missing=args.allow_missing,
+        where=lambda key: f"--{key}",
     )
     _report(trial.label, result)
     return 0

@@ -64,11 +64,12 @@ def run(args) -> int:
     from pipeline.acquisition.recorder import Recorder
     from pipeline.acquisition.specs import Options, build_devices
     from pipeline.acquisition.status import LiveStatus
-    from pipeline.layout import TrialId
-    from pipeline.protocol import SUBJECT_RE, load_protocol
+    from pipeline.labels import parse_run, subject_problem
+    from pipeline.layout import TrialId, check_inside, check_trial
+    from pipeline.protocol import load_protocol
 
-    if not SUBJECT_RE.match(args.subject):
-        raise UsageError(f"--subject {args.subject!r}: use a label like sub-01")
+    if (why := subject_problem(args.subject)) is not None:  # before the protocol is read
+        raise UsageError(f"--subject: {why}")
     if not (args.speed > 0 and math.isfinite(args.speed)):
         raise UsageError(f"--speed must be a finite number > 0, got {args.speed:g}")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -79,6 +80,8 @@ def run(args) -> int:
         raise UsageError(f"--out {args.out}: exists and is not a folder (give the study folder)")
     protocol = load_protocol(args.protocol)
     trial = TrialId(args.subject, args.task, args.condition)
+    run = parse_run(args.run)
+    check_trial(protocol, trial, run, lambda key: f"--{key}")
     opt = Options(
         speed=args.speed,
         cohort=args.cohort,
@@ -97,11 +100,12 @@ def run(args) -> int:
         raise UsageError("--speed applies to sim/replay devices only; live devices run at 1")
     out = Path(args.out)
     path = trial.path(out)
+    check_inside(out, path)
     meta = {
         "subject": trial.subject,
         "condition": trial.condition,
         "task": trial.task,
-        "run": str(args.run),
+        "run": str(run),
         "protocol": protocol.name,
         "protocol_version": protocol.version,
         **opt.tags,

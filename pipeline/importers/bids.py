@@ -18,7 +18,9 @@ import pandas as pd
 
 from pipeline.atomic import write_bytes
 from pipeline.errors import RecordingError, StudyError, UsageError
-from pipeline.layout import TrialId
+from pipeline.labels import parse_run
+from pipeline.layout import TrialId, check_inside, check_trial
+from pipeline.protocol import load_protocol, load_study
 from pipeline.recording.writer import DEFAULT_BLOCK_S, RecordingWriter
 
 MISSING = "n/a"
@@ -85,13 +87,21 @@ def _stream_samples(
     return table[:, spec["time_column"]], data, valid
 
 
-def import_trial(root: Path, manifest_path: Path, study_dir: Path) -> Path:
+def import_trial(root: Path, manifest_path: Path, study_dir: Path, protocol=None) -> Path:
     """Write the MCAP file one ``*_recording.json`` describes into ``study_dir``; its path.
 
-    RecordingError naming the file when the description or a data file it names is unusable.
+    RecordingError naming the file when the description or a data file it names is unusable;
+    UsageError when its trial labels break ``layout.check_trial`` (against ``protocol``, the
+    study's, when given).
     """
     try:
-        return _import_trial(root, json.loads(manifest_path.read_text()), study_dir)
+        manifest = json.loads(manifest_path.read_text())
+        trial = manifest["metadata"]["trial"]
+        labels = TrialId(trial["subject"], trial["task"], trial["condition"])
+        where = f"{manifest_path}:metadata.trial."
+        check_trial(protocol, labels, parse_run(trial.get("run", "1")), lambda k: where + k)
+        check_inside(study_dir, labels.path(study_dir))
+        return _import_trial(root, manifest, study_dir)
     except (OSError, ValueError) as exc:
         raise RecordingError(manifest_path, f"cannot rebuild the recording ({exc})") from None
     except (KeyError, TypeError, IndexError) as exc:
@@ -163,4 +173,5 @@ def import_bids_dataset(bids_dir: str | Path, study_dir: str | Path) -> list[Pat
     for f in sorted(truth.rglob("*")) if truth.is_dir() else []:
         if f.is_file():
             write_bytes(study / "ground_truth" / f.relative_to(truth), f.read_bytes())
-    return [import_trial(root, m, study) for m in manifests]
+    protocol = load_protocol(load_study(study).protocol_ref, study)
+    return [import_trial(root, m, study, protocol) for m in manifests]

@@ -21,6 +21,7 @@ import numpy as np
 from pipeline.atomic import atomic_path
 from pipeline.cache import file_sha256
 from pipeline.errors import ExocompatError, RecordingError
+from pipeline.layout import check_inside
 
 #: The ready map files (protocols/import/*.toml), one per format.
 MAPS_DIR = Path(__file__).resolve().parents[2] / "protocols" / "import"
@@ -187,15 +188,19 @@ def write_trial(
     required: Sequence[str],
     *,
     overwrite: bool = False,
+    root: Path | None = None,
 ) -> list[Topic]:
     """Write the parts of one trial as one recording at ``out_path`` (atomically).
 
     required: topics the trial's analysis needs; a missing one is an error naming it.
+    root: the study folder ``out_path`` must resolve into (``layout.check_inside``).
     Log times are the device times shifted so the earliest sample of the trial is at 0 s (an
     import has no host receive times). Returns the topics written.
     """
     from pipeline.recording.writer import RecordingWriter
 
+    if root is not None:
+        check_inside(root, out_path)
     topics, devices = merge(parts)
     have = {t.topic for t in topics}
     missing = [t for t in required if t not in have]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from pipeline.atomic import write_bytes
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
-from pipeline.layout import TrialId, required_topics
+from pipeline.layout import TrialId, check_inside, check_trial, required_topics
 from pipeline.protocol import Protocol, load_protocol, load_study
 
 
@@ -92,13 +92,19 @@ def import_trial(
     protocol: str = "nesm-gamma",
     overwrite: bool = False,
     allow_missing: bool = False,
+    where=lambda key: key,
 ) -> Imported:
     """Convert ``sources`` ((file, format or None to detect it)) into the trial's recording.
 
     maps: format -> map (``common.maps_by_format``). allow_missing: write the recording even
     when a topic the trial's analysis needs is absent (e.g. to inspect foreign data).
+    where: label key -> how the caller gave it, for the message of a label the protocol or
+    ``pipeline.labels`` refuses (``UsageError``, before any source is read).
     """
     proto, ref = study_protocol(study_dir, protocol)
+    check_trial(proto, trial, run, where)
+    out = trial_path(study_dir, trial, run)
+    check_inside(study_dir, out)
     parts = []
     for path, fmt in sources:
         if not path.is_file():
@@ -114,10 +120,9 @@ def import_trial(
         "protocol_version": proto.version,
         "imported": "true",
     }
-    out = trial_path(study_dir, trial, run)
     out.parent.mkdir(parents=True, exist_ok=True)
     required = () if allow_missing else required_topics(proto, trial)
-    topics = write_trial(out, info, parts, required, overwrite=overwrite)
+    topics = write_trial(out, info, parts, required, overwrite=overwrite, root=study_dir)
     add_subject(study_dir, trial.subject, ref)
     return Imported(
         out,

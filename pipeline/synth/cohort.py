@@ -21,6 +21,8 @@ import pandas as pd
 from pipeline import __version__
 from pipeline.atomic import write_csv, write_text
 from pipeline.errors import UsageError
+from pipeline.labels import subject_problem
+from pipeline.layout import check_inside
 from pipeline.protocol import load_protocol
 from pipeline.rotations import matrix_to_quat
 from pipeline.synth import io as synth_io
@@ -163,6 +165,7 @@ def _write(ctx: trials.Context, out: Path, td: trials.TrialData, fault_rows: lis
         fault_rows.append(trials._fault_row(trial, "missing-trial", detail="file not written"))
         return
     path = trial.path(out)
+    check_inside(out, path)  # a symlinked subject folder left in OUT is not written through
     path.parent.mkdir(parents=True, exist_ok=True)
     synth_io.write_trial(
         path, ctx.protocol, trial, td.streams, {"synthetic": "true", "generator": GENERATOR}
@@ -241,8 +244,12 @@ def prepare_out(out: Path, force: bool) -> None:
             "--force only replaces studies written by exocompat synth"
         )
     for s in table.get("study", {}).get("subjects", []):
-        if isinstance(s, str) and s.startswith("sub-") and "/" not in s and (out / s).is_dir():
-            shutil.rmtree(out / s)
+        # Only a subject label (pipeline.labels) names a folder to remove, and only a real
+        # folder inside ``out``: never a symlink, never a path that resolves elsewhere.
+        folder = out / s if subject_problem(s) is None else None
+        if folder is not None and folder.is_dir() and not folder.is_symlink():
+            check_inside(out, folder)
+            shutil.rmtree(folder)
     if (out / "ground_truth").is_dir():
         shutil.rmtree(out / "ground_truth")
     study.unlink()
