@@ -20,14 +20,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 from pipeline.errors import ExocompatError, UsageError
+from pipeline.importers.batch import load_batch
 from pipeline.importers.bids import import_bids_dataset
 from pipeline.importers.common import DEFAULT_MAPS, load_map, maps_by_format
-from pipeline.importers.trial import import_trial
+from pipeline.importers.trial import import_trial, study_protocol
 from pipeline.layout import TrialId
 
 HELP = "import XDF, NDI Track CSV, C3D, CSV or exocompat BIDS recordings into a study folder"
@@ -96,49 +96,33 @@ def _one(args, maps) -> int:
     return 0
 
 
-def _paths(base: Path, table: dict) -> list[Path]:
-    """The table's ``maps`` (files relative to the batch file), which override the batch's."""
-    return [base / m for m in table.get("maps", [])]
+def _protocol_of(study: Path, default: str):
+    return study_protocol(study, default)[0]
 
 
 def _batch(args) -> int:
-    path = args.batch
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise UsageError(f"{path}: cannot read the batch file ({exc})") from None
-    base = path.parent
-    head = table.get("import", {})
-    study = args.out or (base / head["study"] if "study" in head else None)
-    if study is None:
-        raise UsageError(f"{path}: give import.study or --out")
-    maps = maps_by_format(_paths(base, head) + args.map)
-    trials = table.get("trial", [])
-    if not trials:
-        raise UsageError(f"{path}: no [[trial]] tables")
+    batch = load_batch(args.batch, args.out, args.protocol, _protocol_of)
+    # The ready maps, then the batch's [import] maps, then --map: the later wins.
+    maps = {**maps_by_format([]), **batch.maps, **{m["format"]: m for m in map(load_map, args.map)}}
     failed = 0
-    for i, t in enumerate(trials):
-        where = f"{path}:trial[{i}]"
+    for t in batch.trials:
         try:
-            if not {"subject", "task", "sources"} <= set(t):
-                raise UsageError(f"{where}: needs subject, task and sources")
-            trial = TrialId(str(t["subject"]), str(t["task"]), str(t.get("condition", "")))
-            trial_maps = {**maps, **{m["format"]: m for m in map(load_map, _paths(base, t))}}
             result = import_trial(
-                [(base / s, t.get("format")) for s in t["sources"]],
-                trial,
-                int(t.get("run", 1)),
-                Path(study),
-                trial_maps,
-                protocol=str(head.get("protocol", args.protocol)),
+                list(t.sources),
+                t.trial,
+                t.run,
+                batch.study,
+                {**maps, **t.maps},
+                protocol=batch.protocol,
                 overwrite=args.force,
-                allow_missing=bool(t.get("allow_missing", args.allow_missing)),
+                allow_missing=args.allow_missing if t.allow_missing is None else t.allow_missing,
             )
-            _report(trial.label, result)
+            _report(t.trial.label, result)
         except ExocompatError as exc:
             failed += 1
-            print(f"exocompat import: error: {where}: {exc}", file=sys.stderr)
-    print(f"import: {len(trials) - failed} of {len(trials)} trials imported into {study}")
+            print(f"exocompat import: error: {t.where}: {exc}", file=sys.stderr)
+    n = len(batch.trials)
+    print(f"import: {n - failed} of {n} trials imported into {batch.study}")
     return 1 if failed else 0
 
 

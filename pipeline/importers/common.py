@@ -82,22 +82,29 @@ class Part:
 # -- map files --------------------------------------------------------------------------------
 
 
+class MapError(ExocompatError):
+    """A map or batch file breaks a rule: every broken key as ``file:key: rule`` (exit 2)."""
+
+
 def load_map(path: str | os.PathLike) -> dict:
-    """A map file: ``{"format": ..., <format>: {...}}``; SourceError naming file and key."""
+    """A map file: ``{"format": ..., "path": ..., <its format's keys>}``.
+
+    MapError listing every key that breaks ``schema.MAP_SECTIONS`` (``file:key: rule``).
+    """
+    from pipeline.importers.schema import map_errors
+
     path = Path(path)
     try:
         table = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise SourceError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
+        raise MapError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SourceError(f"{path}: not valid TOML ({exc})") from None
-    fmt = table.get("map", {}).get("format")
-    if fmt not in DEFAULT_MAPS:
-        raise SourceError(f"{path}:map.format: must be one of {', '.join(DEFAULT_MAPS)}")
-    section = table.get(fmt, {})
-    if not isinstance(section, dict):
-        raise SourceError(f"{path}:{fmt}: must be a table")
-    return {"format": fmt, "path": path, **section}
+        raise MapError(f"{path}: not valid TOML ({exc})") from None
+    errors = map_errors(path, table)
+    if errors:
+        raise MapError("\n".join(errors))
+    fmt = table["map"]["format"]
+    return {"format": fmt, "path": path, **table[fmt]}
 
 
 def maps_by_format(paths: Sequence[str | os.PathLike]) -> dict[str, dict]:
