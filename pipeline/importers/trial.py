@@ -7,10 +7,11 @@ added to ``STUDY/study.toml``, which is created (protocol ``nesm-gamma`` unless 
 
 from __future__ import annotations
 
-import re
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline import toml_write
 from pipeline.atomic import write_bytes
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
 from pipeline.layout import TrialId, check_inside, check_trial, required_topics
@@ -62,24 +63,36 @@ def study_protocol(study_dir: Path, default: str) -> tuple[Protocol, str]:
 
 
 def add_subject(study_dir: Path, subject: str, protocol_ref: str) -> None:
-    """List ``subject`` in STUDY/study.toml (written atomically), creating the file if absent."""
+    """List ``subject`` in STUDY/study.toml, creating the file if absent.
+
+    The file is parsed (``tomllib``) and written back whole and atomically with every key it
+    had (``pipeline.toml_write``; comments are not kept), never edited as text: a ``]`` in a
+    comment or ``study`` written as an inline table cannot misplace the subject.
+    """
     path = study_dir / "study.toml"
     if not path.is_file():
-        text = (
-            f'[study]\nname = "{study_dir.resolve().name}"\nprotocol = "{protocol_ref}"\n'
-            f'subjects = ["{subject}"]\n'
-        )
-        write_bytes(path, text.encode())
+        document = {
+            "study": {
+                "name": study_dir.resolve().name,
+                "protocol": protocol_ref,
+                "subjects": [subject],
+            }
+        }
+        write_bytes(path, toml_write.dumps(document).encode())
         return
-    subjects = list(load_study(study_dir).subjects)
+    load_study(study_dir)  # StudyError naming file:key when [study] is unusable
+    document = tomllib.loads(path.read_text(encoding="utf-8"))
+    subjects = document["study"]["subjects"]
     if subject in subjects:
         return
-    text = path.read_text(encoding="utf-8")
-    listed = ", ".join(f'"{s}"' for s in sorted([*subjects, subject]))
-    new, n = re.subn(r"(?m)^subjects\s*=\s*\[[^\]]*\]", f"subjects = [{listed}]", text, count=1)
-    if n != 1:
-        raise SourceError(f"{path}: cannot find the study.subjects list to add {subject}")
-    write_bytes(path, new.encode())
+    labels = [s for s in subjects if isinstance(s, str)]
+    in_order = len(labels) == len(subjects) and labels == sorted(labels)
+    document["study"]["subjects"] = sorted([*labels, subject]) if in_order else [*subjects, subject]
+    try:
+        text = toml_write.dumps(document)
+    except ValueError as exc:
+        raise SourceError(f"{path}: cannot add {subject} to study.subjects ({exc})") from None
+    write_bytes(path, text.encode())
 
 
 def import_trial(
