@@ -253,6 +253,29 @@ CASES = [
         "IMPORT.toml:trial[0].condition: must be a string, got 3",
         setup=_batch(CALIB.replace('task = "calib"', 'task = "abd-frontal"\ncondition = 3')),
     ),
+    Case(
+        "rec-run-zero",
+        "import labels",
+        "record --run 0 (the same rule as import)",
+        lambda w: [
+            "record",
+            "--protocol",
+            "nesm-gamma",
+            "--subject",
+            "sub-01",
+            "--task",
+            "calib",
+            "--run",
+            "0",
+            "--devices",
+            "sim",
+            "--out",
+            str(w.out),
+            "--quiet",
+        ],  # fmt: skip
+        2,
+        "--run: must be an integer >= 1, got 0",
+    ),
     # 2. map and batch values
     Case(
         "imp-map-rate-text",
