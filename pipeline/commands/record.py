@@ -18,6 +18,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from pipeline import toml_write
 from pipeline.errors import UsageError
 
 HELP = "record one trial from devices (sim, replay:FILE, ndi, bts, lsl:NAME, udp:PORT)"
@@ -164,8 +165,5 @@ def _study_file(out: Path, protocol: str, subject: str) -> str:
 
 
 def _study_text(name: str, protocol: str, subjects: list[str]) -> str:
-    subs = ", ".join(f'"{s}"' for s in sorted(subjects))
-    return (
-        f'[study]\nname = "{name}"\nprotocol = "{protocol}"\nsubjects = [{subs}]\n\n'
-        f'[acquisition]\nrecorder = "{RECORDER}"\n'
-    )
+    study = {"name": name, "protocol": protocol, "subjects": sorted(subjects)}
+    return toml_write.dumps({"study": study, "acquisition": {"recorder": RECORDER}})

@@ -385,6 +385,32 @@ CASES = [
         ),
         after=_subjects_are("sub-01", "sub-03", synthetic={"seed": 7}),
     ),
+    Case(
+        "rec-study-name-quote",
+        "import study.toml",
+        'record into a study folder named with a " (written into study.toml)',
+        lambda w: [
+            "record",
+            "--protocol",
+            "nesm-gamma",
+            "--subject",
+            "sub-01",
+            "--task",
+            "calib",
+            "--devices",
+            "sim",
+            "--out",
+            str(w.out / 'we"ird'),
+            "--quiet",
+            "--speed",
+            "1000",
+            "--duration",
+            "0.5",
+        ],  # fmt: skip
+        0,
+        "record: recorded",
+        after=lambda w: _subjects_are("sub-01")(World(w.root, w.study, w.out / 'we"ird')),
+    ),
 ]
 
 
