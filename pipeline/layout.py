@@ -87,7 +87,9 @@ def trial_problems(protocol: Protocol | None, trial: TrialId, run: object = 1) -
             f"{trial.task!r} is not a task of protocol {protocol.name} (one of {', '.join(tasks)})"
         )
     elif conditions == [""]:
-        problems["condition"] = f"task {trial.task} takes no condition, got {trial.condition!r}"
+        problems["condition"] = (
+            f"task {trial.task} belongs to no condition, got {trial.condition!r}"
+        )
     elif not trial.condition:
         problems["condition"] = f"task {trial.task} needs one of {', '.join(conditions)}"
     else:

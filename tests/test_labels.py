@@ -60,4 +60,4 @@ def test_tasks_and_conditions_come_from_the_protocol(protocol) -> None:
     no_condition = [t for t in trials if not t.condition]
     for t in no_condition:  # calib, cor, mvc-*: none in the arm-swing kind
         moved = TrialId(t.subject, t.task, "locked")
-        assert "takes no condition" in trial_problems(protocol, moved, 1)["condition"]
+        assert "belongs to no condition" in trial_problems(protocol, moved, 1)["condition"]

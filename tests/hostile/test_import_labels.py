@@ -210,7 +210,7 @@ CASES = [
         "import --task cor --condition locked",
         _import("--subject", "sub-01", "--task", "cor", "--condition", "locked"),
         2,
-        "--condition: task cor takes no condition, got 'locked'",
+        "--condition: task cor belongs to no condition, got 'locked'",
     ),
     Case(
         "imp-condition-missing",
