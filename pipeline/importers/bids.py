@@ -97,10 +97,10 @@ def import_trial(root: Path, manifest_path: Path, study_dir: Path, protocol=None
     try:
         manifest = json.loads(manifest_path.read_text())
         trial = manifest["metadata"]["trial"]
-        labels = TrialId(trial["subject"], trial["task"], trial["condition"])
+        trial_id = TrialId(trial["subject"], trial["task"], trial["condition"])
         where = f"{manifest_path}:metadata.trial."
-        check_trial(protocol, labels, parse_run(trial.get("run", "1")), lambda k: where + k)
-        check_inside(study_dir, labels.path(study_dir))
+        check_trial(protocol, trial_id, parse_run(trial.get("run", "1")), lambda k: where + k)
+        check_inside(study_dir, trial_id.path(study_dir))
         return _import_trial(root, manifest, study_dir)
     except (OSError, ValueError) as exc:
         raise RecordingError(manifest_path, f"cannot rebuild the recording ({exc})") from None
