@@ -30,7 +30,14 @@ TRIAL = Table(
     },
     frozenset({"subject", "task", "sources"}),
 )
-HEAD = Table({"import": Table({"study": Str(), "protocol": Str(), "maps": _PATHS})})
+#: The file's keys; each [[trial]] is checked on its own (TRIAL), so one bad trial does not hide
+#: the labels of the others.
+HEAD = Table(
+    {
+        "import": Table({"study": Str(), "protocol": Str(), "maps": _PATHS}),
+        "trial": lambda report, key, value: True,
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -83,10 +90,9 @@ def load_batch(path: Path, study: Path | None, default_protocol: str, protocol_o
     if not (isinstance(trials, list) and trials and all(isinstance(t, dict) for t in trials)):
         report.fail("trial", f"must be one or more [[trial]] tables, got {trials!r}")
         trials = []
-    head = {k: v for k, v in table.items() if k != "trial"}
-    head_ok = HEAD(report, "", head)
+    head_ok = HEAD(report, "", table)
     base = path.parent
-    head = head.get("import", {}) if head_ok else {}
+    head = table.get("import", {}) if head_ok else {}
     if study is None and "study" not in head:
         if head_ok:
             report.fail("import.study", "missing key (a string, the study folder; or --out)")
