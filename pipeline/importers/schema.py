@@ -1,7 +1,7 @@
 """TOML files of the importers (map files, batch files) checked like protocols.
 
 A schema is a tree of small checkers (``Table``, ``MapOf``, ``ListOf``, ``Str``, ``Num``,
-``Int``, ``Bool``). ``check`` walks a parsed file against one and returns every broken rule as
+``Int``, ``Bool``); called on a parsed file with a ``Report``, it records every broken rule as
 ``file:key: rule, got value`` (the form ``pipeline.protocol`` reports), all at once, so that no
 wrong type or value reaches an importer as a traceback or, worse, as a silent wrong number (an
 unknown key such as ``scales`` for ``scale`` is an error, not ignored).
@@ -65,10 +65,9 @@ class Bool:
 
 @dataclass(frozen=True)
 class Num:
-    """A finite number (an integer is taken), > ``lo`` (or >= when ``lo_closed``)."""
+    """A finite number (an integer is taken), > ``lo`` when given."""
 
     lo: float | None = None
-    lo_closed: bool = False
     what = "a number"
 
     def __call__(self, report: Report, key: str, value: object) -> bool:
@@ -76,8 +75,8 @@ class Num:
             report.fail(key, f"must be a number, got {value!r}")
         elif not math.isfinite(value):
             report.fail(key, f"must be a finite number, got {value}")
-        elif self.lo is not None and (value < self.lo or (value == self.lo and not self.lo_closed)):
-            report.fail(key, f"must be {'>=' if self.lo_closed else '>'} {self.lo:g}, got {value}")
+        elif self.lo is not None and value <= self.lo:
+            report.fail(key, f"must be > {self.lo:g}, got {value}")
         else:
             return True
         return False
@@ -170,13 +169,6 @@ class Table:
             self.rules(report, key, value)
             ok = len(report.errors) == n
         return ok
-
-
-def check(file: Path, table: dict, schema: Table) -> list[str]:
-    """Every broken rule of the parsed ``table`` against ``schema``, as ``file:key: rule``."""
-    report = Report(file)
-    schema(report, "", table)
-    return report.errors
 
 
 # -- map files (docs/import.md) ---------------------------------------------------------------
