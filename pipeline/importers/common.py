@@ -21,6 +21,7 @@ import numpy as np
 from pipeline.atomic import atomic_path
 from pipeline.cache import file_sha256
 from pipeline.errors import ExocompatError, RecordingError
+from pipeline.layout import check_inside
 
 #: The ready map files (protocols/import/*.toml), one per format.
 MAPS_DIR = Path(__file__).resolve().parents[2] / "protocols" / "import"
@@ -97,22 +98,29 @@ class Part:
 # -- map files --------------------------------------------------------------------------------
 
 
+class MapError(ExocompatError):
+    """A map or batch file breaks a rule: every broken key as ``file:key: rule`` (exit 2)."""
+
+
 def load_map(path: str | os.PathLike) -> dict:
-    """A map file: ``{"format": ..., <format>: {...}}``; SourceError naming file and key."""
+    """A map file: ``{"format": ..., "path": ..., <its format's keys>}``.
+
+    MapError listing every key that breaks ``schema.MAP_SECTIONS`` (``file:key: rule``).
+    """
+    from pipeline.importers.schema import map_errors
+
     path = Path(path)
     try:
         table = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise SourceError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
+        raise MapError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SourceError(f"{path}: not valid TOML ({exc})") from None
-    fmt = table.get("map", {}).get("format")
-    if fmt not in DEFAULT_MAPS:
-        raise SourceError(f"{path}:map.format: must be one of {', '.join(DEFAULT_MAPS)}")
-    section = table.get(fmt, {})
-    if not isinstance(section, dict):
-        raise SourceError(f"{path}:{fmt}: must be a table")
-    return {"format": fmt, "path": path, **section}
+        raise MapError(f"{path}: not valid TOML ({exc})") from None
+    errors = map_errors(path, table)
+    if errors:
+        raise MapError("\n".join(errors))
+    fmt = table["map"]["format"]
+    return {"format": fmt, "path": path, **table[fmt]}
 
 
 def maps_by_format(paths: Sequence[str | os.PathLike]) -> dict[str, dict]:
@@ -223,15 +231,19 @@ def write_trial(
     required: Sequence[str],
     *,
     overwrite: bool = False,
+    root: Path | None = None,
 ) -> list[Topic]:
     """Write the parts of one trial as one recording at ``out_path`` (atomically).
 
     required: topics the trial's analysis needs; a missing one is an error naming it.
+    root: the study folder ``out_path`` must resolve into (``layout.check_inside``).
     Log times are the device times shifted so the earliest sample of the trial is at 0 s (an
     import has no host receive times). Returns the topics written.
     """
     from pipeline.recording.writer import RecordingWriter
 
+    if root is not None:
+        check_inside(root, out_path)
     topics, devices = merge(parts)
     if not topics:  # even with --allow-missing: an empty recording is lost data, not a trial
         sources = ", ".join(str(p.source) for p in parts)
