@@ -211,7 +211,7 @@ CASES = [
         "import streams",
         "NDI map with frame_rate_hz = 0",
         _import("track.csv", "calib", "--map", "{root}/ndi.toml"),
-        1,
+        2,
         "ndi-csv.frame_rate_hz: must be > 0",
         setup=_both(
             _text("track.csv", _track([["OK", "OK"]])),
