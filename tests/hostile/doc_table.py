@@ -10,8 +10,8 @@ from __future__ import annotations
 from . import (
     test_commands,
     test_import_c3d,
-    test_import_streams,
     test_import_labels,
+    test_import_streams,
     test_out_state,
     test_protocols,
     test_recordings,
