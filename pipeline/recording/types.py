@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
+from html import escape
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.clock import to_reference_time_s
 from pipeline.errors import RecordingError
+from pipeline.html_table import table_html
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -96,28 +99,45 @@ class Stream:
     ) -> Stream:
         """This stream with its times (and gap times) mapped onto a reference clock.
 
-        Uses the sync.csv convention (``pipeline.stages.sync``): ``t_reference = t_target +
+        Uses the sync.csv convention (``pipeline.clock``): ``t_reference = t_target +
         offset_s + drift_ppm * 1e-6 * (t_target - target_start_s)``, where ``target_start_s``
         (s, this stream's clock) defaults to its first sample, as in sync.csv.
         """
-        from pipeline.stages.sync import SyncResult, to_reference_time
-
         if target_start_s is not None:
             start = target_start_s
         else:  # an empty stream has no times to map: any start will do
             start = float(self.time_s[0]) if self.n_samples else 0.0
-        mapping = SyncResult(offset_s, drift_ppm, 1.0, "given", target_start_s=start)
-        ends = to_reference_time(mapping, [[g.t_start_s, g.t_end_s] for g in self.gaps])
+        ends = to_reference_time_s(
+            [[g.t_start_s, g.t_end_s] for g in self.gaps], offset_s, drift_ppm, start
+        )
         gaps = tuple(
             replace(g, t_start_s=float(a), t_end_s=float(b))
             for g, (a, b) in zip(self.gaps, ends.reshape(-1, 2), strict=True)
         )
-        return replace(self, time_s=to_reference_time(mapping, self.time_s), gaps=gaps)
+        times = to_reference_time_s(self.time_s, offset_s, drift_ppm, start)
+        return replace(self, time_s=times, gaps=gaps)
 
     def _repr_html_(self) -> str:
-        from pipeline.notebook import stream_html
+        """Topic, kind, samples, rate, time span, gaps, then the channels and their units."""
+        title = (
+            f"<p><b>{escape(self.topic)}</b> ({escape(self.kind)}): {self.n_samples} samples, "
+            f"{escape(_rate_text(self))}, {escape(_span_text(self))}, {len(self.gaps)} gap(s), "
+            f"{int((~self.valid).sum())} invalid sample(s)</p>"
+        )
+        return title + table_html(
+            ["channel", "unit"], [list(cu) for cu in zip(self.channels, self.units, strict=True)]
+        )
 
-        return stream_html(self)
+
+def _span_text(stream: Stream) -> str:
+    if not stream.n_samples:
+        return "empty"
+    t = stream.time_s
+    return f"{t[0]:.3f} to {t[-1]:.3f} s ({t[-1] - t[0]:.3f} s)"
+
+
+def _rate_text(stream: Stream) -> str:
+    return "events" if stream.nominal_rate_hz is None else f"{stream.nominal_rate_hz:g} Hz"
 
 
 @dataclass(frozen=True)
@@ -170,6 +190,24 @@ class Recording:
         return {name: json.loads(value) for name, value in self.metadata.get("devices", {}).items()}
 
     def _repr_html_(self) -> str:
-        from pipeline.notebook import recording_html
-
-        return recording_html(self)
+        """File, trial metadata, problems and one row per stream (every value escaped)."""
+        trial = ", ".join(f"{k}={v}" for k, v in sorted(self.trial.items()))
+        rows = [
+            [
+                s.topic,
+                s.kind,
+                s.n_samples,
+                _rate_text(s),
+                _span_text(s),
+                ", ".join(s.channels),
+                len(s.gaps),
+            ]
+            for s in self.streams.values()
+        ]
+        problems = "".join(f"<li>{escape(p)}</li>" for p in self.problems)
+        return (
+            f"<p><b>{escape(str(self.path))}</b>{' (recovered)' if self.recovered else ''}<br>"
+            f"{escape(trial)}</p>"
+            + table_html(["topic", "kind", "samples", "rate", "time", "channels", "gaps"], rows)
+            + (f"<ul>{problems}</ul>" if problems else "")
+        )

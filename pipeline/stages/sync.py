@@ -29,6 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from pipeline import rotations as rot
+from pipeline.clock import to_reference_time_s
 from pipeline.errors import StageError
 from pipeline.stages.xcorr import parabolic_vertex
 
@@ -61,8 +62,7 @@ class SyncResult:
 
 def to_reference_time(result: SyncResult, t_target) -> np.ndarray:
     """Map target device times (s, any shape) to reference device times (s)."""
-    t = np.asarray(t_target, dtype=np.float64)
-    return t + result.offset_s + result.drift_ppm * 1e-6 * (t - result.target_start_s)
+    return to_reference_time_s(t_target, result.offset_s, result.drift_ppm, result.target_start_s)
 
 
 # --------------------------------------------------------------------------------------------
