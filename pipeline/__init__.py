@@ -13,12 +13,8 @@ Diagnostics go to the ``logging.getLogger("exocompat")`` logger (debug level; si
 
 import logging
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("exocompat")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0.0.0+unknown"
+from pipeline._version import __version__
 
 logging.getLogger("exocompat").addHandler(logging.NullHandler())
 

@@ -10,7 +10,7 @@ import shlex
 import sys
 from importlib.metadata import PackageNotFoundError, version
 
-from pipeline import __version__
+from pipeline._version import __version__
 
 DEPENDENCIES = (
     "numpy", "scipy", "pandas", "pingouin", "mcap", "protobuf", "zstandard", "matplotlib",

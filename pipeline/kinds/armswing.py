@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import __version__, tables
+from pipeline import tables
+from pipeline._version import __version__
 from pipeline.armswing.analysis import analyse_trial, sort_trial_rows, trace_rows
 from pipeline.armswing.means import swing_means
 from pipeline.armswing.protocol import (
