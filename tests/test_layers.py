@@ -33,7 +33,8 @@ LAYERS: dict[str, int] = {
     "pipeline.atomic": 1,
     "pipeline.progress": 1,
     "pipeline.rotations": 1,
-    "pipeline.clock": 1,
+    "pipeline.clock": 1,  # the clock-mapping formula of sync.csv
+    "pipeline.html_table": 1,  # escaped HTML tables of the Jupyter reprs
     "pipeline.labels": 1,  # the trial-name characters
     "pipeline.toml_write": 1,
     # 2 config: the protocol-schema machinery (field metadata)
@@ -121,31 +122,6 @@ ALLOWED: list[tuple[str, str, str]] = [
         "pipeline.export.bids",
         "pipeline",
         "the package version in dataset_description.json; import it from pipeline._version",
-    ),
-    (
-        "pipeline.kinds.armswing",
-        "pipeline",
-        "the package version in the run's provenance; import it from pipeline._version",
-    ),
-    (
-        "pipeline.provenance",
-        "pipeline",
-        "the package version of a run; import it from pipeline._version",
-    ),
-    (
-        "pipeline.recording.types",
-        "pipeline.stages.sync",
-        "Stream.to_reference_clock maps times with the sync stage's formula; belongs in core",
-    ),
-    (
-        "pipeline.recording.types",
-        "pipeline.notebook",
-        "the HTML reprs of Stream and Recording; they belong beside the types",
-    ),
-    (
-        "pipeline.notebook",
-        "pipeline.study",
-        "RunResult for a type annotation (TYPE_CHECKING); closes the cycle through runner.study",
     ),
 ]
 
