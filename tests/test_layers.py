@@ -20,6 +20,8 @@ import ast
 from collections import deque
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "pipeline"
 
@@ -206,12 +208,11 @@ def layer_of(module: str, layers: dict[str, int], package: str = PACKAGE) -> int
 
 def upward_imports(edges, layers, package: str = PACKAGE) -> set[tuple[str, str]]:
     """The imports whose imported module sits on a higher layer than the importer."""
+    layer = {m: layer_of(m, layers, package) for edge in edges for m in edge}
     return {
         (a, b)
         for a, b in edges
-        if layer_of(b, layers, package) is not None
-        and layer_of(a, layers, package) is not None
-        and layer_of(b, layers, package) > layer_of(a, layers, package)
+        if layer[a] is not None and layer[b] is not None and layer[b] > layer[a]
     }
 
 
@@ -305,8 +306,12 @@ def _where(edges, a: str, b: str) -> str:
 # --------------------------------------------------------------------------------------------
 # The checks on pipeline/
 
-EDGES = import_graph(ROOT, PACKAGE)
 ALLOWED_EDGES = {(a, b) for a, b, _ in ALLOWED}
+
+
+@pytest.fixture(scope="module")
+def edges():
+    return import_graph(ROOT, PACKAGE)
 
 
 def test_every_module_has_a_layer():
@@ -319,40 +324,40 @@ def test_allow_list_is_well_formed():
     assert all(reason.strip() for _, _, reason in ALLOWED), "every ALLOWED entry needs a reason"
 
 
-def test_imports_run_down_the_layers():
-    upward = sorted(upward_imports(EDGES, LAYERS) - ALLOWED_EDGES)
+def test_imports_run_down_the_layers(edges):
+    upward = sorted(upward_imports(edges, LAYERS) - ALLOWED_EDGES)
     assert not upward, "imports running up the layers:\n" + "\n".join(
-        f"{_where(EDGES, a, b)}: {a} (layer {layer_of(a, LAYERS)}) imports {b} "
+        f"{_where(edges, a, b)}: {a} (layer {layer_of(a, LAYERS)}) imports {b} "
         f"(layer {layer_of(b, LAYERS)})"
         for a, b in upward
     )
 
 
-def test_no_import_cycles():
-    found = cycles({e: w for e, w in EDGES.items() if e not in ALLOWED_EDGES})
+def test_no_import_cycles(edges):
+    found = cycles({e: w for e, w in edges.items() if e not in ALLOWED_EDGES})
     assert not found, "import cycles:\n" + "\n".join(
         " -> ".join([*cycle, cycle[0]])
         + "\n"
         + "\n".join(
-            f"    {_where(EDGES, a, b)}: {a} imports {b}"
+            f"    {_where(edges, a, b)}: {a} imports {b}"
             for a, b in zip(cycle, [*cycle[1:], cycle[0]], strict=True)
         )
         for cycle in found
     )
 
 
-def test_allow_list_only_shrinks():
+def test_allow_list_only_shrinks(edges):
     """An entry is still needed while its import exists and runs upward or closes a cycle."""
-    upward = upward_imports(EDGES, LAYERS)
+    upward = upward_imports(edges, LAYERS)
     in_cycle = {
         (a, b)
-        for component in strongly_connected({m for e in EDGES for m in e}, EDGES)
-        for a, b in EDGES
+        for component in strongly_connected({m for e in edges for m in e}, edges)
+        for a, b in edges
         if a in component and b in component
     }
     stale = [(a, b) for a, b, _ in ALLOWED if (a, b) not in upward | in_cycle]
     assert not stale, "ALLOWED entries no longer needed (delete them):\n" + "\n".join(
-        f"{a} -> {b}" + ("" if (a, b) in EDGES else " (no such import)") for a, b in stale
+        f"{a} -> {b}" + ("" if (a, b) in edges else " (no such import)") for a, b in stale
     )
 
 
