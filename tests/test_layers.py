@@ -170,14 +170,14 @@ def _statements(body: list) -> list[ast.AST]:
     return found
 
 
-def import_graph(root: Path, package: str) -> dict[tuple[str, str], tuple[Path, int]]:
-    """(importer, imported) -> (file, line) of the first import between two package modules.
+def import_graph(root: Path, package: str) -> dict[tuple[str, str], tuple[Path, list[int]]]:
+    """(importer, imported) -> (file, lines of every import between the two package modules).
 
     ``from a import b`` is an import of module ``a.b`` if it exists, else of ``a``; a name below
     a module (``import a.b.C`` style) counts as an import of the deepest existing module.
     """
     modules = module_names(root, package)
-    edges: dict[tuple[str, str], tuple[Path, int]] = {}
+    edges: dict[tuple[str, str], tuple[Path, list[int]]] = {}
     for module, path in modules.items():
         tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
         is_package = path.name == "__init__.py"
@@ -191,8 +191,11 @@ def import_graph(root: Path, package: str) -> dict[tuple[str, str], tuple[Path, 
             for name in names:
                 while name not in modules and "." in name:
                     name = name.rsplit(".", 1)[0]
-                if name in modules and name != module:
-                    edges.setdefault((module, name), (path, node.lineno))
+                if name not in modules or name == module:
+                    continue
+                lines = edges.setdefault((module, name), (path, []))[1]
+                if node.lineno not in lines:
+                    lines.append(node.lineno)
     return edges
 
 
@@ -299,8 +302,9 @@ def cycles(edges) -> list[list[str]]:
 
 
 def _where(edges, a: str, b: str) -> str:
-    path, line = edges[(a, b)]
-    return f"{path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}:{line}"
+    path, lines = edges[(a, b)]
+    where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    return f"{where}:{','.join(map(str, lines))}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -394,7 +398,7 @@ def test_checker_sees_lazy_type_checking_and_relative_imports(tmp_path):
         ("pkg.sub.deep", "pkg.low"),
         ("pkg.sub.other", "pkg.high"),
     }
-    assert edges[("pkg.low", "pkg.high")][1] == 2
+    assert edges[("pkg.low", "pkg.high")][1] == [2]
     layers = {"pkg": 9, "pkg.low": 1, "pkg.high": 2, "pkg.sub": 3, "pkg.sub.deep": 2}
     assert layer_of("pkg.sub.other", layers, "pkg") == 3
     assert layer_of("pkg.lower", layers, "pkg") is None  # the root is no prefix
