@@ -19,7 +19,6 @@ import pytest
 from pipeline.cli import main
 from pipeline.errors import RecordingError, UsageError
 from pipeline.export.bids import bids_label, export_bids
-from pipeline.export.edf import edf_bytes, to_digital
 from pipeline.export.series import GH_MARKER, frame_grid, resample, study_series
 from pipeline.export.source import open_study
 from pipeline.importers.bids import import_bids_dataset, import_trial
@@ -132,29 +131,38 @@ def test_bids_layout_and_tables(bids, study):
 
 
 def test_bids_events_hold_sync_and_cycles(bids, study):
+    """One events file per recording, its onsets from that recording's first sample."""
     root, _ = bids
-    events = pd.read_csv(root / "sub-02/sub-02_task-abdfrontal_acq-locked_events.tsv", sep="\t")
+    sub = root / "sub-02"
+    robot_ev = pd.read_csv(
+        sub / "motion/sub-02_task-abdfrontal_tracksys-robot_acq-locked_events.tsv", sep="\t"
+    )
+    emg_ev = pd.read_csv(sub / "emg/sub-02_task-abdfrontal_acq-locked_events.tsv", sep="\t")
+    assert not (sub / "sub-02_task-abdfrontal_acq-locked_events.tsv").exists()
+    assert set(robot_ev["clock"]) == {"robot"} and set(emg_ev["clock"]) == {"emg"}
     cycles = pd.read_csv(study / "out/tables/cycles.csv", keep_default_na=False)
     mine = cycles[
         (cycles.subject == "sub-02")
         & (cycles.task == "abd-frontal")
         & (cycles.condition == "locked")
     ]
+    events = robot_ev if set(mine.clock) == {"robot"} else emg_ev
     starts = events[events.trial_type.str.endswith("_start")]
     np.testing.assert_array_equal(np.sort(starts["time_s"]), np.sort(mine["t_start_s"]))
     rec = load_recording(study / "study/sub-02/sub-02_cond-locked_task-abd-frontal.mcap")
     trig = rec.stream("/robot/trigger")
-    robot = events[events.trial_type == "sync_trigger_robot"]
+    robot = robot_ev[robot_ev.trial_type == "sync_trigger_robot"]
     np.testing.assert_array_equal(robot["time_s"], trig.time_s)
     np.testing.assert_allclose(robot["onset"], trig.time_s - rec.stream("/robot/joints").time_s[0])
     digital = rec.stream("/emg/digital")
     rises = digital.time_s[np.flatnonzero(np.diff(digital.data[:, 0]) > 0) + 1]
-    emg = events[(events.trial_type == "sync_trigger_emg") & (events.value == 1)]
+    emg = emg_ev[(emg_ev.trial_type == "sync_trigger_emg") & (emg_ev.value == 1)]
     np.testing.assert_array_equal(emg["time_s"], rises)
+    np.testing.assert_allclose(emg["onset"], rises - rec.stream("/emg/raw").time_s[0])
 
 
 def test_bids_emg_edf_matches_the_recording(bids, study):
-    """The EDF header and 16-bit samples decode to the recorded EMG within one quantum."""
+    """The EDF holds exactly the recorded samples (no padding), within one 16-bit quantum."""
     root, _ = bids
     raw = (root / "sub-02/emg/sub-02_task-mvcTD_emg.edf").read_bytes()
     ns = int(raw[252:256])
@@ -165,21 +173,26 @@ def test_bids_emg_edf_matches_the_recording(bids, study):
     data = np.frombuffer(raw[256 * (ns + 1) :], dtype="<i2").reshape(n_records, ns, per)
     td = data[:, 0, :].ravel()
     emg = load_recording(study / "study/sub-02/sub-02_task-mvc-TD.mcap").stream("/emg/raw")
-    quantum = 0.01 / 65535
-    decoded = (td[: emg.n_samples].astype(float) + 32768) * quantum - 0.005
-    assert np.max(np.abs(decoded - emg.column("TD"))) <= quantum
+    assert td.size == emg.n_samples  # every record full of recorded samples
+    lo, hi = (
+        float(raw[256 + ns * 104 : 256 + ns * 104 + 8]),
+        float(raw[256 + ns * 112 : 256 + ns * 112 + 8]),
+    )
+    quantum = (hi - lo) / 65535
+    decoded = (td.astype(float) + 32768) * quantum + lo
+    assert np.max(np.abs(decoded - emg.column("TD"))) <= quantum / 2 + 1e-12
     lossless = pd.read_csv(
         root / "sourcedata/sub-02/sub-02_task-mvcTD_emg.tsv.gz", sep="\t", compression="gzip"
     )
     np.testing.assert_array_equal(lossless["raw_TD"].to_numpy(np.float32), emg.column("TD"))
 
 
-def test_edf_encoding_by_hand():
-    x = np.array([-1.0, 0.0, 1.0, 2.0])
-    np.testing.assert_array_equal(to_digital(x, -1.0, 1.0), [-32768, 0, 32767, 32767])
-    out = edf_bytes([{"label": "A", "unit": "V", "data": x, "range": (-1.0, 1.0)}], 2.0, "r")
-    assert len(out) == 512 + 2 * 2 * 2  # header, 2 records of 2 int16 samples
-    assert out[236:244] == b"2       " and out[244:252] == b"1       "
+def test_emg_with_lost_blocks_gets_no_edf_and_a_note(bids):
+    root, result = bids
+    stem = "sub-01/emg/sub-01_task-flexsagittal_acq-baseline"
+    assert not (root / f"{stem}_emg.edf").exists() and not (root / f"{stem}_emg.json").exists()
+    assert (root / "sourcedata/sub-01/sub-01_task-flexsagittal_acq-baseline_emg.tsv.gz").is_file()
+    assert [n for n in result.notes if "lost block" in n and "flexsagittal_acq-baseline" in n]
 
 
 def test_bids_export_imported_again_gives_the_same_tables(bids, study):
@@ -203,7 +216,7 @@ def test_bids_export_imported_again_gives_the_same_tables(bids, study):
 
 
 def test_import_refuses_a_non_export_a_full_folder_and_a_bad_description(tmp_path, bids):
-    with pytest.raises(UsageError, match="not a BIDS dataset exported by exocompat"):
+    with pytest.raises(UsageError, match="not a BIDS dataset"):
         import_bids_dataset(tmp_path, tmp_path / "x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "a").write_text("")

@@ -12,7 +12,10 @@
 --to c3d: per task trial a .c3d (points: sensor origins and P_GH in frame O, mm; analogs: raw
   EMG, V; events: cycle boundaries).
 
-Recordings are read, never modified. A trial that cannot be read or analysed is left out and
+OUTDIR is written whole into a new folder beside it and then moved into place: an earlier
+export there is replaced (no stale file survives), any other non-empty folder needs --force.
+An EMG stream whose samples are not one regular sequence at its rate gets no EDF file (a note
+says why) and is kept in the lossless sourcedata copy. Recordings are read, never modified. A trial that cannot be read or analysed is left out and
 named on stderr; the rest is exported. See docs/export.md.
 Exit 0 when every trial was exported, 1 when some were left out, 2 for usage or study errors.
 """
@@ -42,6 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "derivatives/exocompat/ and its cycle boundaries into events.tsv (without it: no "
         "derivatives, sync events only)",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace OUTDIR even when it is not empty and not an earlier export (an earlier "
+        "export is always replaced whole)",
+    )
 
 
 def run(args) -> int:
@@ -52,16 +61,18 @@ def run(args) -> int:
     if args.to == "bids":
         from pipeline.export.bids import export_bids
 
-        result = export_bids(args.study, args.outdir, args.results)
+        result = export_bids(args.study, args.outdir, args.results, force=args.force)
     elif args.to == "opensim":
         from pipeline.export.opensim import export_opensim
 
-        result = export_opensim(args.study, args.outdir)
+        result = export_opensim(args.study, args.outdir, force=args.force)
     else:
         from pipeline.export.c3d import export_c3d
 
-        result = export_c3d(args.study, args.outdir)
+        result = export_c3d(args.study, args.outdir, force=args.force)
     for line in result.skipped:
         print(f"exocompat export: {line}", file=sys.stderr)
+    for line in result.notes:
+        print(f"exocompat export: note: {line}", file=sys.stderr)
     print(f"exported {result.written} trial(s) to {args.outdir.resolve()} ({args.to})")
     return 1 if result.skipped else 0

@@ -10,8 +10,10 @@ or columns that map to nothing are listed. Source files are only read.
 Whole study: ``exocompat import --batch IMPORT.toml`` with one ``[[trial]]`` table per trial
 (docs/import.md). A trial that fails is reported and the others are still imported.
 
-A BIDS dataset written by ``exocompat export --to bids``: ``exocompat import --format bids DIR
---out STUDY`` rebuilds the whole study (docs/export.md).
+A BIDS dataset: ``exocompat import --format bids DIR --out STUDY`` rebuilds a study exported by
+``exocompat export --to bids`` exactly (docs/export.md); a dataset from other software (EMG
+EDF/BDF, motion TSV) is read with its channels.tsv and sidecars, its entities mapped to trials
+by ``--map BIDS-MAP.toml`` (docs/import.md).
 
 Exit 0 when every trial was imported, 1 when a source could not be imported, 2 for usage errors.
 """
@@ -33,7 +35,7 @@ from pipeline.layout import TrialId
 HELP = "import XDF, NDI Track CSV, C3D, CSV or exocompat BIDS recordings into a study folder"
 
 #: Formats imported a whole dataset folder at a time: name -> function(source_dir, study_dir).
-DATASET_FORMATS: dict[str, Callable[[Path, Path], object]] = {"bids": import_bids_dataset}
+DATASET_FORMATS: dict[str, Callable[..., list[Path]]] = {"bids": import_bids_dataset}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -143,10 +145,24 @@ def _batch(args) -> int:
 
 def run(args) -> int:
     if args.format in DATASET_FORMATS:
-        if len(args.files) != 1 or not args.out:
-            raise UsageError(f"--format {args.format} takes one DIR and --out STUDY")
-        DATASET_FORMATS[args.format](args.files[0], args.out)
-        return 0
+        if len(args.files) != 1 or not args.out or len(args.map) > 1:
+            raise UsageError(
+                f"--format {args.format} takes one DIR, --out STUDY, at most one --map"
+            )
+        failed = []
+
+        def report(line: str, ok: bool) -> None:
+            print(
+                f"import: {line}" if ok else f"exocompat import: {line}",
+                file=None if ok else sys.stderr,
+            )
+            failed.extend([line] * (not ok))
+
+        written = DATASET_FORMATS[args.format](
+            args.files[0], args.out, *args.map, allow_missing=args.allow_missing, report=report
+        )
+        print(f"import: {len(written)} recording(s) written into {args.out}")
+        return 1 if failed else 0
     if args.batch:
         return _batch(args)
     return _one(args, maps_by_format(args.map))

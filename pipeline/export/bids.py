@@ -4,19 +4,25 @@ Layout per trial (``T`` the task label, ``C`` the condition as ``acq-``; docs/ex
 
     sub-01/motion/sub-01_task-T_tracksys-aurora_acq-C_motion.tsv   (+ _channels.tsv, _motion.json)
     sub-01/motion/sub-01_task-T_tracksys-robot_acq-C_motion.tsv    (trials with the robot)
+    sub-01/motion/sub-01_task-T_tracksys-robot_acq-C_events.tsv    (robot-clock events)
     sub-01/emg/sub-01_task-T_acq-C_emg.edf                         (+ _channels.tsv, _emg.json)
-    sub-01/sub-01_task-T_acq-C_events.tsv                          (sync events, cycle boundaries)
+    sub-01/emg/sub-01_task-T_acq-C_events.tsv                      (EMG-clock events)
     sourcedata/sub-01/sub-01_task-T_acq-C_recording.json           (how to rebuild the MCAP file)
     sourcedata/sub-01/sub-01_task-T_acq-C_emg.tsv.gz               (EMG exactly as recorded)
+    sourcedata/sub-01/sub-01_task-T_acq-C_stream-*.tsv.gz          (any other stream, as recorded)
 
 Motion values are written with the shortest text that reads back to the same float64 and a
 LATENCY column holds each sample's device time (s), so ``pipeline.importers.bids`` rebuilds the
-recordings exactly. The EDF file is 16-bit (its format's limit); the lossless EMG is the
-``sourcedata`` copy. Samples the device flagged missing are ``n/a``.
+recordings exactly. The EDF file is 16-bit (its format's limit) and holds exactly the recorded
+samples: an EMG stream whose samples are not one regular sequence at its nominal rate (lost
+blocks, flagged samples, a drifting imported clock) gets no EDF file, with a note, and is kept
+only in the lossless ``sourcedata`` copy. Each events file belongs to one recording and its
+onsets are from that recording's first sample. Samples the device flagged missing are ``n/a``.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import re
 import shutil
@@ -28,14 +34,15 @@ import pandas as pd
 
 from pipeline import __version__
 from pipeline.atomic import atomic_path, write_bytes, write_text
+from pipeline.cache import file_sha256
 from pipeline.errors import ExocompatError, UsageError
-from pipeline.export.edf import edf_bytes
-from pipeline.export.source import ExportResult, StudySource, check_outdir, open_study
+from pipeline.export.edf import edf_bytes, record_layout
+from pipeline.export.source import ExportResult, StudySource, open_study, staged_outdir
 from pipeline.layout import TrialId
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
 
-BIDS_VERSION = "1.10.0"
+BIDS_VERSION = "1.11.0"  # the first version with the EMG datatype
 #: BIDS motion channel type and component of each pose / joint channel.
 POSE_TYPES = {
     "x": ("POS", "x"),
@@ -100,12 +107,16 @@ def _check_unique(trials) -> None:
 # Values
 
 
-def _write_tsv(path: Path, frame: pd.DataFrame, *, header: bool = True, **kw) -> None:
+def _write_tsv(path: Path, frame: pd.DataFrame, *, header: bool = True) -> None:
     """Tab-separated, NaN as ``n/a``; floats in pandas' shortest text that reads back exactly."""
     with atomic_path(path) as tmp:
-        frame.to_csv(
-            tmp, sep="\t", index=False, header=header, lineterminator="\n", na_rep=MISSING, **kw
-        )
+        frame.to_csv(tmp, sep="\t", index=False, header=header, lineterminator="\n", na_rep=MISSING)
+
+
+def _write_tsv_gz(path: Path, frame: pd.DataFrame) -> None:
+    """A gzip TSV with a fixed header (no file name, mtime 0), so equal tables give equal bytes."""
+    text = frame.to_csv(sep="\t", index=False, lineterminator="\n", na_rep=MISSING)
+    write_bytes(path, gzip.compress(text.encode("utf-8"), compresslevel=1, mtime=0))
 
 
 def _write_json(path: Path, value: dict) -> None:
@@ -114,6 +125,8 @@ def _write_json(path: Path, value: dict) -> None:
 
 def _masked(stream: Stream) -> np.ndarray:
     """The stream's values (dtype kept), NaN where the device flagged the sample missing."""
+    if stream.data.dtype == object:  # marker text: nothing to mask
+        return stream.data
     data = np.array(stream.data, dtype=np.result_type(stream.data, np.float32))
     data[~stream.valid] = np.nan
     return data
@@ -123,13 +136,38 @@ def _duration_s(stream: Stream) -> float:
     return float(stream.time_s[-1] - stream.time_s[0]) if stream.n_samples else 0.0
 
 
+def _row_ranges(rows: np.ndarray) -> list[list[int]]:
+    """Sorted row indices as [start, stop) ranges: ``[0, 1, 2, 5]`` -> ``[[0, 3], [5, 6]]``."""
+    if not rows.size:
+        return []
+    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+    starts, stops = np.split(rows, breaks), None
+    stops = [[int(r[0]), int(r[-1]) + 1] for r in starts]
+    return stops
+
+
+def _rows_in(base_t: np.ndarray, s: Stream) -> np.ndarray | None:
+    """Rows of ``base_t`` that hold the samples of ``s``; None unless its times are among them."""
+    rows = np.searchsorted(base_t, s.time_s)
+    inside = rows < base_t.size
+    if not inside.all() or not np.array_equal(base_t[rows], s.time_s):
+        return None
+    return rows if np.all(np.diff(rows) > 0) else None
+
+
 # ---------------------------------------------------------------------------------------------
 # Motion
 
 
 def _motion_table(streams: list[Stream], device: str) -> tuple[np.ndarray, pd.DataFrame, list]:
-    """(values (n, 1 + channels), channels.tsv, manifest columns) of one tracking system."""
-    base = streams[0]
+    """(values (n, 1 + channels), channels.tsv, manifest columns) of one tracking system.
+
+    The rows are the sample times of the longest stream; a stream with fewer samples at some of
+    those times (a sensor that started late or stopped early) is ``n/a`` in the other rows,
+    and its manifest entry names its rows, so the way back rebuilds it without a sample more.
+    """
+    base = max(streams, key=lambda s: s.n_samples)  # the first of the longest
+    n = base.n_samples
     columns = [base.time_s[:, None]]
     rows = [
         {
@@ -143,11 +181,14 @@ def _motion_table(streams: list[Stream], device: str) -> tuple[np.ndarray, pd.Da
     manifest = []
     col = 1
     for s in streams:
-        if s.n_samples != base.n_samples or not np.array_equal(s.time_s, base.time_s):
+        where = _rows_in(base.time_s, s)
+        if where is None:
             raise UsageError(
-                f"{s.topic}: samples not aligned with {base.topic}; cannot share a file"
+                f"{s.topic}: sample times not among those of {base.topic}; cannot share a file"
             )
-        columns.append(_masked(s))
+        values = np.full((n, len(s.channels)), np.nan, dtype=_masked(s).dtype)
+        values[where] = _masked(s)
+        columns.append(values)
         point = s.topic.rsplit("/", 1)[-1] if device == "aurora" else "robot"
         for name, unit in zip(s.channels, s.units, strict=True):
             kind, comp = (
@@ -165,21 +206,24 @@ def _motion_table(streams: list[Stream], device: str) -> tuple[np.ndarray, pd.Da
                     "units": unit if unit != "1" else "n/a",
                 }
             )
-        manifest.append({"topic": s.topic, "columns": list(range(col, col + len(s.channels)))})
+        entry = {"topic": s.topic, "columns": list(range(col, col + len(s.channels)))}
+        if where.size != n:
+            entry["rows"] = _row_ranges(where)
+        manifest.append(entry)
         col += len(s.channels)
     return np.hstack(columns), pd.DataFrame(rows), manifest
 
 
-def _motion_sidecar(names: TrialNames, streams, desc: dict, channels: pd.DataFrame, task: str):
+def _motion_sidecar(names: TrialNames, base: Stream, desc: dict, channels: pd.DataFrame, task):
     counts = channels["type"].value_counts()
     sidecar = {
         "TaskName": names.task,
         "TaskDescription": f"exocompat task {task}",
-        "SamplingFrequency": float(streams[0].nominal_rate_hz),
+        "SamplingFrequency": float(base.nominal_rate_hz),
         "Manufacturer": desc.get("model", "n/a"),
         "DeviceSerialNumber": str(desc.get("serial", "n/a")),
         "TrackingSystemName": desc.get("model", "n/a"),
-        "RecordingDuration": _duration_s(streams[0]),
+        "RecordingDuration": _duration_s(base),
         "RecordingType": "continuous",
         "MotionChannelCount": int(len(channels)),
         "TrackedPointsCount": int(channels["tracked_point"].nunique()),
@@ -190,25 +234,39 @@ def _motion_sidecar(names: TrialNames, streams, desc: dict, channels: pd.DataFra
     return sidecar
 
 
-def _write_motion(root: Path, names: TrialNames, trial: TrialId, rec: Recording, manifest: dict):
+MOTION_DEVICES = {"aurora": "/aurora/", "robot": "/robot/joints"}
+
+
+def _motion_streams(rec: Recording) -> dict[str, list[Stream]]:
+    """Tracking system -> its streams with samples (the Aurora sensors, the robot encoders)."""
     groups = {
-        "aurora": [s for t, s in sorted(rec.streams.items()) if t.startswith("/aurora/")],
+        "aurora": [
+            s
+            for t, s in sorted(rec.streams.items())
+            if t.startswith("/aurora/") and s.kind == "pose"
+        ],
         "robot": [rec.streams[t] for t in ("/robot/joints",) if t in rec.streams],
     }
-    files = []
-    for device, streams in groups.items():
-        if not streams:
-            continue
+    return {
+        d: [s for s in g if s.n_samples] for d, g in groups.items() if any(s.n_samples for s in g)
+    }
+
+
+def _write_motion(root: Path, names: TrialNames, trial: TrialId, rec: Recording, manifest: dict):
+    """The motion files of each tracking system; {device: (data file, first sample time)}."""
+    files = {}
+    for device, streams in _motion_streams(rec).items():
         stem = names.stem(device)
         folder = root / names.subject / "motion"
         values, channels, columns = _motion_table(streams, device)
         _write_tsv(folder / f"{stem}_motion.tsv", pd.DataFrame(values), header=False)
         _write_tsv(folder / f"{stem}_channels.tsv", channels)
         desc = rec.devices.get(device, {})
-        sidecar = _motion_sidecar(names, streams, desc, channels, trial.task)
+        base = max(streams, key=lambda s: s.n_samples)
+        sidecar = _motion_sidecar(names, base, desc, channels, trial.task)
         _write_json(folder / f"{stem}_motion.json", sidecar)
         rel = f"motion/{stem}_motion.tsv"
-        files.append(rel)
+        files[device] = (rel, float(values[0, 0]))
         for c in columns:
             manifest[c["topic"]] = {"file": f"{names.subject}/{rel}", "time_column": 0, **c}
     return files
@@ -218,26 +276,48 @@ def _write_motion(root: Path, names: TrialNames, trial: TrialId, rec: Recording,
 # EMG
 
 
-def _grid(stream: Stream) -> tuple[np.ndarray, np.ndarray]:
-    """Sample index of each sample on the nominal-rate grid from the first one, and its length."""
-    idx = np.rint((stream.time_s - stream.time_s[0]) * stream.nominal_rate_hz).astype(np.int64)
-    return idx, np.int64(idx[-1] + 1 if idx.size else 0)
+def edf_problem(stream: Stream) -> str:
+    """Why ``stream`` cannot go into an EDF file exactly ("" when it can).
+
+    EDF places sample i at i / rate from the file's start, so each sample's time must round to
+    its own index on the nominal-rate grid (no lost blocks, no drift of a sample period or more),
+    every sample must be valid and finite, and some record length must tile the samples.
+    """
+    n, rate = stream.n_samples, stream.nominal_rate_hz
+    if stream.gaps:
+        lost = sum(g.missing_blocks for g in stream.gaps)
+        return f"{lost} lost block(s): the samples are not one regular sequence"
+    if not stream.valid.all():
+        return f"{int((~stream.valid).sum())} sample(s) flagged missing (EDF has no missing value)"
+    if not np.isfinite(stream.data).all():
+        return "non-finite samples (EDF has no missing value)"
+    grid = (stream.time_s - stream.time_s[0]) * rate
+    off = np.abs(grid - np.arange(n))
+    if off.max() >= 0.5:
+        worst = int(np.argmax(off))
+        return (
+            f"sample times are not regular at the nominal {rate:g} Hz (sample {worst} lies "
+            f"{off[worst]:.2f} periods off its place)"
+        )
+    if record_layout(n, rate) is None:
+        return f"no EDF record length holds {n} samples at {rate:g} Hz exactly"
+    return ""
 
 
 def _edf_signals(raw: Stream, digital: Stream | None, limit_v: float) -> list[dict]:
-    """EDF signals on the nominal grid: dropped blocks and missing samples read as 0."""
-    idx, n = _grid(raw)
-    signals = []
-    for j, name in enumerate(raw.channels):
-        x = np.zeros(n)
-        x[idx] = np.nan_to_num(_masked(raw)[:, j])
-        signals.append(
-            {"label": name, "unit": raw.units[j], "data": x, "range": (-limit_v, limit_v)}
-        )
-    if digital is not None and digital.n_samples == raw.n_samples:
-        x = np.zeros(n)
-        x[idx] = digital.data[:, 0]
-        signals.append({"label": "trigger", "unit": "", "data": x, "range": (0.0, 1.0)})
+    """The EDF signals: each EMG channel's samples as recorded, then the trigger input."""
+    signals = [
+        {
+            "label": name,
+            "unit": raw.units[j],
+            "data": raw.data[:, j].astype(np.float64),
+            "range": (-limit_v, limit_v),
+        }
+        for j, name in enumerate(raw.channels)
+    ]
+    if digital is not None and np.array_equal(digital.time_s, raw.time_s):
+        level = digital.data[:, 0].astype(np.float64)
+        signals.append({"label": "trigger", "unit": "", "data": level, "range": (0.0, 1.0)})
     return signals
 
 
@@ -261,13 +341,12 @@ def _emg_sidecar(names: TrialNames, trial: TrialId, raw: Stream, desc: dict, mai
     }
 
 
-def _write_lossless_emg(root: Path, names: TrialNames, streams: list[Stream], manifest: dict):
-    """The EMG device's streams at their recorded values and device times (``.tsv.gz``)."""
+def _write_lossless(root: Path, rel: str, streams: list[Stream], manifest: dict) -> None:
+    """Streams sharing one clock at their recorded values and device times (``.tsv.gz``)."""
     raw = streams[0]
-    rel = f"sourcedata/{names.subject}/{names.stem()}_emg.tsv.gz"
     table = pd.DataFrame({"time_s": raw.time_s})
     for s in streams:
-        if s.n_samples != raw.n_samples or not np.array_equal(s.time_s, raw.time_s):
+        if not np.array_equal(s.time_s, raw.time_s):
             raise UsageError(f"{s.topic}: samples not aligned with {raw.topic}")
         first = table.shape[1]
         values = _masked(s)
@@ -277,22 +356,30 @@ def _write_lossless_emg(root: Path, names: TrialNames, streams: list[Stream], ma
             "file": rel,
             "time_column": 0,
             "columns": list(range(first, table.shape[1])),
+            **({"text": True} if s.data.dtype == object else {}),
         }
-    _write_tsv(root / rel, table, compression={"method": "gzip", "compresslevel": 1, "mtime": 0})
+    _write_tsv_gz(root / rel, table)
 
 
 def _write_emg(root: Path, names: TrialNames, trial: TrialId, rec: Recording, mains_hz, manifest):
-    """The EDF file, its channels and sidecar, and the lossless copy; the data files written."""
+    """The EDF file, its channels and sidecar, and the lossless copy.
+
+    Returns ({"emg": (data file, first sample time)} or {}, notes).
+    """
     raw = rec.streams.get("/emg/raw")
     if raw is None or not raw.n_samples:
-        return []
+        return {}, []
     digital = rec.streams.get("/emg/digital")
-    streams = [raw] + ([digital] if digital is not None else [])
-    _write_lossless_emg(root, names, streams, manifest)
+    aligned = digital is not None and np.array_equal(digital.time_s, raw.time_s)
+    lossless = f"sourcedata/{names.subject}/{names.stem()}_emg.tsv.gz"
+    _write_lossless(root, lossless, [raw] + ([digital] if aligned else []), manifest)
+    problem = edf_problem(raw)
+    if problem:
+        return {}, [f"{trial.label}: /emg/raw: no EDF file: {problem}; kept in {lossless}"]
     desc = rec.devices.get("emg", {})
-    limit = float(desc.get("adc_limit_v") or np.nanmax(np.abs(_masked(raw))) or 1.0)
+    limit = float(desc.get("adc_limit_v") or np.max(np.abs(raw.data)) or 1.0)
     stem, folder = names.stem(), root / names.subject / "emg"
-    signals = _edf_signals(raw, digital, limit)
+    signals = _edf_signals(raw, digital if aligned else None, limit)
     write_bytes(folder / f"{stem}_emg.edf", edf_bytes(signals, raw.nominal_rate_hz, trial.label))
     channels = pd.DataFrame(
         {
@@ -306,27 +393,38 @@ def _write_emg(root: Path, names: TrialNames, trial: TrialId, rec: Recording, ma
     sidecar = _emg_sidecar(names, trial, raw, desc, mains_hz)
     sidecar["TRIGChannelCount"] = len(signals) - len(raw.channels)
     _write_json(folder / f"{stem}_emg.json", sidecar)
-    return [f"emg/{stem}_emg.edf"]
+    return {"emg": (f"emg/{stem}_emg.edf", float(raw.time_s[0]))}, []
+
+
+def _write_other_streams(root: Path, names: TrialNames, rec: Recording, manifest: dict) -> None:
+    """Every stream no BIDS file holds (an imported trial's extra topics, a trigger without
+    robot motion) in ``sourcedata``, at its recorded values, for the way back."""
+    for topic, s in sorted(rec.streams.items()):
+        if topic in manifest:
+            continue
+        safe = re.sub(r"[^A-Za-z0-9-]+", "-", topic.strip("/")) or "stream"
+        rel = f"sourcedata/{names.subject}/{names.stem()}_stream-{safe}.tsv.gz"
+        if any(m.get("file") == rel for m in manifest.values()):
+            raise UsageError(f"{topic}: its file name {rel} is taken by another stream")
+        _write_lossless(root, rel, [s], manifest)
 
 
 # ---------------------------------------------------------------------------------------------
 # Events
 
+#: The device clock of each recording that can carry events, and the stream it starts with.
+EVENT_CLOCKS = {"robot": "robot", "emg": "emg"}
+
 
 def _events(rec: Recording, trial: TrialId, cycles: pd.DataFrame | None) -> pd.DataFrame:
-    """Sync events and cycle boundaries; onset (s) from the first sample of the event's clock."""
+    """Sync events and cycle boundaries with the device clock and time (s) of each."""
     rows = []
-    joints, raw = rec.streams.get("/robot/joints"), rec.streams.get("/emg/raw")
-    zero = {
-        "robot": joints.time_s[0] if joints is not None and joints.n_samples else None,
-        "emg": raw.time_s[0] if raw is not None and raw.n_samples else None,
-    }
     trig = rec.streams.get("/robot/trigger")
-    if trig is not None and zero["robot"] is not None:
+    if trig is not None:
         for t, level in zip(trig.time_s, trig.data[:, 0], strict=True):
             rows.append(("robot", float(t), "sync_trigger_robot", int(level)))
     digital = rec.streams.get("/emg/digital")
-    if digital is not None and digital.n_samples and zero["emg"] is not None:
+    if digital is not None and digital.n_samples:
         level = digital.data[:, 0]
         for i in np.flatnonzero(np.diff(level) != 0) + 1:
             rows.append(("emg", float(digital.time_s[i]), "sync_trigger_emg", int(level[i])))
@@ -337,24 +435,25 @@ def _events(rec: Recording, trial: TrialId, cycles: pd.DataFrame | None) -> pd.D
             & (cycles["condition"] == trial.condition)
         ]
         for r in mine.itertuples():
-            if zero.get(r.clock) is None:
-                continue
             excl = int(bool(r.excluded))
             rows.append((r.clock, float(r.t_start_s), f"cycle_{r.cycle}_start", excl))
             rows.append((r.clock, float(r.t_end_s), f"cycle_{r.cycle}_end", excl))
-    frame = pd.DataFrame(rows, columns=["clock", "time_s", "trial_type", "value"])
-    frame.insert(
-        0, "onset", [t - zero[c] for c, t in zip(frame["clock"], frame["time_s"], strict=True)]
-    )
+    return pd.DataFrame(rows, columns=["clock", "time_s", "trial_type", "value"])
+
+
+def recording_events(events: pd.DataFrame, clock: str, t0_s: float) -> pd.DataFrame:
+    """The events on ``clock``, with onset (s) from the recording's first sample at ``t0_s``."""
+    frame = events[events["clock"] == clock].copy()
+    frame.insert(0, "onset", frame["time_s"] - t0_s)
     frame.insert(1, "duration", 0.0)
     return frame.sort_values(["onset", "trial_type"], kind="stable").reset_index(drop=True)
 
 
 EVENTS_JSON = {
-    "onset": {"Description": "time from the first sample of the event's clock", "Units": "s"},
+    "onset": {"Description": "time from the first sample of this recording", "Units": "s"},
     "duration": {"Description": "events are instants", "Units": "s"},
     "clock": {
-        "Description": "device clock of time_s",
+        "Description": "device clock of time_s (the recording's own)",
         "Levels": {"robot": "robot encoder clock", "emg": "EMG receiver clock"},
     },
     "time_s": {"Description": "event time on its device clock", "Units": "s"},
@@ -365,6 +464,27 @@ EVENTS_JSON = {
     },
     "value": {"Description": "trigger level after the change (0/1); for cycles 1 = excluded"},
 }
+
+
+def _write_events(root: Path, names: TrialNames, events: pd.DataFrame, data: dict, manifest):
+    """One events file beside each data file whose clock has events; the files written.
+
+    data: device -> (data file relative to the subject folder, its first sample time (s)).
+    """
+    written = []
+    for device, clock in EVENT_CLOCKS.items():
+        if device not in data:
+            continue
+        mine = recording_events(events, clock, data[device][1])
+        if not len(mine):
+            continue
+        stem = re.sub(r"_(motion\.tsv|emg\.edf)$", "", data[device][0])
+        rel = f"{names.subject}/{stem}_events.tsv"
+        _write_tsv(root / rel, mine)
+        written.append(rel)
+        if device == "robot" and (mine["trial_type"] == "sync_trigger_robot").any():
+            manifest["/robot/trigger"] = {"events": rel, "trial_type": "sync_trigger_robot"}
+    return written
 
 
 # ---------------------------------------------------------------------------------------------
@@ -456,24 +576,110 @@ def _study_files(root: Path, source: StudySource) -> None:
             write_bytes(src / "ground_truth" / f.relative_to(truth), f.read_bytes())
 
 
-def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) -> ExportResult:
+#: Columns of cycles.csv the events need (docs/results-tables.md).
+CYCLE_COLUMNS = (
+    "subject",
+    "task",
+    "condition",
+    "clock",
+    "cycle",
+    "t_start_s",
+    "t_end_s",
+    "excluded",
+)
+
+
+def check_results_study(results: Path, source: StudySource) -> None:
+    """UsageError unless ``results`` is a finished run on this study's recordings.
+
+    The run's manifest (OUT/manifest.json) names every recording it read with its sha256; each
+    must be the study's file of that name with that hash, so that a run on another study with
+    the same labels is never mixed in.
+    """
+    path = Path(results) / "manifest.json"
+    try:
+        inputs = json.loads(path.read_text(encoding="utf-8"))["inputs"]
+        read = {
+            k.removeprefix("recording/"): v for k, v in inputs.items() if k.startswith("recording/")
+        }
+    except FileNotFoundError:
+        raise UsageError(f"{path}: missing; --results takes the --out of a finished run") from None
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise UsageError(f"{path}: not a run manifest ({type(exc).__name__})") from None
+    if not read:
+        raise UsageError(f"{path}: the run read no recordings")
+    root = source.study.root
+    for rel, sha in sorted(read.items()):
+        file = root / rel
+        if not file.is_file() or file_sha256(file) != sha:
+            raise UsageError(
+                f"{results}: a run on another study (its recording {rel} is not this study's "
+                f"{'file' if file.is_file() else 'trial'}); give the --out of a run on {root}"
+            )
+
+
+def results_cycles(results: Path, source: StudySource) -> pd.DataFrame | None:
+    """The cycle boundaries of a run on this study (None without cycles.csv); UsageError
+    naming the file when it is not a cycles table."""
+    check_results_study(results, source)
+    path = Path(results) / "tables" / "cycles.csv"
+    if not path.is_file():
+        return None
+    try:
+        frame = pd.read_csv(path, keep_default_na=False)
+    except (UnicodeDecodeError, ValueError, pd.errors.ParserError) as exc:
+        first = (str(exc).splitlines() or [""])[0]
+        raise UsageError(f"{path}: not a cycles table ({type(exc).__name__}: {first})") from None
+    missing = [c for c in CYCLE_COLUMNS if c not in frame.columns]
+    if missing:
+        raise UsageError(f"{path}: not a cycles table (no column {', '.join(missing)})")
+    for col in ("t_start_s", "t_end_s"):
+        times = pd.to_numeric(frame[col], errors="coerce")
+        if not len(frame) or times.isna().any():
+            bad = "no rows" if not len(frame) else f"non-numeric {col}"
+            raise UsageError(f"{path}: not a cycles table ({bad})")
+        frame[col] = times
+    return frame
+
+
+def is_bids_export(folder: Path) -> bool:
+    """True when ``folder`` holds a BIDS dataset that exocompat generated (an earlier export)."""
+    try:
+        desc = json.loads((folder / "dataset_description.json").read_text(encoding="utf-8"))
+        return any(g.get("Name") == "exocompat" for g in desc.get("GeneratedBy", []))
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError, TypeError):
+        return False
+
+
+def export_bids(
+    study_root: Path, out_dir: Path, results: Path | None = None, *, force: bool = False
+) -> ExportResult:
     """Write the study at ``study_root`` as a BIDS dataset in ``out_dir``.
 
-    A trial that cannot be read is left out and named in ``ExportResult.skipped``.
+    The dataset is written into a new folder beside ``out_dir`` and moved into place when
+    complete: an earlier exocompat export there is replaced whole (no stale file survives);
+    any other non-empty folder needs ``force``. A trial that cannot be read is left out and
+    named in ``ExportResult.skipped``; an EMG stream kept out of EDF is named in ``notes``.
 
     results: the output folder of ``exocompat run`` on this study. Its tables go to
-    ``derivatives/exocompat/tables/`` and its cycle boundaries into events.tsv; without it the
-    dataset holds the recordings and sync events only.
+    ``derivatives/exocompat/tables/`` and its cycle boundaries into the events files; without
+    it the dataset holds the recordings and sync events only.
     """
     source = open_study(study_root)
-    root = check_outdir(source, out_dir)
     _check_unique(source.trials)
-    cycles = None
-    if results is not None:
-        path = Path(results) / "tables" / "cycles.csv"
-        cycles = pd.read_csv(path, keep_default_na=False) if path.is_file() else None
+    cycles = results_cycles(Path(results), source) if results is not None else None
+    protect = () if results is None else (Path(results),)
+    with staged_outdir(source, out_dir, is_bids_export, force=force, protect=protect) as root:
+        skipped, notes = _write_dataset(root, source, cycles)
+        if results is not None:
+            _derivatives(root, Path(results), source)
+    return ExportResult(len(source.trials) - len(skipped), tuple(skipped), tuple(notes))
+
+
+def _write_dataset(root: Path, source: StudySource, cycles) -> tuple[list[str], list[str]]:
+    """Every trial's files and the dataset files; (left-out trials, notes)."""
     scans: dict[str, list[str]] = {}
-    skipped = []
+    skipped, notes, n_events = [], [], 0
     for trial, path in source.trials.items():
         try:
             rec = load_recording(path)
@@ -482,28 +688,26 @@ def export_bids(study_root: Path, out_dir: Path, results: Path | None = None) ->
             continue
         names = trial_names(trial)
         manifest: dict[str, dict] = {}
-        files = _write_motion(root, names, trial, rec, manifest)
-        files += _write_emg(root, names, trial, rec, source.protocol.emg.notch_hz, manifest)
-        events = _events(rec, trial, cycles)
-        if len(events) and files:
-            # At the subject level the events apply to the trial's motion and EMG files alike.
-            rel = f"{names.subject}/{names.stem()}_events.tsv"
-            _write_tsv(root / rel, events)
-            if "/robot/trigger" in rec.streams:
-                manifest["/robot/trigger"] = {"events": rel, "trial_type": "sync_trigger_robot"}
+        data = _write_motion(root, names, trial, rec, manifest)
+        emg, emg_notes = _write_emg(root, names, trial, rec, source.protocol.emg.notch_hz, manifest)
+        data.update(emg)
+        notes += emg_notes
+        n_events += len(_write_events(root, names, _events(rec, trial, cycles), data, manifest))
+        _write_other_streams(root, names, rec, manifest)
         _write_recording_json(root, names, rec, manifest)
-        scans.setdefault(trial.subject, []).extend(files)
-    for subject, files in scans.items():
-        _write_tsv(root / subject / f"{subject}_scans.tsv", pd.DataFrame({"filename": files}))
+        scans.setdefault(trial.subject, []).extend(rel for rel, _ in data.values())
+    for subject, files in sorted(scans.items()):
+        if files:
+            frame = pd.DataFrame({"filename": sorted(files)})
+            _write_tsv(root / subject / f"{subject}_scans.tsv", frame)
     participants = pd.DataFrame({"participant_id": sorted(scans)})
     _write_tsv(root / "participants.tsv", participants)
-    _write_json(root / "events.json", EVENTS_JSON)
+    if n_events:  # a sidecar only where it has data files
+        _write_json(root / "events.json", EVENTS_JSON)
     _write_json(root / "dataset_description.json", _dataset_description(source))
     write_text(root / "README.md", _readme(source, source.trials))
     _study_files(root, source)
-    if results is not None:
-        _derivatives(root, Path(results), source)
-    return ExportResult(len(source.trials) - len(skipped), tuple(skipped))
+    return skipped, notes
 
 
 def _write_recording_json(root: Path, names: TrialNames, rec: Recording, manifest: dict) -> None:

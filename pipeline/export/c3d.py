@@ -23,7 +23,7 @@ from pipeline.analysis import TaskSeries
 from pipeline.atomic import atomic_path
 from pipeline.errors import UsageError
 from pipeline.export.series import frame_grid, markers_m, resample, study_series
-from pipeline.export.source import ExportResult, check_outdir, open_study
+from pipeline.export.source import ExportResult, files_export, open_study, staged_outdir
 
 
 def build_c3d(series: TaskSeries, point_rate_hz: float, analog_rate_hz: float):
@@ -66,10 +66,17 @@ def build_c3d(series: TaskSeries, point_rate_hz: float, analog_rate_hz: float):
     return c
 
 
-def export_c3d(study_root: Path, out_dir: Path) -> ExportResult:
-    """Write a .c3d per task trial of the study into ``out_dir/SUBJECT/``."""
+def export_c3d(study_root: Path, out_dir: Path, *, force: bool = False) -> ExportResult:
+    """Write a .c3d per task trial of the study into ``out_dir/SUBJECT/``.
+
+    ``out_dir`` is replaced whole when it is an earlier C3D export (or with ``force``).
+    """
     source = open_study(study_root)
-    root = check_outdir(source, out_dir)
+    with staged_outdir(source, out_dir, files_export((".c3d",)), force=force) as root:
+        return _write_c3d(source, root)
+
+
+def _write_c3d(source, root: Path) -> ExportResult:
     devices = source.protocol.devices
     written, skipped = 0, []
     for item in study_series(source):

@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.analysis import TaskSeries
 from pipeline.atomic import write_text
 from pipeline.export.series import frame_grid, markers_m, resample, study_series
-from pipeline.export.source import ExportResult, check_outdir, open_study
+from pipeline.export.source import ExportResult, files_export, open_study, staged_outdir
 
 
 def _num(x: float) -> str:
@@ -70,10 +70,17 @@ def mot_columns(series: TaskSeries) -> dict[str, np.ndarray]:
     return cols
 
 
-def export_opensim(study_root: Path, out_dir: Path) -> ExportResult:
-    """Write a .trc and a .mot per task trial of the study into ``out_dir/SUBJECT/``."""
+def export_opensim(study_root: Path, out_dir: Path, *, force: bool = False) -> ExportResult:
+    """Write a .trc and a .mot per task trial of the study into ``out_dir/SUBJECT/``.
+
+    ``out_dir`` is replaced whole when it is an earlier OpenSim export (or with ``force``).
+    """
     source = open_study(study_root)
-    root = check_outdir(source, out_dir)
+    with staged_outdir(source, out_dir, files_export((".trc", ".mot")), force=force) as root:
+        return _write_opensim(source, root)
+
+
+def _write_opensim(source, root: Path) -> ExportResult:
     rate = source.protocol.devices.aurora.rate_hz
     written, skipped = 0, []
     for item in study_series(source):
