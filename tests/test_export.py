@@ -195,6 +195,49 @@ def test_emg_with_lost_blocks_gets_no_edf_and_a_note(bids):
     assert [n for n in result.notes if "lost block" in n and "flexsagittal_acq-baseline" in n]
 
 
+def test_mne_bids_places_the_emg_events_on_the_trigger_edges(bids, study):
+    """read_raw_bids: the EMG at its rate, and each sync event's annotation on the EDF sample
+    where the recorded trigger input changes level."""
+    mne_bids = pytest.importorskip("mne_bids")
+    root, _ = bids
+    path = mne_bids.BIDSPath(
+        subject="02", task="abdfrontal", acquisition="locked", datatype="emg", suffix="emg",
+        extension=".edf", root=root,
+    )  # fmt: skip
+    raw = mne_bids.read_raw_bids(path, verbose="error")
+    rec = load_recording(study / "study/sub-02/sub-02_cond-locked_task-abd-frontal.mcap")
+    emg, digital = rec.stream("/emg/raw"), rec.stream("/emg/digital")
+    assert raw.info["sfreq"] == emg.nominal_rate_hz and raw.n_times == emg.n_samples
+    sync = [a for a in raw.annotations if a["description"].startswith("sync_trigger_emg")]
+    edges = np.flatnonzero(np.diff(digital.data[:, 0]) != 0) + 1
+    assert len(sync) == edges.size > 0
+    trig = raw.get_data(picks=["trigger"])[0]
+    for a, i in zip(sync, edges, strict=True):
+        k = int(round(a["onset"] * raw.info["sfreq"]))
+        assert k == i and trig[k] != trig[k - 1]
+        assert a["description"].endswith(f"/{int(digital.data[i, 0])}")
+    cycles = [a for a in raw.annotations if a["description"].startswith("cycle_")]
+    table = pd.read_csv(study / "out/tables/cycles.csv", keep_default_na=False)
+    mine = table[(table.subject == "sub-02") & (table.task == "abd-frontal")]
+    mine = mine[(mine.condition == "locked") & (mine.clock == "emg")]
+    starts = sorted(a["onset"] for a in cycles if "_start" in a["description"])
+    np.testing.assert_allclose(starts, np.sort(mine.t_start_s) - emg.time_s[0], atol=1e-9)
+
+
+def test_pybids_indexes_every_recording(bids, study):
+    bids_layout = pytest.importorskip("bids")
+    root, result = bids
+    layout = bids_layout.BIDSLayout(root)
+    assert layout.get_subjects() == ["01", "02", "03"]
+    edfs = layout.get(suffix="emg", extension=".edf")
+    motion = layout.get(suffix="motion", extension=".tsv")
+    n_emg = len(list((root / "sourcedata").rglob("*_emg.tsv.gz")))  # every EMG recording
+    assert len(edfs) == n_emg - len(result.notes) > 30  # but those kept out of EDF
+    assert len(motion) > len(edfs)
+    meta = edfs[0].get_metadata()
+    assert meta["SamplingFrequency"] == 1000.0 and meta["PowerLineFrequency"] == 50.0
+
+
 def test_bids_export_imported_again_gives_the_same_tables(bids, study):
     root, _ = bids
     again = study / "again"

@@ -24,11 +24,13 @@ def test_limits_round_outward_in_eight_characters():
 
 
 def test_record_layout_tiles_the_samples_exactly():
-    assert record_layout(57400, 1000.0) == (820, "0.82")
+    assert record_layout(57400, 1000.0) == (328, "0.328")  # 820 / 0.82 is not 1000.0 exactly
     assert record_layout(2000, 2000.0) == (2000, "1")
-    per, text = record_layout(57401, 1000.0)  # 57401 = 61 x 941
-    assert 57401 % per == 0 and float(text) * 1000 == per
+    for n, rate in ((57401, 1000.0), (69597, 1000.0), (158836, 256.0), (4096, 2048.0)):
+        per, text = record_layout(n, rate)
+        assert n % per == 0 and per / float(text) == rate  # as MNE computes the rate
     assert record_layout(7, 2148.1481) is None  # no exact 8-character duration
+    assert record_layout(12345, 2048.0) is None  # k / 2048 needs > 8 characters unless 32 | k
 
 
 def test_edf_holds_every_sample_and_never_clips():

@@ -50,8 +50,9 @@ def record_layout(n_samples: int, rate_hz: float) -> tuple[int, str] | None:
     """(samples per record, record duration text) that tile ``n_samples`` exactly, or None.
 
     The largest divisor of ``n_samples`` that spans at most one second and whose duration
-    (samples / rate, s) is written exactly in 8 characters; None when no divisor gives an exact
-    duration (a rate such as 2148.1481 Hz), so that the caller refuses the EDF file.
+    (samples / rate, s) is written in 8 characters such that samples / duration gives the rate
+    exactly in floating point (as MNE computes it); None when no divisor does (a rate such as
+    2148.1481 Hz), so that the caller refuses the EDF file.
     """
     if n_samples < 1 or not math.isfinite(rate_hz) or rate_hz <= 0:
         return None
@@ -64,7 +65,8 @@ def record_layout(n_samples: int, rate_hz: float) -> tuple[int, str] | None:
             text = _number(k / rate_hz)
         except ValueError:
             continue
-        if float(text) * rate_hz == k or abs(float(text) * rate_hz - k) < 1e-9 * k:
+        # Readers compute the rate as samples / duration: it must give the rate exactly.
+        if k / float(text) == rate_hz:
             return k, text
     return None
 

@@ -441,6 +441,10 @@ def import_foreign_dataset(
             except ExocompatError as exc:
                 say(str(exc), False)
         out = trial_path(study, trial, run)
+        if study.resolve() not in out.resolve().parents:
+            for path, _ in items:
+                say(f"{path}: its trial labels lead outside the study folder", False)
+            continue
         info = {
             "subject": trial.subject,
             "condition": trial.condition,
