@@ -174,3 +174,23 @@ def test_real_trial_edf_holds_the_recording_sample_for_sample(real_export):
     assert np.all(err <= quantum / 2 * (1 + 1e-9))  # each sample its own, within half a step
     direct = mne.io.read_raw_edf(path.fpath, preload=True, verbose="error").get_data()
     np.testing.assert_array_equal(direct, raw.get_data())
+
+
+def test_bdf_24_bit_samples_equal_mne(tmp_path):
+    """The reader's BDF path (24-bit samples) on a hand-made file, against MNE's read_raw_bdf."""
+    mne = pytest.importorskip("mne")
+    from pipeline.importers.bids_generic import EDF_GAIN, read_edf
+
+    digital = np.array([-(2**23), -1, 0, 1, 2**23 - 1, 12345], dtype=np.int64)
+    fields = [("EMG1", 16), ("", 80), ("uV", 8), ("-1000", 8), ("1000", 8), (str(-(2**23)), 8),
+              (str(2**23 - 1), 8), ("", 80), ("6", 8), ("", 32)]  # fmt: skip
+    head = (b"\xffBIOSEMI" + b" " * 160 + b"01.01.8500.00.00" + b"512     " + b"24BIT".ljust(44)
+            + b"1       " + b"1       " + b"1   ")  # fmt: skip
+    head += b"".join(text.ljust(w).encode() for text, w in fields)
+    body = (digital & 0xFFFFFF).astype("<u4").view(np.uint8).reshape(-1, 4)[:, :3].tobytes()
+    path = tmp_path / "x.bdf"
+    path.write_bytes(head + body)
+    (sig,) = read_edf(path)
+    raw = mne.io.read_raw_bdf(path, preload=True, verbose="error")
+    assert sig.rate_hz == raw.info["sfreq"] == 6.0
+    np.testing.assert_array_equal(sig.values * EDF_GAIN[sig.unit], raw.get_data()[0])
