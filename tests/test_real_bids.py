@@ -194,3 +194,24 @@ def test_bdf_24_bit_samples_equal_mne(tmp_path):
     raw = mne.io.read_raw_bdf(path, preload=True, verbose="error")
     assert sig.rate_hz == raw.info["sfreq"] == 6.0
     np.testing.assert_array_equal(sig.values * EDF_GAIN[sig.unit], raw.get_data()[0])
+
+
+def test_a_real_xdf_trial_survives_export_and_import(real_data, tmp_path, capsys):
+    """LabRecorder's minimal.xdf (an int16 LSL stream and a string marker stream, topics no
+    BIDS datatype holds) goes to sourcedata, with a note, and comes back exactly."""
+    study, bids = tmp_path / "study", tmp_path / "bids"
+    xdf = real_data / "xdf/minimal.xdf"
+    assert main(["import", str(xdf), "--subject", "sub-01", "--task", "mvc-TD",
+                 "--out", str(study), "--allow-missing"]) == 0  # fmt: skip
+    assert main(["export", str(study), "--to", "bids", str(bids)]) == 0
+    assert "no stream fits a BIDS datatype; kept in sourcedata only" in capsys.readouterr().err
+    assert not (bids / "participants.tsv").exists() and not (bids / "sub-01").exists()
+    assert _import(bids, tmp_path / "again") == 0
+    name = "sub-01/sub-01_task-mvc-TD.mcap"
+    a, b = load_recording(study / name), load_recording(tmp_path / "again" / name)
+    assert sorted(a.streams) == sorted(b.streams) == ["/lsl/SendDataC", "/markers/SendDataString"]
+    for topic, s in a.streams.items():
+        r = b.streams[topic]
+        assert r.data.dtype == s.data.dtype and r.channels == s.channels
+        np.testing.assert_array_equal(r.time_s, s.time_s)
+        np.testing.assert_array_equal(r.data, s.data)

@@ -695,13 +695,16 @@ def _write_dataset(root: Path, source: StudySource, cycles) -> tuple[list[str], 
         n_events += len(_write_events(root, names, _events(rec, trial, cycles), data, manifest))
         _write_other_streams(root, names, rec, manifest)
         _write_recording_json(root, names, rec, manifest)
-        scans.setdefault(trial.subject, []).extend(rel for rel, _ in data.values())
+        if data:  # a subject folder only with data files (else: sourcedata only)
+            scans.setdefault(trial.subject, []).extend(rel for rel, _ in data.values())
+        elif not emg_notes:
+            notes.append(f"{trial.label}: no stream fits a BIDS datatype; kept in sourcedata only")
     for subject, files in sorted(scans.items()):
-        if files:
-            frame = pd.DataFrame({"filename": sorted(files)})
-            _write_tsv(root / subject / f"{subject}_scans.tsv", frame)
-    participants = pd.DataFrame({"participant_id": sorted(scans)})
-    _write_tsv(root / "participants.tsv", participants)
+        frame = pd.DataFrame({"filename": sorted(files)})
+        _write_tsv(root / subject / f"{subject}_scans.tsv", frame)
+    if scans:  # the validator refuses a participants table without subject folders
+        participants = pd.DataFrame({"participant_id": sorted(scans)})
+        _write_tsv(root / "participants.tsv", participants)
     if n_events:  # a sidecar only where it has data files
         _write_json(root / "events.json", EVENTS_JSON)
     _write_json(root / "dataset_description.json", _dataset_description(source))
