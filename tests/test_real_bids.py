@@ -157,6 +157,7 @@ def test_real_trial_edf_holds_the_recording_sample_for_sample(real_export):
     mne_bids = pytest.importorskip("mne_bids")
     rec = load_recording(real_export / "study/sub-01/sub-01_task-mvc-TD.mcap")
     emg = rec.stream("/emg/raw")
+    assert not list((real_export / "bids").rglob("*events*"))  # no events: no events.json
     path = mne_bids.BIDSPath(
         subject="01", task="mvcTD", datatype="emg", suffix="emg", extension=".edf",
         root=real_export / "bids",

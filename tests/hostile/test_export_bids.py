@@ -238,6 +238,40 @@ def _nothing_left(w: World) -> None:
     assert sorted(p.name for p in w.out.iterdir()) == ["bids"]  # no staging folder
 
 
+def _foreign(truncate: bool = False, template: str = ""):
+    """OUT/foreign: a BIDS EMG dataset of "other software" (one 2-s EDF at 1 kHz), its EDF cut
+    in half with ``truncate``, and a map whose subject template is ``template``."""
+    from pipeline.export.edf import edf_bytes
+
+    def setup(w: World) -> None:
+        root = w.out / "foreign"
+        emg = root / "sub-01" / "emg"
+        emg.mkdir(parents=True)
+        (root / "dataset_description.json").write_text('{"Name": "x", "BIDSVersion": "1.11.0"}')
+        x = np.sin(np.arange(2000) / 50.0) * 1e-3
+        data = edf_bytes([{"label": "EMG1", "unit": "V", "data": x, "range": (-1e-3, 1e-3)}],
+                         1000.0, "x")  # fmt: skip
+        (emg / "sub-01_task-x_emg.edf").write_bytes(data[: len(data) // 2] if truncate else data)
+        (emg / "sub-01_task-x_channels.tsv").write_text("name\ttype\tunits\nEMG1\tEMG\tV\n")
+        (emg / "sub-01_task-x_emg.json").write_text('{"SamplingFrequency": 1000}')
+        if template:
+            (w.out / "map.toml").write_text(
+                f'[map]\nformat = "bids"\n[bids.entities]\nsubject = "{template}"\n'
+            )
+
+    return setup
+
+
+def _foreign_import(*extra: str):
+    return lambda w: ["import", "--format", "bids", str(w.out / "foreign"), "--out",
+                      str(w.out / "study"), "--allow-missing", *[e.format(out=w.out) for e in extra]]  # fmt: skip
+
+
+def _nothing_imported(w: World) -> None:
+    assert not (w.out / "study").exists() and not (w.root / "x").exists()
+    assert not [p for p in w.out.iterdir() if p.name.startswith(".")]  # no staging folder
+
+
 CASES = [
     Case("export-stale-trial", "export", "re-export after a trial was deleted", _export(), 0,
          "exported 1 trial(s)", setup=_stale, after=_no_stale),
@@ -268,6 +302,13 @@ CASES = [
          after=_nothing_left),
     Case("bids-in-events-value-2", "BIDS import", "a robot trigger event of level 2", _import, 1,
          "cannot rebuild the recording", setup=_damage(_events_value_2), after=_nothing_left),
+    Case("bids-in-foreign-cut-edf", "BIDS import", "another software's EDF cut in half",
+         _foreign_import(), 1, "truncated or empty", setup=_foreign(truncate=True),
+         after=_nothing_imported),
+    Case("bids-in-foreign-escape", "BIDS import", "a map whose subject template is ../../x",
+         _foreign_import("--map", "{out}/map.toml"), 1,
+         "its trial labels lead outside the study folder", setup=_foreign(template="../../x"),
+         after=_nothing_imported),
     Case("bids-in-rerun", "BIDS import", "a rerun after a failed import into the same STUDY",
          _import, 0, "recording(s) written into", setup=_failed_then_fixed),
 ]  # fmt: skip
