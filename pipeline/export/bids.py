@@ -140,10 +140,8 @@ def _row_ranges(rows: np.ndarray) -> list[list[int]]:
     """Sorted row indices as [start, stop) ranges: ``[0, 1, 2, 5]`` -> ``[[0, 3], [5, 6]]``."""
     if not rows.size:
         return []
-    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
-    starts, stops = np.split(rows, breaks), None
-    stops = [[int(r[0]), int(r[-1]) + 1] for r in starts]
-    return stops
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) != 1) + 1)
+    return [[int(r[0]), int(r[-1]) + 1] for r in runs]
 
 
 def _rows_in(base_t: np.ndarray, s: Stream) -> np.ndarray | None:
