@@ -140,3 +140,44 @@ def test_medoid_ignores_a_minority_of_outliers():
     q = np.vstack([good.as_quat(), bad.as_quat()])[:, [3, 0, 1, 2]]
     med = rot.quat_medoid(q)
     assert rot.relative_angle(med, good.mean().as_quat()[[3, 0, 1, 2]]) < 0.05
+
+
+def test_interp_over_many_intervals_equals_one_slerp_per_interval():
+    q = _random_quats(6, 7)
+    t = np.array([0.0, 0.1, 0.3, 0.35, 0.9, 1.0])
+    at = np.array([0.05, 0.2, 0.31, 0.34, 0.5, 0.95, 1.0])
+    got = rot.quat_interp(t, q, at)
+    k = np.searchsorted(t, at, side="right").clip(1, len(t) - 1) - 1
+    for i, (ki, ti) in enumerate(zip(k, at, strict=True)):
+        frac = (ti - t[ki]) / (t[ki + 1] - t[ki])
+        assert rot.relative_angle(got[i], rot.quat_slerp(q[ki], q[ki + 1], frac)) < 1e-12
+    with pytest.raises(ValueError):
+        rot.quat_interp(t, q, [1.5])
+
+
+def test_small_angles_are_exact_where_acos_lost_them():
+    # 2 acos(|w|) (the former formula) gives 0 for a 1e-9 rad turn: cos(5e-10) rounds to 1.
+    for angle in (1e-9, 1e-6, 1e-3):
+        q = np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+        np.testing.assert_allclose(rot.quat_angle(q), angle, rtol=1e-15)
+        np.testing.assert_allclose(rot.relative_angle(-q, q[None]), [0.0], atol=1e-15)
+
+
+def test_real_xio_neighbour_angles_match_a_long_double_reference():
+    stored, _ = _load_xio()
+    q = rot.quat_normalize(stored)
+    ql = q.astype(np.longdouble)  # the Hamilton product w, v of q[k]^-1 q[k+1], in long double
+    a, b = ql[:-1], ql[1:]
+    w = np.sum(a * b, axis=1)
+    v = a[:, :1] * b[:, 1:] - b[:, :1] * a[:, 1:] - np.cross(a[:, 1:], b[:, 1:])
+    ref = 2 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w))
+    assert np.median(ref) < 0.02  # 128 Hz: small steps, where 2 acos(|w|) erred up to 4e-12 rad
+    err = np.abs(rot.relative_angle(q[:-1], q[1:]) - ref.astype(np.float64))
+    assert np.max(err) < 1e-15, np.max(err)
+
+
+def test_nan_quaternion_is_refused_not_propagated():
+    with pytest.raises(ValueError, match="finite"):
+        rot.quat_to_matrix([np.nan, 0.0, 0.0, 1.0])
+    with pytest.raises(ValueError):
+        rot.quat_normalize([0.0, 0.0, 0.0, 0.0])

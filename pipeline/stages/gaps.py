@@ -61,18 +61,21 @@ def fill_gaps(time_s, position, quaternion, valid, *, max_gap_samples: int) -> G
     q[~ok] = np.nan
     filled = np.zeros(len(t), bool)
     long_gaps = []
-    n_gaps = 0
+    ends: list[int] = []  # the valid samples around each short gap, for one slerp of all
     for start, stop in find_runs(~ok):
         inside = 0 < start and stop < len(t)
         if inside and stop - start <= max_gap_samples:
             a, b = start - 1, stop
             frac = (t[start:stop] - t[a]) / (t[b] - t[a])
             p[start:stop] = p[a] + frac[:, None] * (p[b] - p[a])
-            q[start:stop] = rot.quat_slerp(q[a], q[b], frac)
             filled[start:stop] = True
-            n_gaps += 1
+            ends += [a, b]
         else:
             long_gaps.append((t[start], t[stop - 1]))
+    n_gaps = len(ends) // 2
+    if n_gaps:
+        keys = np.unique(ends)  # between two keys that end gaps, slerp fills that gap's samples
+        q[filled] = rot.quat_interp(t[keys], q[keys], t[filled])
     return GapFill(
         position=p,
         quaternion=q,
