@@ -1,10 +1,12 @@
 """Content-addressed result store under ``OUT/cache/store/``.
 
 A result is stored under a key made of everything it depends on: the sha256 of each input
-recording, the protocol's sha256, the package version and a fingerprint of the package's own
-source (so an edited or patched installation never reuses results of other code). Touching one
-recording changes the keys of exactly the results computed from it; a new protocol, version or
-code invalidates all.
+recording, the sha256 of the protocol settings its computation reads (``settings_sha256``: a
+trial task names the sections its stage functions take; the cohort steps use the whole
+protocol file), the package version and a fingerprint of the package's own source (so an edited
+or patched installation never reuses results of other code). Touching one recording changes the
+keys of exactly the results computed from it; editing one protocol section, those of the tasks
+that read it; a new version or code invalidates all.
 
 Each entry is JSON (``pipeline.codec``: it cannot execute code when read) with the sha256 of its
 bytes in a file beside it. An entry whose bytes do not match that hash, or that does not decode,
@@ -15,11 +17,13 @@ machines may share one cache folder.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
+import json
 import os
 import stat
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TypeVar
 
@@ -58,6 +62,25 @@ def file_sha256(path: Path) -> str:
         while chunk := fh.read(_CHUNK):
             h.update(chunk)
     return h.hexdigest()
+
+
+def settings_sha256(protocol: object, names: Iterable[str]) -> str:
+    """Hex sha256 of the protocol settings ``names`` (attributes of ``protocol``: sections such as
+    ``emg``, fields such as ``conditions``, properties such as ``name``), name by name.
+
+    Each value is rendered as sorted JSON (a dataclass as its fields); a ``Path`` value (the
+    robot model file) counts by its file's sha256, so editing that file recomputes its readers.
+    """
+    parts = {}
+    for name in sorted(set(names)):
+        value = getattr(protocol, name)
+        if isinstance(value, Path):
+            value = file_sha256(value) if value.is_file() else f"absent: {value}"
+        elif dataclasses.is_dataclass(value):
+            value = dataclasses.asdict(value)
+        parts[name] = value
+    text = json.dumps(parts, sort_keys=True, default=str, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 class Store:
@@ -117,6 +140,8 @@ class Cache:
     """
 
     def __init__(self, root: Path | None, protocol_sha256: str):
+        """``protocol_sha256``: the protocol settings every key holds: ``settings_sha256`` of
+        what the computations read, or the whole protocol file's sha256."""
         self.store = Store(root / "store") if root is not None else None
         self.protocol_sha256 = protocol_sha256
         self.hits = 0

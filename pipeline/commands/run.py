@@ -3,8 +3,8 @@
 Reads STUDY/study.toml and its protocol, processes the subjects in parallel worker processes,
 and writes OUT/tables/*.csv (docs/results-tables.md; with --format csv,parquet also
 OUT/tables/*.parquet) and OUT/report.html + OUT/report.pdf. Per-trial
-results are cached in OUT/cache/ by the hashes of their input files, the protocol and the package
-version, so a rerun recomputes only what changed. Exit 0 when every trial was processed, 1 when
+results are cached in OUT/cache/ by the hashes of their input files, the protocol settings they
+read and the package version, so a rerun recomputes only what changed. Exit 0 when every trial was processed, 1 when
 some trials or cycles were excluded (listed in tables/qc.csv and first in the report), 2 for a
 usage, protocol or study-folder error.
 """

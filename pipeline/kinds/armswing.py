@@ -23,11 +23,16 @@ from pipeline.armswing.protocol import (
     task_frequency,
 )
 from pipeline.armswing.report import build_armswing_report
+from pipeline.cache import settings_sha256
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import TrialId
 from pipeline.protocol import build
 from pipeline.runner.plan import Task, TaskResult
 from pipeline.runner.trial import TrialInput, run_trial, task_key
+
+#: The protocol settings (``ArmswingProtocol`` attributes) a trial's analysis reads, all its
+#: cache key holds of the protocol (tests/test_cache_keys.py checks them against the code).
+TRIAL_SETTINGS = ("analysis", "arm", "devices", "induction")
 
 COLUMNS = {
     "xcorr.csv": ("subject", "condition", "frequency_hz", "r", "lag_s"),
@@ -60,12 +65,13 @@ def plan(
     cache_root: Path | None,
 ) -> list[Task]:
     """One independent task per trial found, in the protocol's order."""
+    settings = settings_sha256(protocol, TRIAL_SETTINGS)
     tasks = []
     for trial in expected_trials(protocol, subject):
         if trial in trials:
             path = trials[trial]
             keys = (path.name, file_hashes[str(path)])
-            inp = TrialInput(trial, path, "armswing", keys, cache_root, protocol.sha256)
+            inp = TrialInput(trial, path, "armswing", keys, cache_root, settings)
             tasks.append(Task(task_key(trial), subject, swing_task, (inp, protocol)))
     return tasks
 

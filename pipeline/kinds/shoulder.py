@@ -3,7 +3,8 @@
 Its plan, per subject: the calib trial (tracker calibration), the cor trial (GH centre) and one MVC trial
 per muscle; then every task trial, which needs all of them (sync, kinematics, segmentation,
 EMG in % MVC); then the subject's metrics against baseline, which need the task trials. Each
-trial task is cached by its file name, its sha256 and the sha256s of the trials it depends on.
+trial task is cached by its file name, its sha256, the sha256s of the trials it depends on and
+the protocol settings it reads (``TRIAL_SETTINGS``, ``key_settings``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import pandas as pd
 
 from pipeline import analysis, dictionary, tables
 from pipeline.atomic import csv_text, write_text
-from pipeline.cache import code_fingerprint
+from pipeline.cache import code_fingerprint, settings_sha256
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import TrialId
 from pipeline.preflight import reference_claims
@@ -56,6 +57,36 @@ COHORT_TABLES = (
     "group_curves.csv",
     "replication.csv",
 )
+
+
+#: The protocol settings (``Protocol`` attributes) each trial stage's functions read; its cache
+#: key holds these and no others, so editing the description, the statistics or the SPM
+#: settings reuses every trial result. tests/test_cache_keys.py checks them against the code.
+TRIAL_SETTINGS: dict[str, tuple[str, ...]] = {
+    "calibrate": ("calibration", "devices", "gaps", "name"),
+    "ghfit": ("devices", "gaps", "gh_fit", "name"),
+    "mvc": ("devices", "emg", "emg_qc", "gaps", "mvc", "name"),
+    "task": (
+        "cor_tracking",
+        "devices",
+        "emg",
+        "emg_qc",
+        "gaps",
+        "movement",
+        "name",
+        "robot_conditions",
+        "robot_model_path",
+        "sync",
+    ),
+}
+
+
+def key_settings(stage: str) -> tuple[str, ...]:
+    """The settings in a stage's cache key: its own, and for a task trial also those of the
+    calib, cor and MVC trials whose results it uses."""
+    if stage != "task":
+        return TRIAL_SETTINGS[stage]
+    return tuple(sorted(set().union(*TRIAL_SETTINGS.values())))
 
 
 def expected_trials(protocol: Protocol, subject: str) -> list[TrialId]:
@@ -94,12 +125,13 @@ def plan(
     (str path) to its sha256. A missing trial has no task; its dependents get ``None``.
     """
     hashes = {t: file_hashes[str(p)] for t, p in trials.items()}
+    settings = {stage: settings_sha256(protocol, key_settings(stage)) for stage in TRIAL_SETTINGS}
 
     def trial_input(trial: TrialId, stage: str, deps: list[TrialId]) -> TrialInput:
         # The file name is part of the key: identical bytes filed as another trial (a copied
         # calib) must be checked as that trial, not answered with the original's result.
         keys = (trials[trial].name, hashes[trial], *[hashes.get(d, "absent") for d in deps])
-        return TrialInput(trial, trials[trial], stage, keys, cache_root, protocol.sha256)
+        return TrialInput(trial, trials[trial], stage, keys, cache_root, settings[stage])
 
     calib_t, cor_t = TrialId(subject, "calib"), TrialId(subject, "cor")
     mvc_trials = [TrialId(subject, t) for t in protocol.mvc_tasks()]

@@ -27,7 +27,9 @@ class TrialInput:
 
     ``stage`` names the qc stage and the cache kind (``calibrate``, ``task``); ``keys`` are the
     file name, the file's sha256 and the sha256 of each trial it depends on; ``cache_root`` is
-    ``OUT/cache`` (``None``: no cache); ``protocol_sha256`` is part of every key.
+    ``OUT/cache`` (``None``: no cache); ``settings_sha256`` is part of the key: the sha256 of the
+    protocol settings the task's stage functions read (``pipeline.cache.settings_sha256``), so
+    editing any other setting reuses the result.
     """
 
     trial: TrialId
@@ -35,7 +37,7 @@ class TrialInput:
     stage: str
     keys: tuple[str, ...]
     cache_root: Path | None
-    protocol_sha256: str
+    settings_sha256: str
 
 
 def task_key(trial: TrialId) -> str:
@@ -45,7 +47,7 @@ def task_key(trial: TrialId) -> str:
 
 def run_trial(inp: TrialInput, compute: Callable[[], object]) -> TaskResult:
     """The trial's result (``compute()`` returns an object with ``rows`` and ``payload``)."""
-    cache = Cache(inp.cache_root, inp.protocol_sha256)
+    cache = Cache(inp.cache_root, inp.settings_sha256)
     result = TaskResult()
     try:
         outcome = cache.get_or_compute(inp.stage, list(inp.keys), compute)
