@@ -8,7 +8,7 @@ code invalidates all.
 
 Each entry is JSON (``pipeline.codec``: it cannot execute code when read) with the sha256 of its
 bytes in a file beside it. An entry whose bytes do not match that hash, or that does not decode,
-is recomputed and reported (``Cache.corrupt``). Entries are written to a temporary name and
+is recomputed and reported (``Cache.corrupt``), and so is one that cannot be written. Entries are written to a temporary name and
 renamed into place, and no write ever removes another key, so several runs, studies or
 machines may share one cache folder.
 """
@@ -102,12 +102,19 @@ class Store:
         hash without its entry; a torn pair fails verification and is recomputed)."""
         entry, digest = self._paths(key)
         data = codec.dumps(value).encode("utf-8")
-        write_bytes(entry, data)
-        write_text(digest, hashlib.sha256(data).hexdigest() + "\n")
+        try:
+            write_bytes(entry, data)
+            write_text(digest, hashlib.sha256(data).hexdigest() + "\n")
+        except OSError as exc:  # e.g. a directory where the entry goes
+            raise UnwritableEntry(f"{entry}: cannot be stored ({exc.strerror or exc})") from None
 
 
 class CorruptEntry(Exception):
     """A store entry that fails its sha256 or does not decode; the message names the file."""
+
+
+class UnwritableEntry(CorruptEntry):
+    """A store entry that cannot be written (its path is a folder, the disk refused)."""
 
 
 class Cache:
@@ -143,5 +150,8 @@ class Cache:
             self.corrupt.append(f"{exc}; recomputed")
         self.misses += 1  # counted before fn() runs: a failing computation is a miss too
         value = fn()
-        self.store.put(key, value)
+        try:
+            self.store.put(key, value)
+        except UnwritableEntry as exc:  # a store fault never changes a result
+            self.corrupt.append(f"{exc}; recomputed, not kept")
         return value

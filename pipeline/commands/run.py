@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         from pipeline.runner.dask_executor import require_distributed
 
         require_distributed()  # before the run, not after hashing the study
-    subjects = tuple(s.strip() for s in args.subjects.split(",")) if args.subjects else None
+    subjects = subject_list(args.subjects) if args.subjects is not None else None
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)
     result = run_study(
@@ -128,6 +128,19 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if result.n_errors else 0
+
+
+def subject_list(text: str) -> tuple[str, ...]:
+    """The ``--subjects`` list (``sub-01,sub-07``) as a tuple; UsageError for an empty list or
+    an empty item (``--subjects ''`` must not mean every subject)."""
+    from pipeline.errors import UsageError
+
+    subjects = tuple(s.strip() for s in text.split(","))
+    if not all(subjects):
+        raise UsageError(
+            f"--subjects {text!r}: give subject labels separated by commas (sub-01,sub-07)"
+        )
+    return subjects
 
 
 def table_formats(text: str) -> tuple[str, ...]:
@@ -156,9 +169,11 @@ def summary_lines(result, out: Path, elapsed_s: float, with_report: bool = True)
         f"({result.cache_hits} cached results reused) in {elapsed_s:.1f} s"
     ]
     lines += kinds.of(result.protocol).summary(result)
+    store = int((qc["code"] == "cache-entry-corrupt").sum())
     lines.append(
         f"qc: {result.n_errors} error(s) (trials, cycles or channels excluded), "
         f"{int((qc['severity'] == 'warning').sum())} warning(s)"
+        + (f"; {store} damaged or unwritable result-store entries, recomputed" if store else "")
     )
     report = f"report: {Path(out) / 'report.html'} and report.pdf; " if with_report else ""
     lines.append(f"{report}tables: {Path(out) / 'tables'}")

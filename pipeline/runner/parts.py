@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from pipeline.cache import Cache, CorruptEntry, Store
+from pipeline.cache import Cache, CorruptEntry, Store, UnwritableEntry
 from pipeline.errors import StudyError, UsageError
 from pipeline.layout import Discovery
 from pipeline.runner.plan import TaskResult
@@ -49,9 +49,13 @@ def part_key(cache: Cache, subject: str, trial_sha256: Mapping[str, str]) -> str
 
 
 def save_part(cache: Cache, part: SubjectPart, trial_sha256: Mapping[str, str]) -> None:
-    """Store ``part`` (nothing without a store: a run with --force keeps no parts)."""
+    """Store ``part`` (nothing without a store: a run with --force keeps no parts); a part
+    that cannot be written is listed in ``cache.corrupt`` (a later partial run reruns it)."""
     if cache.store is not None:
-        cache.store.put(part_key(cache, part.subject, trial_sha256), part)
+        try:
+            cache.store.put(part_key(cache, part.subject, trial_sha256), part)
+        except UnwritableEntry as exc:
+            cache.corrupt.append(f"{exc}; that subject's part is missing until it is rerun")
 
 
 class StoredParts(Mapping[str, SubjectPart]):

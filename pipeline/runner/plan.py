@@ -15,7 +15,6 @@ rows and a ``None`` payload, which dependents receive as ``None``.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -112,7 +111,8 @@ def iter_local(
     """(subject, its tasks' results in plan order) as each subject finishes, in subject order,
     from ``jobs`` local worker processes (one subject's tasks per process call).
 
-    Dependencies must stay within a subject (the local pool ships a subject's tasks together).
+    Dependencies must stay within a subject (the local pool ships a subject's tasks together);
+    a worker that dies does not stop the run (``pipeline.runner.pool``).
     A subject's results are handed over and dropped, so the caller holds one at a time.
     """
     check_plan(tasks)
@@ -122,10 +122,9 @@ def iter_local(
         for subject, group in groups.items():
             yield subject, run_serial(group)
         return
-    with ProcessPoolExecutor(max_workers=min(jobs, len(groups))) as pool:
-        futures = {s: pool.submit(run_serial, g) for s, g in groups.items()}
-        for subject in list(futures):
-            yield subject, futures.pop(subject).result()
+    from pipeline.runner.pool import iter_pool  # which imports this module
+
+    yield from iter_pool(groups, jobs)  # a killed worker's subjects are rerun (pool.py)
 
 
 def collect(

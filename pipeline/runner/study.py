@@ -27,6 +27,7 @@ from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
 from pipeline.runner.execute import Executor, iter_plan, prepare
+from pipeline.runner.lock import out_lock
 from pipeline.runner.parts import (
     Selection,
     in_subject_order,
@@ -98,6 +99,18 @@ def run_study(
     per-trial fault is a qc row instead.
     """
     study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
+    with out_lock(out_dir):  # one run at a time into OUT, --subjects runs included
+        return _run_locked(
+            study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
+            command, formats, executor, subjects, stats,
+        )  # fmt: skip
+
+
+def _run_locked(
+    study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
+    command, formats, executor, subjects, stats,
+) -> RunResult:  # fmt: skip
+    """``run_study`` once OUT is locked (the arguments as there, the study opened)."""
     if executor is not None:
         prepare(executor, [kind.plan.__module__])  # while the recordings are hashed
     progress = progress or Progress(quiet=True)

@@ -1,0 +1,204 @@
+"""Hostile runs and callers: two runs into one OUT, a damaged store, a killed worker, bad
+subject lists and Dask addresses, the public Python API given wrong arguments, and protocol
+sizes without bounds.
+
+The lock cases hold OUT's lock the way a running ``exocompat run`` does (another open file
+description in this process conflicts as another process would); the killed-worker tests kill
+the worker from inside a task, so they need no timing.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pipeline.errors import UsageError
+from pipeline.runner.lock import LOCK_NAME, out_lock
+from pipeline.runner.plan import Task, TaskResult, run_local, run_serial
+
+from .matrix import Case, World, check, params
+from .test_out_state import SAME_BUT_QC, _trial_entries
+
+RUN = lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1", "--quiet", "--no-report"]  # noqa: E731
+IN_USE = "another exocompat run is writing into this output folder"
+_held: dict[str, int] = {}  # OUT -> the descriptor of the lock a case holds
+
+
+def _hold_lock(w: World) -> None:
+    """OUT in use: its lock held, as by a full run in its cohort step."""
+    import fcntl
+
+    w.out.mkdir(exist_ok=True)
+    fd = os.open(w.out / LOCK_NAME, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    _held[str(w.out)] = fd
+
+
+def _out_unchanged(w: World) -> None:
+    """The refused run wrote nothing into OUT; then the lock is released."""
+    os.close(_held.pop(str(w.out)))
+    assert sorted(p.name for p in w.out.iterdir()) == [LOCK_NAME]
+    assert (w.out / LOCK_NAME).stat().st_size == 0
+
+
+def _entry_is_a_folder(w: World) -> None:
+    """A store entry replaced by a folder (a write that failed half-way)."""
+    path = _trial_entries(w)[0]
+    path.unlink()
+    path.mkdir()
+
+
+def _no_internal_error(w: World) -> None:
+    SAME_BUT_QC(w)
+    assert "internal-error" not in (w.out / "tables" / "qc.csv").read_text()
+
+
+CASES = [
+    Case(
+        "run-out-in-use",
+        "runs",
+        "a second run into an OUT in use",
+        RUN,
+        2,
+        IN_USE,
+        setup=_hold_lock,
+        after=_out_unchanged,
+    ),
+    Case(
+        "run-subjects-force-during-run",
+        "runs",
+        "--subjects sub-01 --force while a full run holds OUT",
+        lambda w: [*RUN(w), "--subjects", "sub-01", "--force"],
+        2,
+        IN_USE,
+        setup=_hold_lock,
+        after=_out_unchanged,
+    ),
+    Case(
+        "run-subjects-empty",
+        "runs",
+        "--subjects ''",
+        lambda w: [*RUN(w), "--subjects", ""],
+        2,
+        "--subjects '': give subject labels",
+    ),
+    Case(
+        "run-subjects-empty-item",
+        "runs",
+        "--subjects sub-01,",
+        lambda w: [*RUN(w), "--subjects", "sub-01,"],
+        2,
+        "--subjects 'sub-01,': give subject labels",
+    ),
+    Case(
+        "store-entry-is-folder",
+        "runs",
+        "a result-store entry replaced by a folder",
+        RUN,
+        0,
+        "result-store entries, recomputed",
+        qc="cache-entry-corrupt",
+        setup=_entry_is_a_folder,
+        warm=True,
+        after=_no_internal_error,
+    ),
+]
+
+
+@pytest.mark.parametrize("case", params(CASES))
+def test_runner_api(case: Case, world: World) -> None:
+    check(case, world)
+
+
+# -- the lock --------------------------------------------------------------------------------
+
+HOLD = "import sys, time; from pipeline.runner.lock import out_lock\nwith out_lock(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)"
+
+
+def test_a_killed_runs_lock_does_not_block_the_next(tmp_path) -> None:
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(tmp_path)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(UsageError, match=IN_USE), out_lock(tmp_path):
+            pass
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait()
+    with out_lock(tmp_path):  # the kernel dropped the dead run's lock
+        pass
+
+
+def test_a_process_forked_during_a_run_does_not_keep_the_lock(tmp_path) -> None:
+    """A pool worker orphaned by a killed run must not hold OUT: forked children close it."""
+    with out_lock(tmp_path):
+        child = os.fork()
+        if child == 0:  # pragma: no cover - the child
+            import time
+
+            time.sleep(3)
+            os._exit(0)
+    try:
+        with out_lock(tmp_path):  # released by the parent although the child still lives
+            pass
+    finally:
+        os.kill(child, signal.SIGKILL)
+        os.waitpid(child, 0)
+
+
+# -- a killed worker -------------------------------------------------------------------------
+
+
+def _add(a, *deps) -> TaskResult:
+    total = a + sum(d or 0 for d in deps)
+    return TaskResult(rows={"t.csv": [{"a": a, "total": total}]}, payload=total)
+
+
+def _kill_once(marker: str, a, *deps) -> TaskResult:
+    """Kill this worker the first time (``kill -9``); the rerun computes."""
+    if not os.path.exists(marker):
+        Path(marker).write_text("killed")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _add(a, *deps)
+
+
+def _kill_always(a, *deps) -> TaskResult:
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _plan(killer: Task | None = None) -> list[Task]:
+    """Four subjects' calib, cor, task and metrics; ``killer`` replaces sub-02's cor."""
+    tasks = []
+    for s in ("sub-01", "sub-02", "sub-03", "sub-04"):
+        tasks += [
+            Task(f"{s}/calib", s, _add, (1,)),
+            Task(f"{s}/cor", s, _add, (10,)),
+            Task(f"{s}/task", s, _add, (100,), (f"{s}/calib", f"{s}/cor")),
+            Task(f"{s}/metrics", s, _add, (0,), (f"{s}/task",)),
+        ]
+    if killer is not None:
+        tasks[5] = killer
+    return tasks
+
+
+def test_the_local_pool_reruns_the_tasks_of_a_killed_worker(tmp_path) -> None:
+    marker = str(tmp_path / "killed")
+    got = run_local(_plan(Task("sub-02/cor", "sub-02", _kill_once, (marker, 10))), jobs=2)
+    assert os.path.exists(marker)  # the worker was killed
+    assert got == run_serial(_plan())
+
+
+def test_a_task_that_kills_every_worker_becomes_a_qc_row(tmp_path) -> None:
+    got = run_local(_plan(Task("sub-02/cor", "sub-02", _kill_always, (10,))), jobs=2)
+    ref = run_serial(_plan())
+    assert {k for k in got if got[k] != ref[k]} == {"sub-02/cor", "sub-02/task", "sub-02/metrics"}
+    (row,) = got["sub-02/cor"].rows["qc.csv"]
+    assert (row["subject"], row["severity"], row["code"]) == ("sub-02", "error", "worker-died")
+    assert "died 3 times" in row["message"]
+    assert got["sub-02/task"].payload == 101  # its dependents ran with a None payload
