@@ -21,6 +21,9 @@ from pipeline.layout import TrialId, parse_trial_filename
 from pipeline.protocol import Protocol, load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording
+from pipeline.stages.calibrate import TrackerCalibration
+from pipeline.stages.emg_mvc import MvcResult
+from pipeline.stages.ghfit import SphereFit
 from pipeline.tables import make_table
 
 
@@ -49,6 +52,42 @@ class TrialResult:
     def keep(self) -> np.ndarray:
         """``(n_cycles,)`` bool: cycles used (not excluded for a tracker dropout)."""
         return ~self.tables["cycles.csv"]["excluded"].to_numpy(bool)
+
+
+def _check_path_or(value, kind: type, name: str) -> None:
+    """TypeError naming ``name`` unless ``value`` is a ``kind`` or a path (str or PathLike)."""
+    if not isinstance(value, kind | str | os.PathLike):
+        raise TypeError(f"{name} must be a {kind.__name__} or a path, not {type(value).__name__}")
+
+
+def _check_payload(value, kind: type, name: str, task: str) -> None:
+    """TypeError naming ``name`` unless ``value`` is None, a ``kind`` or the ``TrialResult`` of a
+    ``task`` trial (whose payload is a ``kind``)."""
+    if value is None or isinstance(_payload(value), kind):
+        return
+    got = type(_payload(value)).__name__
+    raise TypeError(
+        f"{name} must be the {task} trial's result (a TrialResult or {kind.__name__}), not {got}"
+    )
+
+
+def _check_mvc(mvc, muscles: tuple[str, ...]) -> None:
+    """TypeError/ValueError naming ``mvc`` unless it maps muscles of the protocol to MVC results."""
+    if mvc is None:
+        return
+    if not isinstance(mvc, dict):
+        raise TypeError(f"mvc must be a dict of muscle -> MVC result, not {type(mvc).__name__}")
+    for muscle, result in mvc.items():
+        if muscle not in muscles:
+            raise ValueError(
+                f"mvc: {muscle!r} is not a muscle of the protocol ({', '.join(muscles)})"
+            )
+        if not isinstance(_payload(result), MvcResult):
+            got = type(_payload(result)).__name__
+            raise TypeError(
+                f"mvc[{muscle!r}] must be the mvc-{muscle} trial's result (a TrialResult or "
+                f"MvcResult), not {got}"
+            )
 
 
 def _payload(value):
@@ -81,15 +120,24 @@ def analyse_trial(
         by movement tasks. mvc: muscle -> mvc result; muscles without one are left out of the
         EMG tables with a qc row. emg=False runs the kinematic stages only.
 
-    Raises ``UsageError`` when a movement task lacks its calibration or GH fit, and the
+    Raises ``TypeError``/``ValueError`` naming the argument that is not of this form (e.g. an
+    ``mvc`` for a muscle the protocol does not record), ``UsageError`` when a movement task
+    lacks its calibration or GH fit, and the
     pipeline's ``StageError``/``RecordingError`` for a trial that cannot be analysed.
     """
+    _check_path_or(recording, Recording, "recording")
+    _check_path_or(protocol, Protocol, "protocol")
+    _check_payload(calibration, TrackerCalibration, "calibration", "calib")
+    _check_payload(gh, SphereFit, "gh", "cor")
+    if not isinstance(emg, bool):
+        raise TypeError(f"emg must be True or False, not {type(emg).__name__}")
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
     if not isinstance(proto, Protocol):
         raise UsageError(
             f"{proto.path}: analyse_trial runs the nesm-gamma study kind; protocol kind "
             f"{proto.protocol.kind!r} runs through run_study"
         )
+    _check_mvc(mvc, proto.devices.emg.muscles)
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     trial = _trial(rec)
     if trial.task == "calib":

@@ -37,15 +37,32 @@ class Cycles:
     ) -> Cycles:
         """Cut ``signal`` ``(n,)`` or ``(n, k)`` sampled at ``time_s`` ``(n,)`` (s) at
         ``boundaries_s`` (s, same clock) into ``n_points`` per cycle (the protocol's
-        ``movement.cycle_points``). ``channels`` defaults to ``"0"``, ``"1"``, ..."""
+        ``movement.cycle_points``). ``channels`` defaults to ``"0"``, ``"1"``, ...
+
+        ValueError naming the argument for boundaries that are not finite and strictly
+        increasing, ``n_points`` below 2, or shapes that do not match."""
+        t = np.asarray(time_s, dtype=np.float64)
         sig = np.asarray(signal, dtype=np.float64)
         sig = sig[:, None] if sig.ndim == 1 else sig
-        b = np.asarray(boundaries_s, dtype=np.float64)
+        if t.ndim != 1 or sig.ndim != 2 or len(sig) != len(t):
+            raise ValueError(
+                f"signal {sig.shape} must be (n,) or (n, k) for time_s of shape (n,), got "
+                f"time_s {t.shape}"
+            )
+        b = _boundaries(boundaries_s)
+        if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer):
+            raise TypeError(f"n_points must be an int, not {type(n_points).__name__}")
+        if n_points < 2:
+            raise ValueError(f"n_points must be at least 2 (0 and 100 %), got {n_points}")
         names = tuple(channels) if channels is not None else tuple(map(str, range(sig.shape[1])))
         if len(names) != sig.shape[1]:
             raise ValueError(f"{len(names)} channel names for {sig.shape[1]} signal columns")
         mask = np.ones(len(b) - 1, bool) if keep is None else np.asarray(keep, bool)
-        return cls(b, time_normalise(time_s, sig, b, n_points), names, mask)
+        if mask.shape != (len(b) - 1,):
+            raise ValueError(
+                f"keep has shape {mask.shape}, expected ({len(b) - 1},): one per cycle"
+            )
+        return cls(b, time_normalise(t, sig, b, int(n_points)), names, mask)
 
     @classmethod
     def from_segmentation(cls, segmentation: Segmentation, time_s, signal, **kwargs) -> Cycles:
@@ -55,6 +72,8 @@ class Cycles:
     @classmethod
     def from_stream(cls, stream: Stream, boundaries_s, **kwargs) -> Cycles:
         """Every channel of ``stream`` cut at ``boundaries_s`` (s, the stream's clock)."""
+        if not isinstance(stream, Stream):
+            raise TypeError(f"stream must be a Stream, not {type(stream).__name__}")
         return cls.from_signal(
             stream.time_s, stream.data, boundaries_s, channels=stream.channels, **kwargs
         )
@@ -87,3 +106,19 @@ class Cycles:
         )
         values = pd.DataFrame(self.epochs.reshape(n * p, -1), columns=list(self.channels))
         return pd.concat([frame, values], axis=1)
+
+
+def _boundaries(boundaries_s) -> np.ndarray:
+    """``boundaries_s`` as ``(n_cycles + 1,)`` float64; ValueError naming it unless it is
+    1-D, finite, strictly increasing and holds at least one cycle."""
+    b = np.asarray(boundaries_s, dtype=np.float64)
+    if b.ndim != 1 or len(b) < 2:
+        raise ValueError(f"boundaries_s must be 1-D with at least 2 values, got shape {b.shape}")
+    if not np.all(np.isfinite(b)):
+        raise ValueError(f"boundaries_s holds {int(np.sum(~np.isfinite(b)))} non-finite values")
+    if np.any(np.diff(b) <= 0):
+        i = int(np.argmax(np.diff(b) <= 0))
+        raise ValueError(
+            f"boundaries_s must be strictly increasing: {float(b[i])} s then {float(b[i + 1])} s"
+        )
+    return b

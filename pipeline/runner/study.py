@@ -26,6 +26,7 @@ from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.runner.arguments import check_run_arguments
 from pipeline.runner.execute import Executor, iter_plan, prepare
 from pipeline.runner.lock import out_lock
 from pipeline.runner.parts import (
@@ -95,9 +96,15 @@ def run_study(
     ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the
     command line recorded in the report's provenance (default: this process's ``sys.argv``).
 
-    Raises ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
+    Raises ``TypeError``/``ValueError`` naming an argument of the wrong type or value
+    (``subjects`` is a tuple of labels, never a str), ``UsageError`` when another run holds
+    ``out_dir``, ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
     per-trial fault is a qc row instead.
     """
+    check_run_arguments(
+        study_root, out_dir, jobs=jobs, progress=progress, representative=representative,
+        command=command, formats=formats, executor=executor, subjects=subjects,
+    )  # fmt: skip
     study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
     with out_lock(out_dir):  # one run at a time into OUT, --subjects runs included
         return _run_locked(

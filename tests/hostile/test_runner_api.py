@@ -202,3 +202,87 @@ def test_a_task_that_kills_every_worker_becomes_a_qc_row(tmp_path) -> None:
     assert (row["subject"], row["severity"], row["code"]) == ("sub-02", "error", "worker-died")
     assert "died 3 times" in row["message"]
     assert got["sub-02/task"].payload == 101  # its dependents ran with a None payload
+
+
+# -- the public Python API -------------------------------------------------------------------
+
+TRIAL = "/nonexistent/sub-01_task-abd-frontal_cond-locked.mcap"  # checked before it is read
+
+
+def _sphere():
+    from pipeline.stages.ghfit import SphereFit
+
+    return SphereFit.__new__(SphereFit)  # a SphereFit's type is all the check looks at
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"calibration": "calib.mcap"}, TypeError, "calibration must be the calib trial's"),
+        ({"calibration": "_sphere"}, TypeError, "calibration must be .* not SphereFit"),
+        ({"gh": 3.0}, TypeError, "gh must be the cor trial's result"),
+        ({"mvc": {"TD": 5}}, TypeError, r"mvc\['TD'\] must be the mvc-TD trial's result"),
+        ({"mvc": {"XX": None}}, ValueError, "mvc: 'XX' is not a muscle of the protocol"),
+        ({"mvc": ["TD"]}, TypeError, "mvc must be a dict"),
+        ({"emg": "no"}, TypeError, "emg must be True or False"),
+        ({"recording": 5}, TypeError, "recording must be a Recording or a path, not int"),
+        ({"protocol": None}, TypeError, "protocol must be a Protocol or a path"),
+    ],
+)
+def test_analyse_trial_names_the_wrong_argument(kwargs, error, message) -> None:
+    from pipeline.api import analyse_trial
+
+    args = {"recording": TRIAL, "protocol": "nesm-gamma"}
+    args.update({k: _sphere() if v == "_sphere" else v for k, v in kwargs.items()})
+    with pytest.raises(error, match=message):
+        analyse_trial(args.pop("recording"), args.pop("protocol"), **args)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        ({"subjects": "sub-01"}, TypeError, "subjects must be a tuple or list of str"),
+        ({"subjects": ()}, ValueError, "subjects must name at least one subject"),
+        ({"jobs": 0}, ValueError, "jobs must be at least 1"),
+        ({"jobs": 1.5}, TypeError, "jobs must be an int"),
+        ({"formats": ("xlsx",)}, ValueError, r"formats: unknown \['xlsx'\]"),
+        ({"formats": "csv"}, TypeError, "formats must be a tuple or list of str"),
+        ({"executor": "dask"}, TypeError, "executor must be an Executor"),
+        ({"progress": True}, TypeError, "progress must be a Progress"),
+        ({"representative": 1}, TypeError, "representative must be a subject label"),
+        ({"command": "exocompat run"}, TypeError, "command must be a list of str"),
+        ({"out_dir": None}, TypeError, "out_dir must be a path"),
+    ],
+)
+def test_run_study_names_the_wrong_argument(kwargs, error, message, tmp_path) -> None:
+    from pipeline.study import run_study
+
+    args = {"study_root": tmp_path / "study", "out_dir": tmp_path / "out", **kwargs}
+    with pytest.raises(error, match=message):
+        run_study(args.pop("study_root"), args.pop("out_dir"), **args)
+    assert not (tmp_path / "out").exists()  # refused before anything was made
+
+
+@pytest.mark.parametrize(
+    "boundaries, n_points, error, message",
+    [
+        ([5.0, 3.0, 1.0], 11, ValueError, "boundaries_s must be strictly increasing: 5.0 s"),
+        ([1.0, 1.0, 3.0], 11, ValueError, "strictly increasing"),
+        ([1.0, float("nan"), 5.0], 11, ValueError, "boundaries_s holds 1 non-finite"),
+        ([1.0], 11, ValueError, "boundaries_s must be 1-D with at least 2 values"),
+        ([1.0, 3.0, 5.0], 0, ValueError, "n_points must be at least 2"),
+        ([1.0, 3.0, 5.0], 2.5, TypeError, "n_points must be an int"),
+    ],
+)
+def test_cycles_from_stream_refuses_bad_boundaries(boundaries, n_points, error, message) -> None:
+    import numpy as np
+
+    from pipeline.cycles import Cycles
+    from pipeline.recording.types import Stream
+
+    t = np.linspace(0.0, 10.0, 101)
+    valid = np.ones(101, bool)
+    stream = Stream("/x", "pose", t, np.sin(t)[:, None], ("a",), ("m",), 10.0, valid, ())
+    with pytest.raises(error, match=message):
+        Cycles.from_stream(stream, boundaries, n_points=n_points)
+    assert Cycles.from_stream(stream, [1.0, 3.0, 5.0], n_points=11).epochs.shape == (2, 11, 1)
