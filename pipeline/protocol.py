@@ -26,6 +26,12 @@ from pipeline.stages.emg_mvc import ContractionSettings
 from pipeline.stages.emg_qc import EmgQcSettings
 from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_settings
 
+# Upper bounds of the size and count keys: far above any real protocol, low enough that a typo
+# (cycle_points = 1e9) is refused by validate instead of allocating gigabytes in every trial.
+MAX_COUNT = 1000  # repetitions, cycles and other counts per trial
+MAX_CYCLE_POINTS = 10_001  # 0.01 % steps
+MAX_RATE_HZ = 1e6  # device rates and resampling grids
+
 PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
 
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
@@ -59,7 +65,9 @@ class RobotDevice:
     """The exoskeleton's encoders (Pan et al. 2023 III-B)."""
 
     model: str = field(metadata=about("device model, in the Methods text"))
-    rate_hz: float = field(metadata=about("nominal encoder rate", "Hz", 0, lo_open=True))
+    rate_hz: float = field(
+        metadata=about("nominal encoder rate", "Hz", 0, MAX_RATE_HZ, lo_open=True)
+    )
     model_file: str = field(
         metadata=about("DH model of the robot (path relative to the protocol file)")
     )
@@ -85,7 +93,9 @@ class TrackerDevice:
     """The NDI Aurora electromagnetic tracker (Pan et al. 2023 III-B, III-C-1)."""
 
     model: str = field(metadata=about("device model, in the Methods text"))
-    rate_hz: float = field(metadata=about("nominal tracker rate", "Hz", 0, lo_open=True))
+    rate_hz: float = field(
+        metadata=about("nominal tracker rate", "Hz", 0, MAX_RATE_HZ, lo_open=True)
+    )
     sensors: tuple[str, ...] = field(metadata=about("sensors worn in the task trials"))
     calibration_sensor: str = field(
         metadata=about("sensor at the end B of the calibration link (calib trial)")
@@ -105,7 +115,7 @@ class EmgDevice:
     """The BTS FREEEMG surface EMG (Pan et al. 2023 III-B)."""
 
     model: str = field(metadata=about("device model, in the Methods text"))
-    rate_hz: float = field(metadata=about("nominal EMG rate", "Hz", 0, lo_open=True))
+    rate_hz: float = field(metadata=about("nominal EMG rate", "Hz", 0, MAX_RATE_HZ, lo_open=True))
     muscles: tuple[str, ...] = field(metadata=about("EMG channels, one MVC trial each"))
     adc_limit_v: float = field(
         metadata=about("input range of the amplifier (saturation level)", "V", 0, lo_open=True)
@@ -127,12 +137,14 @@ class Devices:
 class Movement:
     """Task trials (Pan et al. 2023 III-D): repetitions, pace, windows, segmentation."""
 
-    repetitions: int = field(metadata=about("back-and-forth repetitions per trial", "", 1))
+    repetitions: int = field(
+        metadata=about("back-and-forth repetitions per trial", "", 1, MAX_COUNT)
+    )
     analysed_repetitions: int = field(
-        metadata=about("the last this many repetitions are analysed (III-E-2)", "", 1)
+        metadata=about("the last this many repetitions are analysed (III-E-2)", "", 1, MAX_COUNT)
     )
     metronome_bpm: float = field(metadata=about("metronome pace", "1/min", 0, lo_open=True))
-    beats_per_repetition: int = field(metadata=about("metronome beats per repetition", "", 1))
+    beats_per_repetition: int = field(metadata=about("metronome beats per repetition", "", 1, 100))
     zero_pose_window_s: tuple[float, float] = field(
         metadata=about("zero-pose hold, from the stream's first sample", "s", 0)
     )
@@ -157,7 +169,9 @@ class Movement:
             hi_open=True,
         )
     )
-    cycle_points: int = field(metadata=about("points of a time-normalised cycle (0..100 %)", "", 2))
+    cycle_points: int = field(
+        metadata=about("points of a time-normalised cycle (0..100 %)", "", 2, MAX_CYCLE_POINTS)
+    )
 
     @property
     def repetition_s(self) -> float:
@@ -169,7 +183,7 @@ class Movement:
 class Mvc:
     """MVC trials (Pan et al. 2023 III-C-2) and the contraction detector's parameters."""
 
-    contractions: int = field(metadata=about("MVCs per muscle", "", 1))
+    contractions: int = field(metadata=about("MVCs per muscle", "", 1, 100))
     contraction_s: float = field(metadata=about("length of each MVC", "s", 0, lo_open=True))
     rest_s: float = field(metadata=about("rest between MVCs", "s", 0, lo_open=True))
     rest_percentile: float = field(
@@ -259,7 +273,11 @@ class SyncSettings:
     )
     grid_hz: float = field(
         metadata=about(
-            "common grid of the abrupt-movement cross-correlation", "Hz", 0, lo_open=True
+            "common grid of the abrupt-movement cross-correlation",
+            "Hz",
+            0,
+            MAX_RATE_HZ,
+            lo_open=True,
         )
     )
     smooth_s: float = field(metadata=about("Gaussian SD applied to both event signals", "s", 0))
@@ -337,9 +355,13 @@ class Gaps:
     """Tracker dropouts: short ones filled, long ones exclude the cycles they touch."""
 
     max_fill_samples: int = field(
-        metadata=about("longest dropout filled (linear / slerp); longer ones exclude cycles", "", 0)
+        metadata=about(
+            "longest dropout filled (linear / slerp); longer ones exclude cycles", "", 0, 10_000
+        )
     )
-    min_cycles: int = field(metadata=about("fewer clean cycles left: trial excluded", "", 1))
+    min_cycles: int = field(
+        metadata=about("fewer clean cycles left: trial excluded", "", 1, MAX_COUNT)
+    )
     rate_tolerance_pct: float = field(
         metadata=about(
             "a stream's rate this far from its device's rate_hz: trial excluded",

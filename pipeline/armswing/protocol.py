@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from pipeline.protocol import ProtocolFile, _fail
+from pipeline.protocol import MAX_COUNT, MAX_RATE_HZ, ProtocolFile, _fail
 from pipeline.protocol_keys import about
 
 KNOWN_CONDITIONS = ("inplane", "outofplane")
@@ -31,7 +31,7 @@ class ImuDevice:
     """The IMUs (Bloom et al. IV-A: Xsens, 60 Hz), one on the arm and one on the motor shaft."""
 
     model: str = field(metadata=about("IMU model, in the recordings' device metadata"))
-    rate_hz: float = field(metadata=about("nominal IMU rate", "Hz", 0, lo_open=True))
+    rate_hz: float = field(metadata=about("nominal IMU rate", "Hz", 0, MAX_RATE_HZ, lo_open=True))
     arm_topic: str = field(metadata=about("recording topic of the arm IMU's pose stream"))
     motor_topic: str = field(metadata=about("recording topic of the motor IMU's pose stream"))
     arm_axis: tuple[float, float, float] = field(
@@ -60,7 +60,7 @@ class Induction:
     frequencies_hz: tuple[float, ...] = field(
         metadata=about("motor frequencies, one trial each (two decimals)", "Hz", 0, 5, lo_open=True)
     )
-    cycles: int = field(metadata=about("full motor cycles analysed per trial", "", 1))
+    cycles: int = field(metadata=about("full motor cycles analysed per trial", "", 1, MAX_COUNT))
     conditions: tuple[str, ...] = field(metadata=about("arm conditions: inplane, outofplane"))
 
 
@@ -113,8 +113,10 @@ class Analysis:
     lowpass_order: int = field(
         metadata=about("Butterworth order (applied forward and backward)", "", 1, 8)
     )
-    savgol_window: int = field(metadata=about("Savitzky-Golay window (odd), samples", "", 3))
-    savgol_polyorder: int = field(metadata=about("Savitzky-Golay polynomial order", "", 2))
+    savgol_window: int = field(
+        metadata=about("Savitzky-Golay window (odd), samples", "", 3, 10_001)
+    )
+    savgol_polyorder: int = field(metadata=about("Savitzky-Golay polynomial order", "", 2, 20))
     max_invalid_fraction: float = field(
         metadata=about("more IMU samples flagged invalid than this excludes a trial", "", 0, 1)
     )

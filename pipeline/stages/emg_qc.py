@@ -34,7 +34,9 @@ class EmgQcSettings:
     saturation_level: float = field(
         metadata=about("|x| at or above this fraction of adc_limit_v counts as clipped")
     )
-    saturation_min_run: int = field(metadata=about("consecutive clipped samples that make a run"))
+    saturation_min_run: int = field(
+        metadata=about("consecutive clipped samples that make a run", "", 1, 10_000)
+    )
     saturation_error_fraction: float = field(
         metadata=about("more samples in runs than this fraction: channel unusable")
     )

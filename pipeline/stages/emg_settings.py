@@ -47,12 +47,12 @@ class EmgSettings:
         metadata=about("Butterworth band-pass (low, high), zero-lag", "Hz")
     )
     bandpass_order: int = field(
-        metadata=about("design order per pass (forward-backward doubles it)")
+        metadata=about("design order per pass (forward-backward doubles it)", "", 1, 8)
     )
     notch_hz: float = field(metadata=about("mains notch, second order, zero-lag", "Hz"))
     notch_q: float = field(metadata=about("quality factor of the notch: notch_hz / bandwidth"))
     notch_harmonics: int = field(
-        metadata=about("extra notches at 2, 3, ... x notch_hz (0: fundamental only)")
+        metadata=about("extra notches at 2, 3, ... x notch_hz (0: fundamental only)", "", 0, 20)
     )
     envelope_window_s: float = field(metadata=about("centred moving-average window", "s"))
     peak_top_fraction: float = field(

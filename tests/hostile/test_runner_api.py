@@ -23,8 +23,10 @@ from pipeline.runner.plan import Task, TaskResult, run_local, run_serial
 
 from .matrix import Case, World, check, params
 from .test_out_state import SAME_BUT_QC, _trial_entries
+from .test_protocols import _edit
 
 RUN = lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1", "--quiet", "--no-report"]  # noqa: E731
+VALIDATE = lambda w: ["validate", str(w.study)]  # noqa: E731
 IN_USE = "another exocompat run is writing into this output folder"
 _held: dict[str, int] = {}  # OUT -> the descriptor of the lock a case holds
 
@@ -106,6 +108,45 @@ CASES = [
         setup=_entry_is_a_folder,
         warm=True,
         after=_no_internal_error,
+    ),
+    Case(
+        "proto-contractions-huge",
+        "protocol sizes",
+        "mvc.contractions = 100000",
+        VALIDATE,
+        2,
+        "mvc.contractions: must be <= 100",
+        setup=_edit(("contractions = 3", "contractions = 100000")),
+    ),
+    Case(
+        "proto-cycle-points-int-huge",
+        "protocol sizes",
+        "cycle_points = 1000000000",
+        VALIDATE,
+        2,
+        "movement.cycle_points: must be <= 10001, got 1000000000",
+        setup=_edit(("cycle_points = 101", "cycle_points = 1000000000")),
+    ),
+    Case(
+        "proto-repetitions-huge",
+        "protocol sizes",
+        "repetitions and analysed_repetitions = 10**7",
+        VALIDATE,
+        2,
+        "movement.repetitions: must be <= 1000",
+        setup=_edit(
+            ("repetitions = 12", "repetitions = 10000000"),
+            ("analysed_repetitions = 10", "analysed_repetitions = 10000000"),
+        ),
+    ),
+    Case(
+        "proto-grid-hz-huge",
+        "protocol sizes",
+        "sync.grid_hz = 1e12 (the cross-correlation grid)",
+        lambda w: ["run", str(w.study), "--out", str(w.out), "--jobs", "1"],
+        2,
+        "sync.grid_hz: must be <=",
+        setup=_edit(("grid_hz = 1000.0", "grid_hz = 1e12")),
     ),
 ]
 
@@ -286,3 +327,34 @@ def test_cycles_from_stream_refuses_bad_boundaries(boundaries, n_points, error, 
     with pytest.raises(error, match=message):
         Cycles.from_stream(stream, boundaries, n_points=n_points)
     assert Cycles.from_stream(stream, [1.0, 3.0, 5.0], n_points=11).epochs.shape == (2, 11, 1)
+
+
+# -- protocol sizes --------------------------------------------------------------------------
+
+
+def _int_keys(cls, prefix: str = ""):
+    """(dotted key, range metadata) of every int field of a protocol schema, nested included."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        nested = [a for a in (typing.get_args(kind) or (kind,)) if dataclasses.is_dataclass(a)]
+        for sub in nested:
+            yield from _int_keys(sub, f"{prefix}{f.name}.")
+        if kind is int:
+            yield prefix + f.name, f.metadata.get("range")
+
+
+@pytest.mark.parametrize(
+    "schema", ["pipeline.protocol:Protocol", "pipeline.armswing.protocol:ArmswingProtocol"]
+)
+def test_every_count_key_of_the_protocol_has_an_upper_bound(schema) -> None:
+    import importlib
+
+    module, name = schema.split(":")
+    keys = dict(_int_keys(getattr(importlib.import_module(module), name)))
+    assert len(keys) >= 5, keys  # the walk found the nested tables
+    unbounded = sorted(k for k, r in keys.items() if r is None or r[0] is None or r[1] is None)
+    assert not unbounded, f"count keys without a range: {unbounded}"
