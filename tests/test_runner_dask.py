@@ -247,11 +247,10 @@ def test_local_cluster_workers_fork_from_a_server_with_the_kinds_modules_loaded(
 
 @pytest.mark.slow
 def test_bad_worker_count_and_unreachable_scheduler_are_usage_errors(monkeypatch):
-    monkeypatch.setattr(dask_executor, "CONNECT_TIMEOUT", "1s")
     with pytest.raises(UsageError, match="--workers"):
         run_dask(plan(), workers=0)
     with pytest.raises(UsageError, match="cannot connect"):
-        run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1)
+        run_dask(plan(), scheduler="tcp://127.0.0.1:9", workers=1, connect_timeout_s=1.0)
     cross = [Task("x/a", "x", add, (1,)), Task("y/b", "y", add, (1,), ("x/a",))]
     with pytest.raises(ValueError, match="another subject"):  # before any cluster starts
         run_dask(cross, scheduler="tcp://127.0.0.1:9", workers=1)

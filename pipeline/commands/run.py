@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from pipeline.progress import Progress
-from pipeline.runner.execute import Executor
+from pipeline.runner.execute import CONNECT_TIMEOUT_S, Executor
 
 HELP = "run a study: sync, calibration, kinematics, EMG, statistics, tables and report"
 
@@ -75,6 +75,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --executor dask: worker processes of the local cluster (default: --jobs)",
     )
     scale.add_argument(
+        "--connect-timeout",
+        metavar="SECONDS",
+        type=float,
+        default=CONNECT_TIMEOUT_S,
+        help="with --scheduler: how long the scheduler has to answer before the run gives up "
+        f"(default: {CONNECT_TIMEOUT_S:g})",
+    )
+    scale.add_argument(
         "--subjects",
         metavar="sub-01,sub-07",
         default=None,
@@ -97,11 +105,18 @@ def run(args: argparse.Namespace) -> int:
 
         raise UsageError("--jobs must be at least 1")
     formats = table_formats(args.format)
-    executor = Executor(args.executor, scheduler=args.scheduler, workers=args.workers)
+    executor = Executor(
+        args.executor,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        connect_timeout_s=args.connect_timeout,
+    )
     if executor.name == "dask":
-        from pipeline.runner.dask_executor import require_distributed
+        from pipeline.runner.dask_executor import check_scheduler_address, require_distributed
 
         require_distributed()  # before the run, not after hashing the study
+        if executor.scheduler is not None:
+            check_scheduler_address(executor.scheduler)
     subjects = subject_list(args.subjects) if args.subjects is not None else None
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)

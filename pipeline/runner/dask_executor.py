@@ -27,9 +27,11 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from pipeline.errors import UsageError
+from pipeline.runner.execute import CONNECT_TIMEOUT_S
 from pipeline.runner.plan import (
     Task,
     TaskResult,
@@ -40,7 +42,6 @@ from pipeline.runner.plan import (
     collect,
 )
 
-CONNECT_TIMEOUT = "20s"  # to reach a --scheduler address before giving up
 RETRIES = 3  # reruns of a task whose worker died; a task that raises is not retried by Dask
 # Subjects submitted ahead of the one handed over, per worker thread: a subject has at most
 # nine trials to run at once, and its first ones need its calib, cor and MVC trials done.
@@ -124,7 +125,9 @@ def warm_up(modules: Sequence[str] = ()) -> None:
     the first task waits for it. Forked from the server, a worker starts with them loaded, so
     the import happens once; started before the run hashes its recordings, it overlaps them.
     The server gets the workers' environment (``_worker_environ``): numpy's BLAS reads its
-    thread count when imported, there. Does nothing when the server runs already (its
+    thread count when imported, there. The server starts with SIGINT ignored: on Ctrl-C the
+    main process stops the cluster, and a worker does not print its own KeyboardInterrupt
+    traceback. Does nothing when the server runs already (its
     modules are kept) or the OS has none.
     """
     if _fork_method() is None:
@@ -137,7 +140,8 @@ def warm_up(modules: Sequence[str] = ()) -> None:
     saved = {k: os.environ.get(k) for k in environ}
     os.environ.update(environ)
     try:
-        forkserver.ensure_running()
+        with _sigint_ignored():  # inherited by the server, so by every worker forked from it
+            forkserver.ensure_running()
     finally:
         for k, v in saved.items():
             if v is None:
@@ -146,8 +150,129 @@ def warm_up(modules: Sequence[str] = ()) -> None:
                 os.environ[k] = v
 
 
+def check_scheduler_address(address: str) -> None:
+    """UsageError (one line) unless ``address`` parses as a Dask address (``tcp://host:8786``)."""
+    require_distributed()
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            parse_host_port(location)
+    except (ValueError, TypeError) as exc:
+        raise UsageError(
+            f"--scheduler {address!r}: not a Dask scheduler address, e.g. tcp://host:8786 ({exc})"
+        ) from None
+
+
+def probe_scheduler(address: str, timeout_s: float) -> None:
+    """UsageError (one line) unless a Dask scheduler at ``address`` answers an ``identity``
+    request within ``timeout_s``: a port that accepts and says nothing (not a Dask server)
+    would otherwise hang the client, whose own timeout does not cover its handshake."""
+    import asyncio
+
+    check_scheduler_address(address)
+    from distributed.comm import connect
+
+    async def identity() -> dict:
+        # connect's own timeout covers a refused port (OSError); ours, a silent one
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s + 1)
+        try:
+            await asyncio.wait_for(comm.write({"op": "identity"}), timeout_s)
+            return await asyncio.wait_for(comm.read(), timeout_s)
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(identity())
+    except TimeoutError:
+        raise UsageError(
+            f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s "
+            "(--connect-timeout); is it the address of a running scheduler?"
+        ) from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise UsageError(f"--scheduler {address}: cannot connect ({exc})") from None
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise UsageError(f"--scheduler {address}: the server there is not a Dask scheduler")
+
+
 @contextmanager
-def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[Any]:
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process while the block runs (where signals can be set: the main
+    thread)."""
+    import signal
+
+    try:
+        saved = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, saved)
+
+
+#: Loggers whose records a run keeps off the console (``_logs_to_file``).
+DASK_LOGGERS = ("distributed", "tornado", "bokeh", "asyncio")
+
+
+class _Kept(logging.Handler):
+    """Counts the records it gets and writes them to ``path`` (or drops them: None)."""
+
+    def __init__(self, path):
+        super().__init__()
+        self.count = 0
+        self.file = logging.FileHandler(path, "w", encoding="utf-8", delay=True) if path else None
+        if self.file is not None:
+            self.file.setFormatter(
+                logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s")
+            )
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.count += record.levelno >= logging.WARNING
+        if self.file is not None:
+            self.file.emit(record)
+
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+        super().close()
+
+
+@contextmanager
+def _logs_to_file(path, note: Callable[[str], None]) -> Iterator[None]:
+    """While the block runs, the records of Dask's loggers (and asyncio's, where the client's
+    loop reports its tasks) go to ``path`` instead of the console; then one ``note`` line says
+    how many warnings and errors there were. A killed worker or Ctrl-C otherwise prints
+    Dask's tracebacks, several screens of them, over the run's one line."""
+    if path is not None:
+        Path(path).unlink(missing_ok=True)  # an earlier run's
+    kept = _Kept(path)
+    loggers = [logging.getLogger(n) for n in DASK_LOGGERS]
+    loggers += [
+        lg
+        for name, lg in logging.root.manager.loggerDict.items()
+        if isinstance(lg, logging.Logger) and lg.handlers and name.split(".")[0] in DASK_LOGGERS
+    ]
+    saved = {lg: (lg.handlers[:], lg.propagate) for lg in loggers}
+    for lg in saved:
+        lg.handlers, lg.propagate = [kept], False
+    try:
+        yield
+    finally:
+        for lg, (handlers, propagate) in saved.items():
+            lg.handlers, lg.propagate = handlers, propagate
+        kept.close()
+        if kept.count:
+            where = f"; details in {path}" if path else ""
+            note(f"dask: {kept.count} warning(s) or error(s) from the cluster{where}")
+
+
+@contextmanager
+def _connected(
+    scheduler: str | None, workers: int, retries: int, connect_timeout_s: float = CONNECT_TIMEOUT_S
+) -> Iterator[Any]:
     """A ``distributed.Client``, closed on exit: connected to ``scheduler``, or to a new
     LocalCluster of ``workers`` processes (closed too) whose scheduler reruns a task up to
     ``retries`` times when its worker dies, its workers forked from ``warm_up``'s server where
@@ -158,9 +283,10 @@ def _connected(scheduler: str | None, workers: int, retries: int) -> Iterator[An
     from distributed import Client, LocalCluster
 
     if scheduler:
+        probe_scheduler(scheduler, connect_timeout_s)
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except OSError as exc:
+            client = Client(scheduler, timeout=f"{connect_timeout_s}s")
+        except (OSError, ValueError) as exc:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         with client:
             yield client
@@ -216,6 +342,7 @@ def run_dask(
     on_dashboard: Callable[[str], None] | None = None,
     stats: DaskStats | None = None,
     retries: int = RETRIES,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> dict[str, TaskResult]:
     """Run ``tasks`` as a Dask graph; the same results as ``run_serial(tasks)``, in plan order
     (``iter_dask`` collected; ``on_subject_done(subject)`` in subject order)."""
@@ -226,6 +353,7 @@ def run_dask(
         on_dashboard=on_dashboard,
         stats=stats,
         retries=retries,
+        connect_timeout_s=connect_timeout_s,
     )
     return collect(per_subject, on_subject_done)
 
@@ -238,13 +366,18 @@ def iter_dask(
     on_dashboard: Callable[[str], None] | None = None,
     stats: DaskStats | None = None,
     retries: int = RETRIES,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    log_file: Path | None = None,
+    on_note: Callable[[str], None] | None = None,
 ) -> Iterator[tuple[str, dict[str, TaskResult]]]:
     """(subject, its tasks' results in plan order) as each subject's tasks are all done, in
     subject order, from a Dask graph of every task.
 
     ``workers`` is the number of worker processes of the local cluster (ignored with a
     ``scheduler`` address); ``on_dashboard(address)`` is called once when a local cluster
-    starts. The cluster holds the tasks of ``subjects_in_flight`` subjects at a time: the next
+    starts; Dask's log records go to ``log_file`` (or nowhere) and ``on_note`` gets one line
+    when there were warnings or errors; a ``scheduler`` that does not answer within ``connect_timeout_s`` is a UsageError.
+    The cluster holds the tasks of ``subjects_in_flight`` subjects at a time: the next
     subject's are submitted as one is handed over and its futures released, so neither the
     scheduler nor the caller grows with the cohort. A task may depend only on tasks of its own
     subject.
@@ -255,7 +388,8 @@ def iter_dask(
         raise UsageError("--workers must be at least 1")
     stats = stats if stats is not None else DaskStats()
     run_id = uuid.uuid4().hex[:8]  # a rerun on a long-lived cluster never meets old keys
-    with _connected(scheduler, workers, retries) as client:
+    logs = _logs_to_file(log_file, on_note or (lambda line: None))
+    with logs, _connected(scheduler, workers, retries, connect_timeout_s) as client:
         if not scheduler:
             stats.dashboard = client.dashboard_link or ""
             if on_dashboard and stats.dashboard:

@@ -8,23 +8,29 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from pipeline.errors import UsageError
 from pipeline.runner.plan import Task, TaskResult, collect, iter_local
 
 EXECUTORS = ("local", "dask")
+CONNECT_TIMEOUT_S = 10.0  # default of --connect-timeout: a --scheduler must answer within it
 
 
 @dataclass(frozen=True)
 class Executor:
     """How to run a plan: ``name`` (``local`` or ``dask``); ``jobs``, the local pool's worker
     processes; ``scheduler``, a Dask scheduler address (``tcp://host:8786``; ``None`` starts a
-    LocalCluster); ``workers``, that LocalCluster's worker processes (default: ``jobs``)."""
+    LocalCluster); ``workers``, that LocalCluster's worker processes (default: ``jobs``);
+    ``connect_timeout_s``, how long a ``scheduler`` has to answer; ``log_file``, where Dask's
+    log records go (``OUT/dask.log`` in a run) instead of the console."""
 
     name: str = "local"
     jobs: int = 1
     scheduler: str | None = None
     workers: int | None = None
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
+    log_file: Path | None = None
 
     def __post_init__(self):
         if self.name not in EXECUTORS:
@@ -33,16 +39,25 @@ class Executor:
             raise UsageError("--scheduler and --workers need --executor dask")
         if self.workers is not None and self.workers < 1:
             raise UsageError("--workers must be at least 1")
+        if not 0 < self.connect_timeout_s <= 3600:  # NaN fails too
+            raise UsageError(
+                f"--connect-timeout {self.connect_timeout_s}: give seconds in (0, 3600]"
+            )
 
 
 def prepare(executor: Executor, modules: Sequence[str] = ()) -> None:
     """Start, before the plan exists, what ``executor`` is slow to start: for a Dask local
     cluster, the process its workers fork from, with ``modules`` imported in it
-    (``dask_executor.warm_up``), so that import overlaps the hashing of the recordings."""
+    (``dask_executor.warm_up``), so that import overlaps the hashing of the recordings; for a
+    ``scheduler``, that it answers (``dask_executor.probe_scheduler``)."""
     if executor.name == "dask" and executor.scheduler is None:
         from pipeline.runner.dask_executor import warm_up
 
         warm_up(modules)
+    elif executor.name == "dask":  # a wrong address fails now, not after the hashing
+        from pipeline.runner.dask_executor import probe_scheduler
+
+        probe_scheduler(executor.scheduler, executor.connect_timeout_s)
 
 
 def run_plan(
@@ -73,4 +88,7 @@ def iter_plan(
         scheduler=executor.scheduler,
         workers=workers,
         on_dashboard=lambda a: note(f"dask: local cluster of {workers} workers, dashboard {a}"),
+        connect_timeout_s=executor.connect_timeout_s,
+        log_file=executor.log_file,
+        on_note=note,
     )

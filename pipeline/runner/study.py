@@ -143,7 +143,7 @@ def _run_locked(
         return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
     manifest.remove(out_dir)
     jobs = max(1, jobs or _default_jobs())
-    executor = replace(executor or Executor(), jobs=jobs)
+    executor = replace(executor or Executor(), jobs=jobs, log_file=out_dir / "dask.log")
     planned = replace(study, subjects=tuple(sel.selected))
     tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
     done = execute(kind, tasks, executor, progress, sel, part_cache, trial_sha256, out_dir)

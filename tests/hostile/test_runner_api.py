@@ -48,6 +48,34 @@ def _out_unchanged(w: World) -> None:
     assert (w.out / LOCK_NAME).stat().st_size == 0
 
 
+_silent: dict[str, tuple] = {}  # OUT -> (address, close) of its case's silent server
+
+
+def _silent_server(w: World) -> None:
+    """A TCP server on 127.0.0.1 that accepts connections and never says a word."""
+    import socket
+    import threading
+
+    pytest.importorskip("distributed")
+    server = socket.create_server(("127.0.0.1", 0))
+    accepted = []
+
+    def serve() -> None:
+        while True:
+            try:
+                accepted.append(server.accept()[0])
+            except OSError:  # closed: the case is over
+                return
+
+    threading.Thread(target=serve, daemon=True).start()
+
+    def close() -> None:
+        for sock in [server, *accepted]:
+            sock.close()
+
+    _silent[str(w.out)] = (f"tcp://127.0.0.1:{server.getsockname()[1]}", close)
+
+
 def _entry_is_a_folder(w: World) -> None:
     """A store entry replaced by a folder (a write that failed half-way)."""
     path = _trial_entries(w)[0]
@@ -147,6 +175,49 @@ CASES = [
         2,
         "sync.grid_hz: must be <=",
         setup=_edit(("grid_hz = 1000.0", "grid_hz = 1e12")),
+    ),
+    Case(
+        "dask-scheduler-not-a-url",
+        "Dask",
+        "--scheduler 'not a url'",
+        lambda w: [*RUN(w), "--executor", "dask", "--scheduler", "not a url"],
+        2,
+        "--scheduler 'not a url': not a Dask scheduler address",
+        setup=lambda w: pytest.importorskip("distributed"),
+    ),
+    Case(
+        "dask-scheduler-silent-server",
+        "Dask",
+        "--scheduler: a TCP server on 127.0.0.1 that accepts and says nothing",
+        lambda w: [
+            *RUN(w),
+            "--executor",
+            "dask",
+            "--scheduler",
+            _silent[str(w.out)],
+            "--connect-timeout",
+            "1",
+        ],
+        2,
+        "no Dask scheduler answered within 1 s",
+        setup=lambda w: _silent_server(w),
+        after=lambda w: _silent.pop(str(w.out))[1](),
+    ),
+    Case(
+        "dask-connect-timeout-zero",
+        "Dask",
+        "--connect-timeout 0",
+        lambda w: [
+            *RUN(w),
+            "--executor",
+            "dask",
+            "--scheduler",
+            "tcp://127.0.0.1:9",
+            "--connect-timeout",
+            "0",
+        ],
+        2,
+        "--connect-timeout 0.0: give seconds in (0, 3600]",
     ),
 ]
 
