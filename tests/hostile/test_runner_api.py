@@ -194,7 +194,7 @@ CASES = [
             "--executor",
             "dask",
             "--scheduler",
-            _silent[str(w.out)],
+            _silent[str(w.out)][0],
             "--connect-timeout",
             "1",
         ],
@@ -429,3 +429,79 @@ def test_every_count_key_of_the_protocol_has_an_upper_bound(schema) -> None:
     assert len(keys) >= 5, keys  # the walk found the nested tables
     unbounded = sorted(k for k, r in keys.items() if r is None or r[0] is None or r[1] is None)
     assert not unbounded, f"count keys without a range: {unbounded}"
+
+
+# -- Dask's logs -----------------------------------------------------------------------------
+
+
+def test_dask_log_records_go_to_the_log_file_and_one_console_line(tmp_path) -> None:
+    import io
+    import logging
+
+    from pipeline.runner.dask_executor import _logs_to_file
+
+    console = io.StringIO()
+    handler = logging.StreamHandler(console)  # as distributed's own, on its logger
+    logging.getLogger("distributed").addHandler(handler)
+    notes: list[str] = []
+    try:
+        with _logs_to_file(tmp_path / "dask.log", notes.append):
+            logging.getLogger("distributed.nanny").error("Worker process died unexpectedly")
+            logging.getLogger("asyncio").error("Task exception was never retrieved")
+        assert logging.getLogger("distributed").handlers[-1] is handler  # restored
+    finally:
+        logging.getLogger("distributed").removeHandler(handler)
+    assert console.getvalue() == ""
+    assert notes == [
+        f"dask: 2 warning(s) or error(s) from the cluster; details in {tmp_path / 'dask.log'}"
+    ]
+    assert "Worker process died unexpectedly" in (tmp_path / "dask.log").read_text()
+
+
+CTRL_C = """
+import sys, time
+from pathlib import Path
+from pipeline.runner.dask_executor import iter_dask
+from pipeline.runner.plan import Task
+from tests.hostile.test_runner_api import _sleepy
+out = Path(sys.argv[1])
+tasks = [Task(f"s{i}/t", f"s{i}", _sleepy, (str(out), i)) for i in range(6)]
+try:
+    for _ in iter_dask(tasks, workers=2, log_file=out / "dask.log", on_note=print):
+        pass
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+    sys.exit(130)
+"""
+
+
+def _sleepy(out: str, i: int) -> TaskResult:
+    """A task that says it started (a file), then takes long enough to be interrupted."""
+    import time
+
+    Path(out, f"started-{i}").touch()
+    time.sleep(30)
+    return TaskResult(payload=i)
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_dask_run_prints_no_dask_traceback(tmp_path) -> None:
+    pytest.importorskip("distributed")
+    import time
+
+    run = subprocess.Popen(
+        [sys.executable, "-c", CTRL_C, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group: Ctrl-C reaches every process of it
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    deadline = time.monotonic() + 90
+    while not list(tmp_path.glob("started-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(run.pid, signal.SIGINT)
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert "Traceback" not in err and "Traceback" not in out, err
+    assert err.strip().splitlines()[-1] == "interrupted"
