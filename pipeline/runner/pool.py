@@ -22,6 +22,10 @@ from pipeline.runner.trial import TrialInput, error_row
 from pipeline.tables import qc_row
 
 RETRIES = 2  # reruns of a task whose process died, before it becomes a qc row
+# Subjects submitted per worker: one running and one queued, so a worker that finishes starts
+# the next subject while this process is busy taking in the last one. (A broken pool makes all
+# of them suspects; rerun apart, a task costs one fork more.)
+AHEAD = 2
 
 
 def iter_pool(
@@ -40,7 +44,7 @@ def iter_pool(
     turn = 0
     try:
         while turn < len(order):
-            while queue and len(running) < jobs:
+            while queue and len(running) < AHEAD * jobs:
                 subject = queue.popleft()
                 if subject in suspects:
                     future = isolated.submit(run_isolated, groups[subject], retries)
