@@ -298,7 +298,7 @@ def _connected(
             threads_per_worker=1,
             processes=True,
             dashboard_address=":0",
-            silence_logs=logging.ERROR,
+            silence_logs=logging.CRITICAL,  # a worker logs to the console: only if it must
         )
         with cluster, Client(cluster) as client:
             yield client

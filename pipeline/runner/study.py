@@ -21,7 +21,7 @@ import pandas as pd
 from pipeline import kinds, manifest
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import UsageError
+from pipeline.errors import StudyError, UsageError
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
@@ -188,6 +188,9 @@ def open_study(
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
     out_dir = check_out_dir(study.root, out_dir)
+    cache = out_dir / "cache"
+    if cache.exists() and not cache.is_dir():  # store faults are recomputed: this is not one
+        raise StudyError(f"{cache}: exists and is not a folder (the result store goes there)")
     if representative is not None and representative not in study.subjects:
         raise UsageError(
             f"--representative {representative}: not a subject of the study "

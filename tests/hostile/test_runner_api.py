@@ -249,19 +249,24 @@ def test_a_killed_runs_lock_does_not_block_the_next(tmp_path) -> None:
 
 def test_a_process_forked_during_a_run_does_not_keep_the_lock(tmp_path) -> None:
     """A pool worker orphaned by a killed run must not hold OUT: forked children close it."""
+    started_r, started_w = os.pipe()
     with out_lock(tmp_path):
         child = os.fork()
-        if child == 0:  # pragma: no cover - the child
+        if child == 0:  # pragma: no cover - the child: its fork handlers have run
             import time
 
+            os.write(started_w, b"x")
             time.sleep(3)
             os._exit(0)
+        assert os.read(started_r, 1) == b"x"
     try:
         with out_lock(tmp_path):  # released by the parent although the child still lives
             pass
     finally:
         os.kill(child, signal.SIGKILL)
         os.waitpid(child, 0)
+        os.close(started_r)
+        os.close(started_w)
 
 
 # -- a killed worker -------------------------------------------------------------------------
