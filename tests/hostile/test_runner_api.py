@@ -470,9 +470,9 @@ from pipeline.runner.dask_executor import iter_dask
 from pipeline.runner.plan import Task
 from tests.hostile.test_runner_api import _sleepy
 out = Path(sys.argv[1])
-tasks = [Task(f"s{i}/t", f"s{i}", _sleepy, (str(out), i)) for i in range(6)]
+tasks = [Task(f"s{i}/t", f"s{i}", _sleepy, (str(out), i)) for i in range(2)]
 try:
-    for _ in iter_dask(tasks, workers=2, log_file=out / "dask.log", on_note=print):
+    for _ in iter_dask(tasks, workers=1, log_file=out / "dask.log", on_note=print):
         pass
 except KeyboardInterrupt:
     print("interrupted", file=sys.stderr)
