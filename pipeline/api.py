@@ -18,7 +18,7 @@ import pandas as pd
 from pipeline import analysis
 from pipeline.errors import UsageError
 from pipeline.layout import TrialId, parse_trial_filename
-from pipeline.protocol import Protocol, load_protocol
+from pipeline.protocol import Protocol, ProtocolFile, load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording
 from pipeline.stages.calibrate import TrackerCalibration
@@ -54,10 +54,12 @@ class TrialResult:
         return ~self.tables["cycles.csv"]["excluded"].to_numpy(bool)
 
 
-def _check_path_or(value, kind: type, name: str) -> None:
-    """TypeError naming ``name`` unless ``value`` is a ``kind`` or a path (str or PathLike)."""
+def _check_path_or(value, kind: type, name: str, what: str = "") -> None:
+    """TypeError naming ``name`` unless ``value`` is a ``kind`` (``what``: how the message calls
+    it) or a path (str or PathLike)."""
     if not isinstance(value, kind | str | os.PathLike):
-        raise TypeError(f"{name} must be a {kind.__name__} or a path, not {type(value).__name__}")
+        what = what or kind.__name__
+        raise TypeError(f"{name} must be a {what} or a path, not {type(value).__name__}")
 
 
 def _check_payload(value, kind: type, name: str, task: str) -> None:
@@ -126,12 +128,12 @@ def analyse_trial(
     pipeline's ``StageError``/``RecordingError`` for a trial that cannot be analysed.
     """
     _check_path_or(recording, Recording, "recording")
-    _check_path_or(protocol, Protocol, "protocol")
+    _check_path_or(protocol, ProtocolFile, "protocol", "Protocol")  # another kind's: below
     _check_payload(calibration, TrackerCalibration, "calibration", "calib")
     _check_payload(gh, SphereFit, "gh", "cor")
     if not isinstance(emg, bool):
         raise TypeError(f"emg must be True or False, not {type(emg).__name__}")
-    proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+    proto = protocol if isinstance(protocol, ProtocolFile) else load_protocol(protocol)
     if not isinstance(proto, Protocol):
         raise UsageError(
             f"{proto.path}: analyse_trial runs the nesm-gamma study kind; protocol kind "

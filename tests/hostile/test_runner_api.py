@@ -510,3 +510,11 @@ def test_ctrl_c_during_a_dask_run_prints_no_dask_traceback(tmp_path) -> None:
     assert run.returncode == 130, err
     assert "Traceback" not in err and "Traceback" not in out, err
     assert err.strip().splitlines()[-1] == "interrupted"
+
+
+def test_analyse_trial_refuses_another_kinds_protocol_object() -> None:
+    from pipeline.api import analyse_trial
+    from pipeline.protocol import load_protocol
+
+    with pytest.raises(UsageError, match="analyse_trial runs the nesm-gamma study kind"):
+        analyse_trial(TRIAL, load_protocol("armswing-induction"))
