@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from pipeline.progress import Progress
-from pipeline.runner.execute import Executor
+from pipeline.runner.execute import CONNECT_TIMEOUT_S, Executor
 
 HELP = "run a study: sync, calibration, kinematics, EMG, statistics, tables and report"
 
@@ -75,6 +75,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --executor dask: worker processes of the local cluster (default: --jobs)",
     )
     scale.add_argument(
+        "--connect-timeout",
+        metavar="SECONDS",
+        type=float,
+        default=CONNECT_TIMEOUT_S,
+        help="with --scheduler: how long the scheduler has to answer before the run gives up "
+        f"(default: {CONNECT_TIMEOUT_S:g})",
+    )
+    scale.add_argument(
         "--subjects",
         metavar="sub-01,sub-07",
         default=None,
@@ -97,12 +105,19 @@ def run(args: argparse.Namespace) -> int:
 
         raise UsageError("--jobs must be at least 1")
     formats = table_formats(args.format)
-    executor = Executor(args.executor, scheduler=args.scheduler, workers=args.workers)
+    executor = Executor(
+        args.executor,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        connect_timeout_s=args.connect_timeout,
+    )
     if executor.name == "dask":
-        from pipeline.runner.dask_executor import require_distributed
+        from pipeline.runner.dask_executor import check_scheduler_address, require_distributed
 
         require_distributed()  # before the run, not after hashing the study
-    subjects = tuple(s.strip() for s in args.subjects.split(",")) if args.subjects else None
+        if executor.scheduler is not None:
+            check_scheduler_address(executor.scheduler)
+    subjects = subject_list(args.subjects) if args.subjects is not None else None
     t0 = time.monotonic()
     progress = Progress(quiet=args.quiet)
     result = run_study(
@@ -128,6 +143,19 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 1 if result.n_errors else 0
+
+
+def subject_list(text: str) -> tuple[str, ...]:
+    """The ``--subjects`` list (``sub-01,sub-07``) as a tuple; UsageError for an empty list or
+    an empty item (``--subjects ''`` must not mean every subject)."""
+    from pipeline.errors import UsageError
+
+    subjects = tuple(s.strip() for s in text.split(","))
+    if not all(subjects):
+        raise UsageError(
+            f"--subjects {text!r}: give subject labels separated by commas (sub-01,sub-07)"
+        )
+    return subjects
 
 
 def table_formats(text: str) -> tuple[str, ...]:
@@ -156,9 +184,11 @@ def summary_lines(result, out: Path, elapsed_s: float, with_report: bool = True)
         f"({result.cache_hits} cached results reused) in {elapsed_s:.1f} s"
     ]
     lines += kinds.of(result.protocol).summary(result)
+    store = int((qc["code"] == "cache-entry-corrupt").sum())
     lines.append(
         f"qc: {result.n_errors} error(s) (trials, cycles or channels excluded), "
         f"{int((qc['severity'] == 'warning').sum())} warning(s)"
+        + (f"; {store} damaged or unwritable result-store entries, recomputed" if store else "")
     )
     report = f"report: {Path(out) / 'report.html'} and report.pdf; " if with_report else ""
     lines.append(f"{report}tables: {Path(out) / 'tables'}")

@@ -21,12 +21,14 @@ import pandas as pd
 from pipeline import kinds, manifest
 from pipeline.atomic import csv_text, write_text
 from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import UsageError
+from pipeline.errors import StudyError, UsageError
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.runner.arguments import check_run_arguments
 from pipeline.runner.execute import Executor, iter_plan, prepare
+from pipeline.runner.lock import out_lock
 from pipeline.runner.parts import (
     Selection,
     in_subject_order,
@@ -94,10 +96,28 @@ def run_study(
     ``out_dir/tables/*.parquet`` beside the CSVs (which are always written). ``command`` is the
     command line recorded in the report's provenance (default: this process's ``sys.argv``).
 
-    Raises ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
+    Raises ``TypeError``/``ValueError`` naming an argument of the wrong type or value
+    (``subjects`` is a tuple of labels, never a str), ``UsageError`` when another run holds
+    ``out_dir``, ``StudyError``/``ProtocolError`` (exit 2) when the study cannot be run at all; every
     per-trial fault is a qc row instead.
     """
+    check_run_arguments(
+        study_root, out_dir, jobs=jobs, progress=progress, representative=representative,
+        command=command, formats=formats, executor=executor, subjects=subjects,
+    )  # fmt: skip
     study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
+    with out_lock(out_dir):  # one run at a time into OUT, --subjects runs included
+        return _run_locked(
+            study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
+            command, formats, executor, subjects, stats,
+        )  # fmt: skip
+
+
+def _run_locked(
+    study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
+    command, formats, executor, subjects, stats,
+) -> RunResult:  # fmt: skip
+    """``run_study`` once OUT is locked (the arguments as there, the study opened)."""
     if executor is not None:
         prepare(executor, [kind.plan.__module__])  # while the recordings are hashed
     progress = progress or Progress(quiet=True)
@@ -123,7 +143,7 @@ def run_study(
         return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
     manifest.remove(out_dir)
     jobs = max(1, jobs or _default_jobs())
-    executor = replace(executor or Executor(), jobs=jobs)
+    executor = replace(executor or Executor(), jobs=jobs, log_file=out_dir / "dask.log")
     planned = replace(study, subjects=tuple(sel.selected))
     tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
     done = execute(kind, tasks, executor, progress, sel, part_cache, trial_sha256, out_dir)
@@ -168,6 +188,9 @@ def open_study(
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
     out_dir = check_out_dir(study.root, out_dir)
+    cache = out_dir / "cache"
+    if cache.exists() and not cache.is_dir():  # store faults are recomputed: this is not one
+        raise StudyError(f"{cache}: exists and is not a folder (the result store goes there)")
     if representative is not None and representative not in study.subjects:
         raise UsageError(
             f"--representative {representative}: not a subject of the study "
