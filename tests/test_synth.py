@@ -313,3 +313,35 @@ def test_generation_is_deterministic_and_faults_are_injected(tmp_path):
     (other / "keep.txt").write_text("x")
     with pytest.raises(UsageError):
         generate_study(TEST, 1, 3, other, jobs=1, force=True)
+
+
+def test_study_toml_keeps_a_cohort_name_with_quotes_and_backslashes(tmp_path):
+    """The study.toml of a generated study reads back with the cohort's name and every value
+    as written, whatever characters the name holds (an f-string broke on '"')."""
+    import tomllib
+
+    from pipeline.synth.cohort import write_study_toml
+    from tests.conftest import PAPER_COHORT
+
+    name = 'Pan "NESM" \\ cohort\tß'
+    text = PAPER_COHORT.read_text(encoding="utf-8")
+    old = load_cohort_spec(PAPER_COHORT).name
+    spec_path = tmp_path / "cohort.toml"
+    spec_path.write_text(text.replace(f'"{old}"', _toml_string(name), 1), encoding="utf-8")
+    spec = load_cohort_spec(spec_path)
+    assert spec.name == name
+    write_study_toml(tmp_path, spec, ["sub-01", "sub-02"], 7, "exocompat synth")
+    table = tomllib.loads((tmp_path / "study.toml").read_text(encoding="utf-8"))
+    assert table["study"] == {
+        "name": name,
+        "protocol": spec.get("cohort", "protocol"),
+        "subjects": ["sub-01", "sub-02"],
+    }
+    assert table["synthetic"]["seed"] == 7 and table["synthetic"]["cohort_sha256"] == spec.sha256
+
+
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string (JSON's escapes are TOML's)."""
+    import json
+
+    return json.dumps(text, ensure_ascii=False)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import __version__
+from pipeline import __version__, toml_write
 from pipeline.atomic import write_csv, write_text
 from pipeline.errors import UsageError
 from pipeline.labels import subject_problem
@@ -328,18 +328,19 @@ def write_study_toml(out: Path, spec: CohortSpec, subjects: list[str], seed: int
         rel = spec.path.relative_to(Path.cwd())
     except ValueError:
         rel = spec.path
-    lines = [
-        "[study]",
-        f'name = "{spec.name}"',
-        f'protocol = "{spec.get("cohort", "protocol")}"',
-        "subjects = [" + ", ".join(f'"{s}"' for s in subjects) + "]",
-        "",
-        "[synthetic]",
-        f'cohort = "{rel.as_posix()}"',
-        f'cohort_sha256 = "{spec.sha256}"',
-        f"seed = {int(seed)}",
-        f'generator = "{generator}"',
-        f'exocompat_version = "{__version__}"',
-        "",
-    ]
-    write_text(out / "study.toml", "\n".join(lines))
+    document = {
+        "study": {
+            "name": spec.name,
+            "protocol": str(spec.get("cohort", "protocol")),
+            "subjects": list(subjects),
+        },
+        "synthetic": {
+            "cohort": rel.as_posix(),
+            "cohort_sha256": spec.sha256,
+            "seed": int(seed),
+            "generator": generator,
+            "exocompat_version": __version__,
+        },
+    }
+    # toml_write escapes what an f-string would not (a name with '"', '\\' or a newline)
+    write_text(out / "study.toml", toml_write.dumps(document))
