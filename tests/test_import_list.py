@@ -117,3 +117,93 @@ def test_map_states_a_channel_unit_for_every_analog(source, tmp_path):
     np.testing.assert_array_equal(emg.data[:, 1], np.float32(ref[1] * 1e-3))  # stated mV
     assert rest.channels == ("Fx1", "Spare") and rest.units == ("N", "V")
     np.testing.assert_array_equal(rest.data[:, 1], np.float32(ref[3] * 1e-6))
+
+
+def _written(src, tmp_path, *extra) -> str:
+    mapfile = tmp_path / "written.toml"
+    assert main(["import", str(src), "--write-map", str(mapfile), *extra]) == 0
+    return str(mapfile)
+
+
+def _imported(src, mapfile, tmp_path, capsys):
+    capsys.readouterr()
+    argv = ["import", str(src), "--map", mapfile, "--subject", "sub-01", "--task", "cor"]
+    assert main([*argv, "--out", str(tmp_path / "s"), "--allow-missing"]) == 0
+    out = capsys.readouterr().out
+    return load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-cor.mcap"), out
+
+
+def test_xdf_written_map_sets_type_and_skip_from_the_file(tmp_path, capsys):
+    """An EEG-typed stream whose labels are protocol muscles gets type = "EMG" (µV -> V), an
+    EMG stream in counts gets skip = true (the import would refuse it without a scale), a Pose
+    stream in mm is skipped; the map imports unchanged, the values equal what was written."""
+    pytest.importorskip("pyxdf")
+    from pipeline.recording.schema import POSE_CHANNELS
+    from tests.test_importers import write_xdf
+
+    t = 5.0 + np.arange(40) / 100.0
+    emg = np.column_stack([np.sin(t), np.cos(t)]) * 100.0
+    common = dict(rate=100.0, format="float32", time_s=t)
+    src = tmp_path / "s.xdf"
+    write_xdf(
+        src,
+        [
+            dict(
+                name="Amp", type="EEG", channels=("TD", "MD"), data=emg, units=("µV",) * 2, **common
+            ),
+            dict(
+                name="Raw",
+                type="EMG",
+                channels=("a", "b"),
+                data=emg,
+                units=("counts",) * 2,
+                **common,
+            ),
+            dict(
+                name="Probe",
+                type="Pose",
+                channels=POSE_CHANNELS,
+                data=np.ones((40, 8)),
+                units=("mm",) * 8,
+                **common,
+            ),
+        ],
+    )
+    mapfile = _written(src, tmp_path)
+    cfg = load_map(mapfile)
+    assert cfg["streams"] == {
+        "Amp": {"type": "EMG"},
+        "Raw": {"skip": True},
+        "Probe": {"skip": True},
+    }
+    rec, out = _imported(src, mapfile, tmp_path, capsys)
+    assert set(rec.streams) == {"/emg/raw"}
+    got = rec.stream("/emg/raw")
+    assert got.channels == ("TD", "MD") and got.units == ("V", "V")
+    np.testing.assert_allclose(got.data, np.float32(emg) * 1e-6, rtol=1e-6)
+    assert "stream 'Raw'" in out and "skipped by the map file" in out
+
+
+def test_ndi_written_map_names_every_tool_and_the_header_row(tmp_path, capsys):
+    """An NDI Track export after a 2-line preamble: header_row = 3, every tool in
+    [ndi-csv.tools] (ports 1, 2 by the ready map's sensors, port 10 commented out); imported
+    unchanged, each mapped tool's positions equal the file's (mm -> m)."""
+    from tests.test_import_streams import _ndi_track_csv
+
+    src = tmp_path / "track.csv"
+    truth = _ndi_track_csv(src)
+    src.write_text("NDI Track export\nDate:,2021-02-02\n" + src.read_text())
+    mapfile = _written(src, tmp_path, "--format", "ndi-csv")
+    text = open(mapfile, encoding="utf-8").read()
+    cfg = load_map(mapfile)
+    assert cfg["header_row"] == 3 and cfg["tools"] == {"1": "SC", "2": "UA"}
+    assert '# "10" = ""' in text and "Port 0x0A: spare s/n:1" in text
+    rec, out = _imported(src, mapfile, tmp_path, capsys)
+    assert set(rec.streams) == {"/aurora/SC", "/aurora/UA"}
+    for topic, rows in zip(("/aurora/SC", "/aurora/UA"), list(truth.values())[:2], strict=True):
+        got = rec.stream(topic)
+        ok = [r[1] for r in rows]
+        assert got.valid.tolist() == ok
+        want = np.array([[p / 1e3 for p in r[2][:3]] for r in rows])
+        np.testing.assert_allclose(got.data[ok, :3], want[ok], rtol=1e-6)
+    assert "Port 0x0A: spare s/n:1" in out

@@ -41,13 +41,23 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
 
 
+def _written_map(src: Path, root: Path) -> list[str]:
+    """``--map M`` for the starting map ``--write-map`` writes of ``src``, used unchanged."""
+    mapfile = root / "written.toml"
+    assert main(["import", str(src), "--write-map", str(mapfile)]) == 0
+    return ["--map", str(mapfile)]
+
+
+@pytest.mark.parametrize("written", [False, True], ids=["ready-map", "written-map"])
 @pytest.mark.parametrize("name", XDF_FILES)
-def test_real_xdf_equals_pyxdf(name, tmp_path):
-    """Imported with the ready map (de-jittered): every non-empty stream's values and time
-    stamps equal pyxdf's; every string channel is a marker topic; double64 and int32 stay
-    float64; the rates pyxdf fits and the stamps as recorded are in the devices metadata."""
+def test_real_xdf_equals_pyxdf(name, written, tmp_path):
+    """Imported with the ready map, or with the starting map ``--write-map`` wrote for the
+    file, unchanged (de-jittered): every non-empty stream's values and time stamps equal
+    pyxdf's; every string channel is a marker topic; double64 and int32 stay float64; the
+    rates pyxdf fits and the stamps as recorded are in the devices metadata."""
     src = _need("xdf", name)
-    assert main(_import(src, tmp_path / "s", "--allow-missing")) == 0
+    given = _written_map(src, tmp_path) if written else []
+    assert main(_import(src, tmp_path / "s", "--allow-missing", *given)) == 0
     rec = load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-cor.mcap")
     want, _ = pyxdf.load_xdf(str(src), dejitter_timestamps=True)
     raw, _ = pyxdf.load_xdf(str(src), dejitter_timestamps=False)
@@ -186,7 +196,74 @@ def test_real_emg_pyomeca_with_its_units_row_equals_pandas(tmp_path):
     assert [c.label for c in listed.channels] == list(want.columns)
     assert {c.unit for c in listed.channels if c.label in emg} == {"V"}
     assert listed.n_samples == len(want)
-    assert listed.notes == ("header on line 4", "units on line 5 (units_row)")
+    assert listed.notes == (
+        "header on line 4",
+        "units on line 5 (units_row)",
+        "rate 2000 Hz from line 2",
+    )
+    assert (listed.header_row, listed.units_row, listed.rate_hz) == (4, 5, 2000.0)
+
+
+def test_real_emg_pyomeca_written_map_imports_unchanged_equal_to_pandas(tmp_path, capsys):
+    """``--write-map`` finds the header (line 4), the units row (line 5) and the rate the
+    Vicon export states (line 2, 2000 Hz); its three voltage groups (1..6, EMG1..16, IM
+    EMG1..16) import unchanged as /csv/<group> topics in V equal to pandas; Frame and Sub
+    Frame (no unit) are commented out and listed as unmapped."""
+    src = _need("emg", "pyomeca-shoulder-analogs-2000hz.csv")
+    given = _written_map(src, tmp_path)
+    assert main(_import(src, tmp_path / "s", "--allow-missing", *given)) == 0
+    assert (
+        "unmapped: pyomeca-shoulder-analogs-2000hz.csv: column 'Frame'" in capsys.readouterr().out
+    )
+    rec = load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-cor.mcap")
+    want = pd.read_csv(src, skiprows=[0, 1, 2, 4])
+    groups = {
+        "/csv/1-6": [str(j) for j in range(1, 7)],
+        "/csv/EMG": [f"EMG{j}" for j in range(1, 17)],
+        "/csv/IM-EMG": [f"IM EMG{j}" for j in range(1, 17)],
+    }
+    assert set(rec.streams) == set(groups)
+    for topic, columns in groups.items():
+        got = rec.stream(topic)
+        assert got.channels == tuple(columns) and got.units == ("V",) * len(columns)
+        np.testing.assert_array_equal(got.data, want[columns].to_numpy(dtype=np.float64))
+        np.testing.assert_allclose(got.time_s, np.arange(len(want)) / 2000.0, rtol=1e-12)
+
+
+def test_real_emg_kineticstoolkit_written_map_names_the_unit_in_one_line(tmp_path, capsys):
+    """The file states no unit: the written map's one topic (times from its Time column, rate
+    measured from it) is refused in one line naming the unit; with the unit given (one line
+    added) it imports equal to pandas."""
+    src = _need("emg", "kineticstoolkit-biceps-brachii-1926hz.csv")
+    given = _written_map(src, tmp_path)
+    capsys.readouterr()
+    assert main(_import(src, tmp_path / "s", "--allow-missing", *given)) == 1
+    _one_line(capsys, src.name, "BicepsBrachiiR", "unit 'not given'")
+    mapfile = Path(given[1])
+    text = mapfile.read_text(encoding="utf-8")
+    mapfile.write_text(text.replace('kind = "emg"\n', 'kind = "emg"\nunits = ["V"]\n', 1))
+    assert main(_import(src, tmp_path / "s", "--allow-missing", *given)) == 0
+    got = load_recording(tmp_path / "s" / "sub-01" / "sub-01_task-cor.mcap").stream(
+        "/csv/BicepsBrachiiR"
+    )
+    want = pd.read_csv(src)
+    np.testing.assert_array_equal(got.data[:, 0], want["BicepsBrachiiR"].to_numpy())
+    np.testing.assert_array_equal(got.time_s, want["Time"].to_numpy())
+    rate = (len(want) - 1) / (want["Time"].iloc[-1] - want["Time"].iloc[0])
+    assert got.nominal_rate_hz == pytest.approx(rate, rel=1e-12)
+
+
+def test_real_ndi_combinedapi_written_map_is_one_line(tmp_path, capsys):
+    """Positions in mm and quaternions with no unit, no rate and no error column: the written
+    map (header_row 5) loads, and its import is refused in one line naming the first column's
+    missing unit; nothing is written."""
+    src = _need("ndi", "aurora-4-sensors-combinedapi-preamble.csv")
+    given = _written_map(src, tmp_path)
+    assert "header_row = 5" in Path(given[1]).read_text(encoding="utf-8")
+    capsys.readouterr()
+    assert main(_import(src, tmp_path / "s", "--allow-missing", *given)) == 1
+    _one_line(capsys, src.name, "unit 'not given'")
+    assert not list(tmp_path.rglob("*.mcap"))
 
 
 def test_real_emg_biosppy_counts_is_one_line(tmp_path, capsys):

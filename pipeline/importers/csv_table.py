@@ -19,7 +19,8 @@ fixed-unit kind (joints, pose) must be the recording's unless ``scale`` converts
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -53,13 +54,15 @@ class Table:
     """Where a map-less reader finds a CSV file's table (line numbers of the file).
 
     header_line, header: the column names' row; units: the row under it when one non-numeric
-    row separates it from the data (a Vicon export's units), else None; data: the data rows.
+    row separates it from the data (a Vicon export's units), else None; data: the data rows;
+    preamble: (line, cells) of the rows above the header.
     """
 
     header_line: int
     header: list[str]
     units: tuple[int, list[str]] | None
     data: list[list[str]]
+    preamble: list[tuple[int, list[str]]] = field(default_factory=list)
 
 
 def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
@@ -77,7 +80,36 @@ def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
             between = above[best + 1 :]
             units = between[0] if len(between) == 1 else None
             line, header = above[best]
-            return Table(line, header, units, [r for _, r in lines[i:]])
+            return Table(line, header, units, [r for _, r in lines[i:]], above[:best])
+    return None
+
+
+#: A time column's header: "time", "Time [sec]", "time_s", "Timestamp", "t" (any case).
+_TIME_HEADER = re.compile(r"^(time|timestamp|t)\b", re.IGNORECASE)
+
+
+def _stated_rate(preamble: list[tuple[int, list[str]]]) -> tuple[float, int] | None:
+    """(rate Hz, line) of a preamble row that holds one positive number and nothing else (a
+    Vicon Nexus export's section rate, under its ``Devices`` row); None if there is none."""
+    for line, cells in preamble:
+        full = [c for c in cells if c]
+        if len(full) == 1 and _numeric(full) and float(full[0]) > 0:
+            return float(full[0]), line
+    return None
+
+
+def time_column(header: list[str], data: list[list[str]]) -> tuple[str, float] | None:
+    """(name, measured rate Hz) of the first column named like a time (``_TIME_HEADER``) whose
+    values are numbers that increase row by row; the rate is (n − 1) / (last − first)."""
+    for j, name in enumerate(header):
+        if not _TIME_HEADER.match(name):
+            continue
+        cells = [r[j] if j < len(r) else "" for r in data]
+        if len(cells) < 2 or not _numeric(cells) or not all(cells):
+            continue
+        t = np.array([float(c) for c in cells])
+        if np.all(np.diff(t) > 0):
+            return name, float((len(t) - 1) / (t[-1] - t[0]))
     return None
 
 
@@ -262,4 +294,23 @@ def describe(path: Path) -> list[SourceStream]:
     notes = [f"header on line {table.header_line}"] if table.header_line != 1 else []
     if table.units:
         notes.append(f"units on line {table.units[0]} (units_row)")
-    return [SourceStream(path.stem, "columns", chans, None, len(table.data), tuple(notes))]
+    rate, timed = None, time_column(table.header, table.data)
+    if timed is not None:
+        rate = timed[1]
+        notes.append(f"rate {rate:.6g} Hz measured from column {timed[0]!r}")
+    elif (stated := _stated_rate(table.preamble)) is not None:
+        rate = stated[0]
+        notes.append(f"rate {rate:g} Hz from line {stated[1]}")
+    return [
+        SourceStream(
+            path.stem,
+            "columns",
+            chans,
+            rate,
+            len(table.data),
+            tuple(notes),
+            header_row=table.header_line,
+            units_row=table.units[0] if table.units else None,
+            time_column=timed[0] if timed else "",
+        )
+    ]

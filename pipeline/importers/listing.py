@@ -33,6 +33,11 @@ class SourceStream:
     n_samples: number of samples (frames) the stream holds.
     notes: what a reader should know (rate computed from the header, channels past
         ``ANALOG:USED`` ignored, a sentinel found, ...).
+    key: how a map file names the stream where that is not ``name`` (an NDI tool's port
+        number, the key of ``[ndi-csv.tools]``); "" when it is ``name``.
+    header_row, units_row: line numbers (from 1) of a CSV file's header and units rows as
+        found, the map keys of the same names; None where there is none.
+    time_column: a CSV column of increasing times (s) the rate was measured from; "" for none.
     """
 
     name: str
@@ -41,6 +46,10 @@ class SourceStream:
     rate_hz: float | None
     n_samples: int
     notes: tuple[str, ...] = field(default_factory=tuple)
+    key: str = ""
+    header_row: int | None = None
+    units_row: int | None = None
+    time_column: str = ""
 
 
 def format_listing(path: str, fmt: str, streams: list[SourceStream]) -> list[str]:

@@ -164,8 +164,8 @@ def _settings(cfg: dict) -> tuple[dict, float, float, set[str], dict[str, str]]:
 
 
 def _tool_rows(path: Path, cfg: dict):
-    """{tool key: [(time s, ok, pose (8,))]} and {tool key: label} of the file, where the key is
-    the tool name when the map names it, else the port number."""
+    """{tool key: [(time s, ok, pose (8,))]}, {tool key: label} and the header's line number
+    of the file, where the key is the tool name when the map names it, else the port number."""
     cols, rate, _, missing_states, tools = _settings(cfg)
     lines = read_lines(path)
     port_names = _names(cols["port"])
@@ -206,13 +206,13 @@ def _tool_rows(path: Path, cfg: dict):
             ok = row[idx["state"]].strip().lower() not in missing_states
             ok = ok and not any(np.isnan(pose[:7]))  # a sentinel or empty cell: no position
             records.setdefault(key, []).append((t, ok, pose))
-    return records, labels
+    return records, labels, lines[at][0]
 
 
 def read_ndi_csv(path: Path, cfg: dict, sensors=()) -> Part:
     """The tools of one NDI CSV export as pose topics /aurora/<sensor>; cfg: the ndi-csv map."""
     _, rate, scale, _, tools = _settings(cfg)
-    records, labels = _tool_rows(path, cfg)
+    records, labels, _ = _tool_rows(path, cfg)
     part = Part(path, "ndi-csv")
     for key, recs in records.items():
         sensor = tools.get(key)
@@ -242,14 +242,16 @@ def read_ndi_csv(path: Path, cfg: dict, sensors=()) -> Part:
 def describe(path: Path, cfg: dict | None = None) -> list[SourceStream]:
     """One SourceStream per tool of the export (kind ``tool``), read with the column names of
     ``cfg`` (an ndi-csv map; None: the ready map); positions in the map's unit, frames with a
-    missing state or the sentinel counted in a note."""
+    missing state or the sentinel counted in a note; ``key``: the tool's key in the map's
+    ``[ndi-csv.tools]`` (its port, or its name where the map names it), ``header_row``: the
+    header's line."""
     if cfg is None:
         from pipeline.importers.common import maps_by_format
 
         cfg = maps_by_format([])["ndi-csv"]
     _, rate, _, _, _ = _settings(cfg)
     unit = str(cfg.get("position_unit", ""))
-    records, labels = _tool_rows(path, cfg)
+    records, labels, header_row = _tool_rows(path, cfg)
     chans = tuple(
         SourceChannel(c, u)
         for c, u in zip(POSE_CHANNELS, (unit, unit, unit, "1", "1", "1", "1", "mm"), strict=True)
@@ -258,5 +260,9 @@ def describe(path: Path, cfg: dict | None = None) -> list[SourceStream]:
     for key, recs in records.items():
         missing = sum(1 for r in recs if not r[1])
         notes = (f"{missing} of {len(recs)} frames missing (state or sentinel)",) if missing else ()
-        out.append(SourceStream(labels[key], "tool", chans, rate, len(recs), notes))
+        out.append(
+            SourceStream(
+                labels[key], "tool", chans, rate, len(recs), notes, key, header_row=header_row
+            )
+        )
     return out
