@@ -477,27 +477,43 @@ def test_freeemg_recorded_to_a_file(tmp_path):
 # -- Lab Streaming Layer ---------------------------------------------------------------------
 
 
-def test_lsl_stream_on_loopback():
-    pylsl = pytest.importorskip("pylsl", reason="pylsl not installed")
+def _lsl_outlet(pylsl, stype: str, labels, unit: str | None, n: int | None = None):
+    """(stream name, outlet) of a loopback LSL stream at 1000 Hz whose channels carry
+    ``labels`` and, unless None, ``<unit>``."""
+    name = f"exocompat-test-{uuid.uuid4().hex[:8]}"
+    info = pylsl.StreamInfo(name, stype, n or len(labels), 1000.0, "float32", name)
+    chans = info.desc().append_child("channels")
+    for m in labels:
+        ch = chans.append_child("channel")
+        ch.append_child_value("label", m)
+        if unit is not None:
+            ch.append_child_value("unit", unit)
+    return name, pylsl.StreamOutlet(info, chunk_size=50)
+
+
+def _lsl_open(name: str):
     from pipeline.acquisition.lsl import LslDevice
 
-    name = f"exocompat-test-{uuid.uuid4().hex[:8]}"
-    info = pylsl.StreamInfo(name, "EMG", 5, 1000.0, "float32", name)
-    chans = info.desc().append_child("channels")
-    for m in MUSCLES:
-        chans.append_child("channel").append_child_value("label", m)
-    outlet = pylsl.StreamOutlet(info, chunk_size=50)
     dev = LslDevice(name, resolve_timeout_s=5.0)
     try:
-        try:
-            dinfo = dev.open()
-        except DeviceConnectionError as exc:
-            pytest.skip(f"LSL discovery does not work here: {exc}")
+        return dev, dev.open()
+    except DeviceConnectionError as exc:
+        pytest.skip(f"LSL discovery does not work here: {exc}")
+
+
+def test_lsl_stream_on_loopback():
+    """An EMG stream in mV: recorded in V (values x 1e-3, as the XDF importer scales them),
+    on the host's de-jittered LSL clock."""
+    pylsl = pytest.importorskip("pylsl", reason="pylsl not installed")
+    name, outlet = _lsl_outlet(pylsl, "EMG", MUSCLES, "mV")
+    dev, dinfo = _lsl_open(name)
+    try:
         assert dinfo.name == "emg" and dinfo.streams[0].topic == "/emg/raw"
         assert dinfo.streams[0].channels == MUSCLES
+        assert dinfo.streams[0].units == ("V",) * len(MUSCLES)
         dev.start()
         time.sleep(0.2)  # let the inlet connect before samples are pushed
-        values = (np.arange(300 * 5).reshape(300, 5) * 1e-4).astype(np.float32)
+        values = (np.arange(300 * 5).reshape(300, 5) * 1e-1).astype(np.float32)  # mV
         t_push = pylsl.local_clock()
         for i in range(0, 300, 50):  # at the nominal rate: 50 samples every 50 ms
             outlet.push_chunk(values[i : i + 50].tolist())
@@ -507,10 +523,48 @@ def test_lsl_stream_on_loopback():
         dev.close()
         del outlet
     got = np.concatenate([b.data for b in blocks])
-    assert got.dtype == np.float32 and np.array_equal(got, values[: got.shape[0]])
+    want = np.float32(values.astype(np.float64) * 1e-3)
+    assert got.dtype == np.float32 and np.array_equal(got, want[: got.shape[0]])
     assert got.shape[0] == 300
     t = np.concatenate([b.time_s for b in blocks])  # the host's LSL clock, de-jittered
     assert np.all(np.diff(t) > 0) and t_push - 1.0 < t[0] < t[-1] < pylsl.local_clock()
+
+
+@pytest.mark.parametrize("unit", ["counts", None])
+def test_lsl_emg_not_in_volts_is_refused_in_one_line(unit):
+    """EMG in counts, or with no <unit>, is never labelled V: open() refuses, naming the
+    stream, the channel and the unit."""
+    pylsl = pytest.importorskip("pylsl", reason="pylsl not installed")
+    name, outlet = _lsl_outlet(pylsl, "EMG", MUSCLES, unit)
+    try:
+        with pytest.raises(DeviceConfigError) as err:
+            _lsl_open(name)
+    finally:
+        del outlet
+    (line,) = str(err.value).splitlines()
+    assert name in line and f"EMG channel {MUSCLES[0]!r}" in line
+    assert repr(unit or "not given") in line and "not V, mV or µV" in line
+
+
+def test_lsl_units_of_other_streams():
+    """A stream of no exocompat type keeps the unit it states (was ""); a pose stream in mm
+    is refused (the recording's pose is in m)."""
+    pylsl = pytest.importorskip("pylsl", reason="pylsl not installed")
+    from pipeline.recording.schema import POSE_CHANNELS
+
+    name, outlet = _lsl_outlet(pylsl, "EEG", ("C3", "C4"), "uV")
+    try:
+        dev, dinfo = _lsl_open(name)
+        dev.close()
+        assert dinfo.streams[0].topic == f"/lsl/{name}" and dinfo.streams[0].units == ("uV",) * 2
+    finally:
+        del outlet
+    name, outlet = _lsl_outlet(pylsl, "Pose", POSE_CHANNELS, "mm")
+    try:
+        with pytest.raises(DeviceConfigError, match=r"channel 'x': unit 'mm', /aurora/.* in m"):
+            _lsl_open(name)
+    finally:
+        del outlet
 
 
 def test_lsl_missing_stream_names_what_to_check():

@@ -15,6 +15,11 @@ The stream's LSL type decides where it goes in the recording:
 | Trigger | 1 | /robot/trigger | trigger (irregular: one sample per edge, the level after it) |
 | anything else | any | /lsl/<stream name> | emg (generic float32 channels) |
 
+Each channel's ``<unit>`` is read from the stream's description, as the XDF importer reads it:
+EMG stated in V, mV or µV is scaled to V, and EMG in another unit or none is refused with one
+line (``pipeline.units``); a /lsl/ topic keeps the units the stream states, and a joints, pose
+or trigger stream must state the recording's units or none.
+
 Only regular-rate numeric streams can be recorded live. ``pipeline.importers.xdf`` routes the
 streams of a LabRecorder file with the same ``route``, so a live recording and an import of the
 same session agree; it also takes the irregular Trigger and string-marker streams.
@@ -46,18 +51,62 @@ from pipeline.recording.schema import (
     TRIGGER_CHANNELS,
     TRIGGER_UNITS,
 )
+from pipeline.units import not_volts, volt_factors
 
 CHECK_FIND = ("the sending program is running", "stream name", "same network", "firewall")
 
 
-def _labels(info) -> list[str]:
-    """Channel labels from the stream's XML description (empty if it has none)."""
+def _channel_fields(info, key: str) -> list[str]:
+    """The ``key`` (label, unit) of every channel of the stream's XML description, in order."""
     out = []
     ch = info.desc().child("channels").child("channel")
     while not ch.empty():
-        out.append(ch.child_value("label"))
+        out.append(ch.child_value(key).strip())
         ch = ch.next_sibling()
+    return out
+
+
+def _labels(info) -> list[str]:
+    """Channel labels from the stream's XML description (empty if it has none)."""
+    out = _channel_fields(info, "label")
     return out if len(out) == info.channel_count() and all(out) else []
+
+
+def stated_units(info) -> list[str]:
+    """(n,) each channel's ``<unit>`` as the stream states it ("" where it states none)."""
+    out = _channel_fields(info, "unit")
+    return out if len(out) == info.channel_count() else [""] * info.channel_count()
+
+
+def stream_units(name: str, topic: str, kind: str, chans, want, stated) -> tuple[tuple, np.ndarray]:
+    """(units recorded, (n,) factor per channel) of a stream routed to ``topic``.
+
+    EMG (/emg/raw) is scaled to V from V, mV or µV; another unit, or none, is a
+    DeviceConfigError naming the channel. A /lsl/ topic keeps the units the stream states;
+    a fixed-unit topic (joints, pose, trigger) must state its units or none.
+    """
+    if kind == "emg" and topic == "/emg/raw":
+        bad = not_volts(stated)
+        if bad:
+            j = bad[0]
+            raise DeviceConfigError(
+                name,
+                f"EMG channel {chans[j]!r}: unit {stated[j] or 'not given'!r} is not V, mV or "
+                "µV, so its values cannot be recorded in V",
+                ("the sending program's channel <unit>",),
+            )
+        return tuple(want), volt_factors(stated)
+    if topic.startswith("/lsl/"):
+        return tuple(stated), np.ones(len(stated))
+    wrong = [j for j, (u, w) in enumerate(zip(stated, want, strict=True)) if u and u != w]
+    if wrong:
+        j = wrong[0]
+        raise DeviceConfigError(
+            name,
+            f"channel {chans[j]!r}: unit {stated[j]!r}, {topic} is recorded in {want[j]}",
+            ("the sending program's channel <unit>",),
+        )
+    return tuple(want), np.ones(len(stated))
 
 
 def route(stream_type: str, stream_name: str, n: int, labels: Sequence[str], muscles=()):
@@ -106,6 +155,7 @@ class LslDevice(Device):
         self._inlet = None
         self._cutter: BlockCutter | None = None
         self._index = 0
+        self._scale = np.ones(0)
 
     def _open(self) -> DeviceInfo:
         lsl = import_driver("pylsl", self.name, "lsl", "Lab Streaming Layer (pylsl)")
@@ -134,9 +184,16 @@ class LslDevice(Device):
             )
         if info.channel_format() == lsl.cf_string:
             raise DeviceConfigError(self.name, "string stream cannot be recorded")
-        name, (topic, kind, chans, units) = route(
+        name, (topic, kind, chans, want) = route(
             info.type(), self.stream_name, n, _labels(info), self.muscles
         )
+        try:
+            units, self._scale = stream_units(
+                self.name, topic, kind, chans, want, stated_units(info)
+            )
+        except DeviceConfigError:
+            inlet.close_stream()
+            raise
         self.name = name
         self._inlet = inlet
         self._rate, self._kind, self._topic, self._n = rate, kind, topic, n
@@ -175,6 +232,7 @@ class LslDevice(Device):
         if not stamps:
             return []
         values = np.asarray(samples, dtype=np.float64).reshape(len(stamps), self._n)
+        values = values * self._scale[None, :]  # to the recorded units (EMG in V)
         counters = self._index + np.arange(len(stamps))
         self._index += len(stamps)
         return self._cutter.add(counters, np.asarray(stamps), values, monotonic())

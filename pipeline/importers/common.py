@@ -33,20 +33,6 @@ DEFAULT_MAPS = {
 }
 
 
-#: Voltage units a source may state for EMG, and the factor to V (the XDF meta-data
-#: convention spells them out: "microvolts").
-VOLT_SCALE = {
-    "V": 1.0,
-    "mV": 1e-3,
-    "µV": 1e-6,  # micro sign
-    "μV": 1e-6,  # Greek mu
-    "uV": 1e-6,
-    "volts": 1.0,
-    "millivolts": 1e-3,
-    "microvolts": 1e-6,
-}
-
-
 class SourceError(ExocompatError):
     """A source cannot be imported; the message names the file, the stream and the reason."""
 

@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.importers.common import (
-    VOLT_SCALE,
     Part,
     Topic,
     header_at,
@@ -37,6 +36,7 @@ from pipeline.importers.common import (
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
+from pipeline.units import VOLT_SCALE
 
 _DEFAULT_UNITS = {"digital": "1"}
 

@@ -22,8 +22,9 @@ import json
 import re
 from collections.abc import Sequence
 
-from pipeline.importers.common import DEFAULT_MAPS, MAPS_DIR, VOLT_SCALE
+from pipeline.importers.common import DEFAULT_MAPS, MAPS_DIR
 from pipeline.importers.listing import SourceChannel, SourceStream, format_listing
+from pipeline.units import VOLT_SCALE
 
 
 def _q(text: str) -> str:

@@ -34,8 +34,9 @@ import numpy as np
 
 from pipeline.acquisition.device import import_driver
 from pipeline.acquisition.lsl import route
-from pipeline.importers.common import VOLT_SCALE, Part, Topic, setting, source_error
+from pipeline.importers.common import Part, Topic, setting, source_error
 from pipeline.importers.listing import SourceChannel, SourceStream
+from pipeline.units import not_volts, volt_factors
 
 
 def _first(info: dict, key: str, default: str = "") -> str:
@@ -84,14 +85,14 @@ def emg_scale(units: list[str], over: dict, what: str, path: Path) -> np.ndarray
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
             raise source_error(path, f"{what}: map scale must be a positive number, got {scale!r}")
         return np.full(len(units), float(scale))
-    bad = [u for u in units if u not in VOLT_SCALE]
+    bad = not_volts(units)
     if bad:
         raise source_error(
             path,
-            f"{what}: routed as EMG but a channel's unit is {bad[0] or 'not given'!r} "
+            f"{what}: routed as EMG but a channel's unit is {units[bad[0]] or 'not given'!r} "
             '(not V, mV or µV); give [xdf.streams."<name>"] scale = <factor to V> in a map',
         )
-    return np.array([VOLT_SCALE[u] for u in units])
+    return volt_factors(units)
 
 
 def measured_rate_hz(stamps: np.ndarray) -> float | None:
