@@ -207,3 +207,24 @@ def test_ndi_written_map_names_every_tool_and_the_header_row(tmp_path, capsys):
         want = np.array([[p / 1e3 for p in r[2][:3]] for r in rows])
         np.testing.assert_allclose(got.data[ok, :3], want[ok], rtol=1e-6)
     assert "Port 0x0A: spare s/n:1" in out
+
+
+@pytest.mark.parametrize(
+    "text, header, units",
+    [
+        ("EMG1,EMG2\nV,V\n1,2\n3,4\n5,6\n", ["EMG1", "EMG2"], ["V", "V"]),
+        ("time,TD\ns,mV\n0,2\n0.5,4\n1,6\n", ["time", "TD"], ["s", "mV"]),
+        ("device,robot\nrate,100\ntime_s,level\n0.5,1\n0.7,0\n0.9,1\n", ["time_s", "level"], None),
+    ],
+)
+def test_csv_describe_tells_a_units_row_from_the_header(text, header, units, tmp_path):
+    """A units row as wide as the header, right above the data, is the units (was: taken as
+    the header, the names lost); key-value preamble rows as wide as the header are not."""
+    from pipeline.importers.csv_table import describe
+
+    src = tmp_path / "t.csv"
+    src.write_text(text)
+    (s,) = describe(src)
+    assert [c.label for c in s.channels] == header and s.n_samples == 3
+    assert [c.unit for c in s.channels] == (units or ["", ""])
+    assert s.units_row == (2 if units else None)

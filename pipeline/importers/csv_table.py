@@ -65,10 +65,20 @@ class Table:
     preamble: list[tuple[int, list[str]]] = field(default_factory=list)
 
 
+#: Units a units row may hold besides the voltages (a row of only these is not a header).
+_UNIT_WORDS = {"s", "ms", "m", "mm", "cm", "deg", "rad", "N", "Nm", "Nmm", "W", "Hz", "1", "%"}
+
+
+def _is_units(cells: list[str]) -> bool:
+    full = [c for c in cells if c]
+    return bool(full) and all(c in VOLT_SCALE or c in _UNIT_WORDS for c in full)
+
+
 def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
     """The table of a CSV file: the data start at the first three numeric rows of equal length,
     the header is the row with the most cells above them (the last on ties), ``#`` lines are
-    comments; None when no row above the data holds a name."""
+    comments; None when no row above the data holds a name. A row of units right above the
+    data (every cell a unit: V, mV, s, mm, deg, ...) is the units row, not the header."""
     lines = [(n, r) for n, r in lines if not r[0].startswith("#")]
     for i in range(len(lines)):
         block = [r for _, r in lines[i : i + 3]]
@@ -77,6 +87,8 @@ def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
             if not above:
                 return None
             best = max(range(len(above)), key=lambda k: (sum(map(bool, above[k][1])), k))
+            if best > 0 and best == len(above) - 1 and _is_units(above[best][1]):
+                best -= 1  # "EMG1,EMG2" over "V,V": the names, then their units
             between = above[best + 1 :]
             units = between[0] if len(between) == 1 else None
             line, header = above[best]

@@ -121,7 +121,7 @@ CASES = [
         _import("r.csv"),
         1,
         "give time_column or rate_hz",
-        setup=_written("r.csv", _csv("EMG1,EMG2,Frame\nV,V,\n1,2,1\n3,4,2\n5,6,3\n")),
+        setup=_written("r.csv", _csv("EMG1,EMG2\nV,V\n1,2\n3,4\n5,6\n")),
     ),
 ]
 
