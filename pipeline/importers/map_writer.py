@@ -32,16 +32,18 @@ def _q(text: str) -> str:
     return json.dumps(text, ensure_ascii=False)
 
 
+def _clean(text: str) -> str:
+    """``text`` without the characters a TOML comment may not hold (newlines, controls)."""
+    return "".join(ch if ch.isprintable() else " " for ch in text)
+
+
 def _comment(text: str) -> str:
-    return " ".join(text.split())
+    return " ".join(_clean(text).split())
 
 
 def _listed(path: str, fmt: str, streams: list[SourceStream]) -> list[str]:
     """The ``--list`` lines as TOML comments."""
-    return [
-        f"# {line}".replace("\n", " ").replace("\r", " ")
-        for line in format_listing(path, fmt, streams)
-    ]
+    return [f"# {_clean(line)}" for line in format_listing(path, fmt, streams)]
 
 
 def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
@@ -87,7 +89,7 @@ def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
 
 
 def _units(s: SourceStream) -> str:
-    return ", ".join(sorted({c.unit or "no unit" for c in s.channels})) or "no channels"
+    return _comment(", ".join(sorted({c.unit or "no unit" for c in s.channels})) or "none")
 
 
 def _about(s: SourceStream) -> str:
@@ -113,7 +115,7 @@ def _xdf_stream(s: SourceStream, muscles: Sequence[str]) -> list[str]:
     decides (a type its labels say, skip where the import would refuse it)."""
     from pipeline.acquisition.lsl import route
 
-    out = [f"[xdf.streams.{_q(s.name)}]   # {s.kind}: {_about(s)}"]
+    out = [f"[xdf.streams.{_q(s.name)}]   # {_comment(s.kind)}: {_about(s)}"]
     if s.kind == "markers":
         return [*out, "# -> /markers/<name>, one marker topic per channel"]
     if s.n_samples == 0:
@@ -165,7 +167,7 @@ def _xdf(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
     seen: set[str] = set()
     for s in streams:
         if s.name in seen:  # the map names streams: one table serves every stream of a name
-            out.append(f"# (another stream named {_q(s.name)}: {s.kind}, {_about(s)})")
+            out.append(f"# (another stream named {_q(s.name)}: {_comment(s.kind)}, {_about(s)})")
             continue
         seen.add(s.name)
         out += ["", *_xdf_stream(s, muscles)]
@@ -246,7 +248,7 @@ def _safe(text: str) -> str:
 def _csv_topic(s: SourceStream, group: list[SourceChannel], topic: str, why: str) -> list[str]:
     """One ``[[csv.topics]]`` entry for ``group``, commented out (with why) unless ``why`` is
     empty."""
-    where = next((n for n in s.notes if n.startswith("rate ")), "")
+    where = _comment(next((n for n in s.notes if n.startswith("rate ")), ""))
     rate = (
         f"rate_hz = {s.rate_hz!r}   # {where}"
         if s.rate_hz
@@ -300,7 +302,7 @@ def _csv(streams: list[SourceStream]) -> list[str]:
             units = {c.unit for c in g}
             why = ""
             if not units <= set(VOLT_SCALE):
-                shown = ", ".join(sorted(u or "no unit" for u in units))
+                shown = _comment(", ".join(sorted(u or "no unit" for u in units)))
                 why = f"not imported: {shown}, not a voltage"
             elif not s.rate_hz:
                 why = "not imported: the file states no rate (set rate_hz)"

@@ -83,6 +83,18 @@ CASES = [
         ),
     ),
     Case(
+        "wmap-xdf-newlines-in-type-and-units",
+        "write-map",
+        "XDF stream whose type, label and unit hold a newline or a tab (comments stay one line)",
+        _import("n.xdf"),
+        0,
+        "(/lsl/S)",
+        setup=_written(
+            "n.xdf",
+            _xdf(dict(name="S", type="EE\nG", channels=("a\tb",), data=_ONE, units=("u\nV",))),
+        ),
+    ),
+    Case(
         "wmap-xdf-emg-in-counts",
         "write-map",
         "XDF EMG stream in counts (the import alone refuses it) beside an EEG stream",
