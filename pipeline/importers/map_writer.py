@@ -74,7 +74,7 @@ def _c3d(streams: list[SourceStream], muscles: Sequence[str]) -> list[str]:
     for m in muscles:
         i = match_label(labels, m)
         if i is not None and volts(units[labels[i]]) is not None:
-            out.append(f"{m} = {_q(labels[i])}   # matched by name ({units[labels[i]]})")
+            out.append(f"{m} = {_q(labels[i])}   # matched by name ({_comment(units[labels[i]])})")
         else:
             out.append(f'# {m} = ""   # no voltage channel is named {m}: write its label here')
     out += [
