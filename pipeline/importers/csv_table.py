@@ -19,13 +19,13 @@ fixed-unit kind (joints, pose) must be the recording's unless ``scale`` converts
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.importers.common import (
-    VOLT_SCALE,
     Part,
     Topic,
     header_at,
@@ -36,6 +36,7 @@ from pipeline.importers.common import (
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
+from pipeline.units import VOLT_SCALE
 
 _DEFAULT_UNITS = {"digital": "1"}
 
@@ -53,19 +54,31 @@ class Table:
     """Where a map-less reader finds a CSV file's table (line numbers of the file).
 
     header_line, header: the column names' row; units: the row under it when one non-numeric
-    row separates it from the data (a Vicon export's units), else None; data: the data rows.
+    row separates it from the data (a Vicon export's units), else None; data: the data rows;
+    preamble: (line, cells) of the rows above the header.
     """
 
     header_line: int
     header: list[str]
     units: tuple[int, list[str]] | None
     data: list[list[str]]
+    preamble: list[tuple[int, list[str]]] = field(default_factory=list)
+
+
+#: Units a units row may hold besides the voltages (a row of only these is not a header).
+_UNIT_WORDS = {"s", "ms", "m", "mm", "cm", "deg", "rad", "N", "Nm", "Nmm", "W", "Hz", "1", "%"}
+
+
+def _is_units(cells: list[str]) -> bool:
+    full = [c for c in cells if c]
+    return bool(full) and all(c in VOLT_SCALE or c in _UNIT_WORDS for c in full)
 
 
 def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
     """The table of a CSV file: the data start at the first three numeric rows of equal length,
     the header is the row with the most cells above them (the last on ties), ``#`` lines are
-    comments; None when no row above the data holds a name."""
+    comments; None when no row above the data holds a name. A row of units right above the
+    data (every cell a unit: V, mV, s, mm, deg, ...) is the units row, not the header."""
     lines = [(n, r) for n, r in lines if not r[0].startswith("#")]
     for i in range(len(lines)):
         block = [r for _, r in lines[i : i + 3]]
@@ -74,10 +87,41 @@ def find_table(lines: list[tuple[int, list[str]]]) -> Table | None:
             if not above:
                 return None
             best = max(range(len(above)), key=lambda k: (sum(map(bool, above[k][1])), k))
+            if best > 0 and best == len(above) - 1 and _is_units(above[best][1]):
+                best -= 1  # "EMG1,EMG2" over "V,V": the names, then their units
             between = above[best + 1 :]
             units = between[0] if len(between) == 1 else None
             line, header = above[best]
-            return Table(line, header, units, [r for _, r in lines[i:]])
+            return Table(line, header, units, [r for _, r in lines[i:]], above[:best])
+    return None
+
+
+#: A time column's header: "time", "Time [sec]", "time_s", "Timestamp", "t" (any case).
+_TIME_HEADER = re.compile(r"^(time|timestamp|t)\b", re.IGNORECASE)
+
+
+def _stated_rate(preamble: list[tuple[int, list[str]]]) -> tuple[float, int] | None:
+    """(rate Hz, line) of a preamble row that holds one positive number and nothing else (a
+    Vicon Nexus export's section rate, under its ``Devices`` row); None if there is none."""
+    for line, cells in preamble:
+        full = [c for c in cells if c]
+        if len(full) == 1 and _numeric(full) and float(full[0]) > 0:
+            return float(full[0]), line
+    return None
+
+
+def time_column(header: list[str], data: list[list[str]]) -> tuple[str, float] | None:
+    """(name, measured rate Hz) of the first column named like a time (``_TIME_HEADER``) whose
+    values are numbers that increase row by row; the rate is (n − 1) / (last − first)."""
+    for j, name in enumerate(header):
+        if not _TIME_HEADER.match(name):
+            continue
+        cells = [r[j] if j < len(r) else "" for r in data]
+        if len(cells) < 2 or not _numeric(cells) or not all(cells):
+            continue
+        t = np.array([float(c) for c in cells])
+        if np.all(np.diff(t) > 0):
+            return name, float((len(t) - 1) / (t[-1] - t[0]))
     return None
 
 
@@ -262,4 +306,23 @@ def describe(path: Path) -> list[SourceStream]:
     notes = [f"header on line {table.header_line}"] if table.header_line != 1 else []
     if table.units:
         notes.append(f"units on line {table.units[0]} (units_row)")
-    return [SourceStream(path.stem, "columns", chans, None, len(table.data), tuple(notes))]
+    rate, timed = None, time_column(table.header, table.data)
+    if timed is not None:
+        rate = timed[1]
+        notes.append(f"rate {rate:.6g} Hz measured from column {timed[0]!r}")
+    elif (stated := _stated_rate(table.preamble)) is not None:
+        rate = stated[0]
+        notes.append(f"rate {rate:g} Hz from line {stated[1]}")
+    return [
+        SourceStream(
+            path.stem,
+            "columns",
+            chans,
+            rate,
+            len(table.data),
+            tuple(notes),
+            header_row=table.header_line,
+            units_row=table.units[0] if table.units else None,
+            time_column=timed[0] if timed else "",
+        )
+    ]
