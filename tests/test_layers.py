@@ -39,6 +39,7 @@ LAYERS: dict[str, int] = {
     "pipeline.html_table": 1,  # escaped HTML tables of the Jupyter reprs
     "pipeline.labels": 1,  # the trial-name characters
     "pipeline.toml_write": 1,
+    "pipeline.units": 1,  # unit names and their scale to SI, no imports
     # 2 config: the protocol-schema machinery (field metadata)
     "pipeline.protocol_keys": 2,
     # 3 recordings and the robot model (today's kinematics/: the device models)

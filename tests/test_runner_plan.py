@@ -4,7 +4,8 @@ import pickle
 
 import pytest
 
-from pipeline.runner.plan import Task, TaskResult, check_plan, run_local, run_serial
+from pipeline.runner.plan import Task, TaskResult, check_plan, run_serial
+from pipeline.runner.pool import run_local
 
 
 def add(a, *deps):

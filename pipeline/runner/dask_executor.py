@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import UsageError
-from pipeline.runner.execute import CONNECT_TIMEOUT_S
 from pipeline.runner.plan import (
     Task,
     TaskResult,
@@ -42,6 +41,7 @@ from pipeline.runner.plan import (
     collect,
 )
 
+CONNECT_TIMEOUT_S = 10.0  # default of --connect-timeout: a --scheduler must answer within it
 RETRIES = 3  # reruns of a task whose worker died; a task that raises is not retried by Dask
 # Subjects submitted ahead of the one handed over, per worker thread: a subject has at most
 # nine trials to run at once, and its first ones need its calib, cor and MVC trials done.

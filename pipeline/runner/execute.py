@@ -11,10 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.errors import UsageError
-from pipeline.runner.plan import Task, TaskResult, collect, iter_local
+from pipeline.runner.dask_executor import CONNECT_TIMEOUT_S
+from pipeline.runner.plan import Task, TaskResult, collect
+from pipeline.runner.pool import iter_local
 
 EXECUTORS = ("local", "dask")
-CONNECT_TIMEOUT_S = 10.0  # default of --connect-timeout: a --scheduler must answer within it
 
 
 @dataclass(frozen=True)

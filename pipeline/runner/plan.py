@@ -14,7 +14,7 @@ rows and a ``None`` payload, which dependents receive as ``None``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -92,39 +92,6 @@ def by_subject(tasks: Sequence[Task]) -> dict[str, list[Task]]:
     for t in tasks:
         groups.setdefault(t.subject, []).append(t)
     return groups
-
-
-def run_local(
-    tasks: Sequence[Task],
-    *,
-    jobs: int = 1,
-    on_subject_done: Callable[[str], None] | None = None,
-) -> dict[str, TaskResult]:
-    """Every task's result (task key -> result) of ``iter_local``; ``on_subject_done(subject)``
-    in subject order as each finishes."""
-    return collect(iter_local(tasks, jobs=jobs), on_subject_done)
-
-
-def iter_local(
-    tasks: Sequence[Task], *, jobs: int = 1
-) -> Iterator[tuple[str, dict[str, TaskResult]]]:
-    """(subject, its tasks' results in plan order) as each subject finishes, in subject order,
-    from ``jobs`` local worker processes (one subject's tasks per process call).
-
-    Dependencies must stay within a subject (the local pool ships a subject's tasks together);
-    a worker that dies does not stop the run (``pipeline.runner.pool``).
-    A subject's results are handed over and dropped, so the caller holds one at a time.
-    """
-    check_plan(tasks)
-    check_within_subjects(tasks)
-    groups = by_subject(tasks)
-    if jobs <= 1 or len(groups) <= 1:
-        for subject, group in groups.items():
-            yield subject, run_serial(group)
-        return
-    from pipeline.runner.pool import iter_pool  # which imports this module
-
-    yield from iter_pool(groups, jobs)  # a killed worker's subjects are rerun (pool.py)
 
 
 def collect(

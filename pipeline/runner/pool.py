@@ -12,12 +12,21 @@ pure functions of their arguments, so a rerun gives the results a clean run give
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from concurrent.futures.thread import ThreadPoolExecutor
 
-from pipeline.runner.plan import Task, TaskResult, call, run_serial
+from pipeline.runner.plan import (
+    Task,
+    TaskResult,
+    by_subject,
+    call,
+    check_plan,
+    check_within_subjects,
+    collect,
+    run_serial,
+)
 from pipeline.runner.trial import TrialInput, error_row
 from pipeline.tables import qc_row
 
@@ -108,3 +117,34 @@ def worker_died(task: Task, times: int) -> TaskResult:
     else:
         row = qc_row(task.subject, "", "", "runner", "error", "worker-died", f"{task.key}: {why}")
     return TaskResult(rows={"qc.csv": [row]})
+
+
+def run_local(
+    tasks: Sequence[Task],
+    *,
+    jobs: int = 1,
+    on_subject_done: Callable[[str], None] | None = None,
+) -> dict[str, TaskResult]:
+    """Every task's result (task key -> result) of ``iter_local``; ``on_subject_done(subject)``
+    in subject order as each finishes."""
+    return collect(iter_local(tasks, jobs=jobs), on_subject_done)
+
+
+def iter_local(
+    tasks: Sequence[Task], *, jobs: int = 1
+) -> Iterator[tuple[str, dict[str, TaskResult]]]:
+    """(subject, its tasks' results in plan order) as each subject finishes, in subject order,
+    from ``jobs`` local worker processes (one subject's tasks per process call).
+
+    Dependencies must stay within a subject (the local pool ships a subject's tasks together);
+    a worker that dies does not stop the run (``iter_pool``).
+    A subject's results are handed over and dropped, so the caller holds one at a time.
+    """
+    check_plan(tasks)
+    check_within_subjects(tasks)
+    groups = by_subject(tasks)
+    if jobs <= 1 or len(groups) <= 1:
+        for subject, group in groups.items():
+            yield subject, run_serial(group)
+        return
+    yield from iter_pool(groups, jobs)  # a killed worker's subjects are rerun

@@ -19,7 +19,8 @@ import pytest
 
 from pipeline.errors import UsageError
 from pipeline.runner.lock import LOCK_NAME, out_lock
-from pipeline.runner.plan import Task, TaskResult, run_local, run_serial
+from pipeline.runner.plan import Task, TaskResult, run_serial
+from pipeline.runner.pool import run_local
 
 from .matrix import Case, World, check, params
 from .test_out_state import SAME_BUT_QC, _trial_entries
