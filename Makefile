@@ -18,7 +18,7 @@ install: $(STAMP)
 # (bts needs the vendor's .NET SDK and is left out).
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev,ndi,lsl,c3d,xdf,viewer,parquet,export-test,dask]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[dev,ndi,lsl,c3d,xdf,viewer,view-test,parquet,export-test,dask]'
 	touch $(STAMP)
 
 # The main job on a generated cohort: the 8-subject paper cohort (Pan et al. 2023), then the arm-swing

@@ -1,5 +1,7 @@
 """Kinematic analysis of a device model (protocols/devices/*.toml).
 
+With --urdf OUT.urdf: the model as a URDF (one link per frame, named as the frame; coupled
+joints as mimic joints of an input joint), for Foxglove's URDF layer and other robot tools.
 With --out: Monte Carlo workspace, flexion-abduction area, I/E-rotation map, manipulability and
 ROM coverage tables, figures and an HTML + PDF report under OUT. With --pose: print the pose
 of the model's last frame for one configuration as JSON, metres.
@@ -20,6 +22,7 @@ HELP = "analyse a device kinematic model: workspace, ROM coverage, manipulabilit
 def add_arguments(parser) -> None:
     parser.add_argument("model", type=Path, help="device model TOML (protocols/devices/*.toml)")
     parser.add_argument("--out", type=Path, help="output folder (tables/, figures/, report)")
+    parser.add_argument("--urdf", type=Path, help="write the model as a URDF file")
     parser.add_argument(
         "--samples",
         type=int,
@@ -62,11 +65,21 @@ def run(args) -> int:
     from pipeline.kinematics.model import load_device_model
 
     model = load_device_model(args.model)
+    if args.urdf is not None:
+        from pipeline.atomic import write_text
+        from pipeline.kinematics.urdf import urdf_xml
+
+        write_text(args.urdf, urdf_xml(model))
+        print(f"exocompat kinematics: {model.name}: URDF -> {args.urdf}")
+        if args.out is None and args.pose is None:
+            return 0
     if args.pose is not None:
         print(json.dumps(_pose(model, args.pose, args.degrees)))
         return 0
     if args.out is None:
-        raise UsageError("give --out OUT for the analysis, or --pose Q1 Q2 ... for one pose")
+        raise UsageError(
+            "give --out OUT for the analysis, --pose Q1 Q2 ... for one pose or --urdf OUT.urdf"
+        )
     samples = args.samples if args.samples is not None else int(model.setting("samples", 5000))
     if samples < 10:
         raise UsageError(f"--samples must be at least 10, got {samples}")

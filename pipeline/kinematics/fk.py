@@ -54,7 +54,8 @@ def row_transform(row: Row, value: np.ndarray | None, n: int) -> np.ndarray:
     return t
 
 
-def _row_value(model: DeviceModel, row: Row, q: np.ndarray):
+def row_value(model: DeviceModel, row: Row, q: np.ndarray):
+    """A row's joint contribution ``(theta_add, d_add)``, each (N,) or 0, or None (no joint)."""
     if row.joint is None or row.convention == "fixed":
         return None
     x = row.scale * q[:, model.joint_index(row.joint)]
@@ -75,7 +76,7 @@ def forward_kinematics(model: DeviceModel, q, *, upto: str | None = None) -> np.
     n = q.shape[0]
     t = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
     for row in model.rows[: _n_rows(model, upto)]:
-        t = t @ row_transform(row, _row_value(model, row, q), n)
+        t = t @ row_transform(row, row_value(model, row, q), n)
     return t
 
 
@@ -85,7 +86,7 @@ def frame_poses(model: DeviceModel, q, *, upto: str | None = None) -> list[np.nd
     n = q.shape[0]
     out = [np.broadcast_to(np.eye(4), (n, 4, 4)).copy()]
     for row in model.rows[: _n_rows(model, upto)]:
-        out.append(out[-1] @ row_transform(row, _row_value(model, row, q), n))
+        out.append(out[-1] @ row_transform(row, row_value(model, row, q), n))
     return out
 
 
