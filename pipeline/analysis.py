@@ -580,6 +580,8 @@ class TaskSeries:
     joints: the robot joint stream (robot clock = reference clock) or None without the robot.
     emg_t: (k,) EMG sample times; emg: the raw EMG stream (V).
     bounds_s: (c + 1,) cycle boundaries; excluded: (c,) cycles left out of the analysis.
+    poses_s: sensor name -> ((m, 3) position m, (m, 4) quaternion) in the tracker frame S, the
+        gap-filled samples the analysis maps to O (NaN in long gaps).
     """
 
     clock: str
@@ -593,6 +595,7 @@ class TaskSeries:
     emg: Stream
     bounds_s: np.ndarray
     excluded: np.ndarray
+    poses_s: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
 def task_series(
@@ -635,6 +638,7 @@ def task_series(
         emg=raw,
         bounds_s=bounds,
         excluded=~keep,
+        poses_s={n: (tracker.position[n], tracker.quaternion[n]) for n in a.sensors},
     )
 
 

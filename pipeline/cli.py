@@ -28,6 +28,7 @@ COMMANDS = {
     "replay": "pipeline.commands.replay",
     "import": "pipeline.commands.import_",
     "export": "pipeline.commands.export",
+    "view": "pipeline.commands.view",
 }
 
 
