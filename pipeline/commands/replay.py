@@ -2,7 +2,9 @@
 
 Every stream of the file is released at its recorded log times, as the recorder received it.
 With --foxglove (needs the ``foxglove-sdk`` package: extra ``viewer``) the messages are also
-published on a Foxglove WebSocket server, so Foxglove shows the trial live at ws://HOST:PORT.
+published on a Foxglove WebSocket server, so Foxglove shows the trial live at ws://HOST:PORT,
+with the derived channels of ``exocompat view`` (robot links, tracker frames, GH, CoR, plots;
+docs/view.md) when the file is a task trial beside its subject's calib and cor trials.
 
 Exit codes: 0 played; 1 the file is unfinished (played what could be recovered) or unreadable;
 2 usage error (a missing file, a --speed that is not a finite number > 0).
@@ -61,11 +63,21 @@ def run(args) -> int:
             for b, raw in zip(ft.blocks[topic], ft.payloads[topic], strict=True)
         }
 
+        from pipeline.view.live import live_view
+
+        derived = live_view(
+            ft,
+            {topic: info.channels for topic, info in ft.streams.items()},
+            warn=lambda line: print(f"replay: {line}", file=sys.stderr),
+        )
+
         def publish(block, t0):
             raw = payload.get((block.topic, block.sequence))
+            wall_s = (block.host_time_s - t0) * args.speed
             if raw is not None:
-                log_ns = round((block.host_time_s - t0) * args.speed * 1e9)
-                channels[block.topic].log(raw, log_time=max(0, log_ns))
+                channels[block.topic].log(raw, log_time=max(0, round(wall_s * 1e9)))
+            if derived is not None:
+                derived.feed(block, wall_s)
 
         port = getattr(server, "port", args.port)
         print(f"replay: Foxglove server on ws://{args.host}:{port}", file=sys.stderr)

@@ -89,7 +89,9 @@ class ViewChannels:
         if not ok.any():
             return
         q, cor_m, t_ns = q[ok], cor_m[ok], np.asarray(t_ns)[ok]
-        links = [(p, c, m[:, :3, 3], batch_xyzw(m)) for p, c, m in link_transforms(model, q)]
+        mats = link_transforms(model, q)
+        quats = batch_xyzw(np.concatenate([m for _, _, m in mats])).reshape(len(mats), len(q), 4)
+        links = [(p, c, m[:, :3, 3], quats[i]) for i, (p, c, m) in enumerate(mats)]
         origins = np.stack([pose[:, :3, 3] for pose in frame_poses(model, q)], axis=1)
         fm, unit = self.fm, (0.0, 0.0, 0.0, 1.0)
         for k, t in enumerate(t_ns):
@@ -100,9 +102,11 @@ class ViewChannels:
             self.robot_links(model, t, origins[k])
 
     def tracker_frames(self, t_ns, base: str, T_S_O, poses_s: dict, acromion: str, gh_am_m):
-        """S in ``base`` (T_S^O, or identity when None), each sensor in S and GH in the acromion
-        sensor, at tracker samples ``t_ns`` (m,); a sensor NaN at a sample is left out there."""
+        """S in ``base`` (T_S^O; left out when None: the tracker frame is then a root), each
+        sensor in S and GH in the acromion sensor, at tracker samples ``t_ns`` (m,); a sensor
+        NaN at a sample is left out there."""
         fm = self.fm
+        placed = T_S_O is not None
         T_S_O = np.eye(4) if T_S_O is None else np.asarray(T_S_O)
         s_xyzw = ch.quaternion_xyzw(T_S_O[:3, :3])
         sensors = {
@@ -112,7 +116,9 @@ class ViewChannels:
         unit = (0.0, 0.0, 0.0, 1.0)
         for k, t in enumerate(np.asarray(t_ns)):
             t = int(t)
-            tfs = [_transform(fm, t, base, ch.TRACKER_FRAME, T_S_O[:3, 3], s_xyzw)]
+            tfs = (
+                [_transform(fm, t, base, ch.TRACKER_FRAME, T_S_O[:3, 3], s_xyzw)] if placed else []
+            )
             for name, (p, q, ok) in sensors.items():
                 if ok[k]:
                     tfs.append(_transform(fm, t, ch.TRACKER_FRAME, name, p[k], q[k]))

@@ -1,0 +1,177 @@
+"""Live view: the derived channels over Foxglove's WebSocket protocol during
+``exocompat replay --foxglove``, and the live sync estimates against the analysis' own."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.layout import TrialId
+from pipeline.view import channels as ch
+
+pytest.importorskip("foxglove")
+websockets = pytest.importorskip("websockets")
+
+TRIAL = TrialId("sub-01", "abd-frontal", "unlocked")
+CROP_S = 10.0  # past the tracker's sync reach (the event window ends at 6.5 s) and one trigger edge
+SPEED = 2.5
+CLIENT_TIMEOUT_S = 30.0
+
+
+def _write_subject(out: Path, crop_s: float | None) -> Path:
+    """calib, cor, mvc trials and the task trial, cut after ``crop_s`` seconds of host time."""
+    from pipeline.protocol import load_protocol
+    from pipeline.synth import io as synth_io
+    from pipeline.synth import trials
+    from pipeline.synth.cohort import GENERATOR, write_study_toml
+    from pipeline.synth.spec import load_cohort_spec
+    from pipeline.synth.subject import draw_subject
+
+    spec = load_cohort_spec(
+        Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
+    )
+    protocol = load_protocol(spec.get("cohort", "protocol"))
+    subj = draw_subject(spec, protocol, 7, 0)
+    ctx = trials.Context(spec, protocol, 7, subj, ())
+    tds = [trials.calib_trial(ctx), trials.cor_trial(ctx)]
+    tds += [trials.mvc_trial(ctx, m) for m in protocol.devices.emg.muscles]
+    task = trials.task_trial(ctx, TRIAL.task, TRIAL.condition)
+    if crop_s is not None:
+        t0 = min(float(st["host_time_s"][0]) for st in task.streams.values())
+        for st in task.streams.values():
+            keep = st["host_time_s"] < t0 + crop_s
+            for key in ("time_s", "data", "valid", "host_time_s"):
+                if key in st:
+                    st[key] = st[key][keep]
+            st.pop("drop_blocks", None)
+    tds.append(task)
+    for td in tds:
+        path = td.trial.path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        extra = {"synthetic": "true", "generator": GENERATOR}
+        synth_io.write_trial(path, protocol, td.trial, td.streams, extra)
+    write_study_toml(out, spec, [subj.label], 7, GENERATOR)
+    return out
+
+
+@pytest.fixture(scope="module")
+def short_study(tmp_path_factory) -> Path:
+    return _write_subject(tmp_path_factory.mktemp("live") / "study", CROP_S)
+
+
+async def _listen(port: int, stats: dict) -> None:
+    """Subscribe to every advertised channel; count messages and their log times per topic
+    until the server closes the connection (the replay ended) or the timeout."""
+    uri = f"ws://127.0.0.1:{port}"
+    async with websockets.connect(
+        uri, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+    ) as ws:
+        subs: dict[int, str] = {}
+        deadline = time.monotonic() + CLIENT_TIMEOUT_S
+        while time.monotonic() < deadline:
+            try:
+                msg = await asyncio.wait_for(ws.recv(), timeout=deadline - time.monotonic())
+            except (TimeoutError, websockets.ConnectionClosed):
+                return
+            if isinstance(msg, str):
+                m = json.loads(msg)
+                if m.get("op") == "advertise":
+                    new = []
+                    for c in m["channels"]:
+                        sid = len(subs) + 1
+                        subs[sid] = c["topic"]
+                        stats.setdefault("schemas", {})[c["topic"]] = c.get("schemaName")
+                        new.append({"id": sid, "channelId": c["id"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+            elif msg[0] == 0x01:  # MessageData: opcode, subscription id, log time (ns), payload
+                _, sid, log_ns = struct.unpack_from("<BIQ", msg)
+                stats.setdefault(subs[sid], []).append(log_ns)
+
+
+def _port(proc: subprocess.Popen, lines: list[str]) -> int:
+    for line in proc.stderr:
+        lines.append(line)
+        m = re.search(r"Foxglove server on ws://127\.0\.0\.1:(\d+)", line)
+        if m:
+            return int(m.group(1))
+    raise AssertionError("replay printed no server address: " + "".join(lines))
+
+
+def test_replay_publishes_frames_and_plots_at_the_trial_rates(short_study):
+    path = TRIAL.path(short_study)
+    cmd = [sys.executable, "-m", "pipeline.cli", "replay", str(path), "--foxglove",
+           "--host", "127.0.0.1", "--port", "0", "--speed", str(SPEED), "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    try:
+        port = _port(proc, lines)
+        rest = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+        rest.start()
+        stats: dict = {}
+        asyncio.run(_listen(port, stats))
+        assert proc.wait(timeout=CLIENT_TIMEOUT_S) == 0, "".join(lines)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    schemas = stats.pop("schemas")
+    assert schemas[ch.TOPIC_TF_ROBOT] == schemas[ch.TOPIC_TF_TRACKER] == "foxglove.FrameTransforms"
+    # log times run on the trial's time scale: sample times step at the devices' rates (robot
+    # 100 Hz, tracker 40 Hz with one message per sensor, EMG envelope shown at 100 Hz). The
+    # tracker moves from the wall clock to the sync estimate once (a step in its times), so the
+    # rate is the median step between sample times.
+    expected = {
+        ch.TOPIC_TF_ROBOT: (100.0, 1),
+        ch.TOPIC_THETA: (100.0, 1),
+        ch.TOPIC_TF_TRACKER: (40.0, 3),
+        ch.TOPIC_DELTA_GH: (40.0, 1),
+        ch.TOPIC_COR_ERROR: (40.0, 1),
+        ch.TOPIC_EMG: (100.0, 1),
+    }
+    for topic, (rate, per_time) in expected.items():
+        t, n = np.unique(np.array(stats[topic], dtype=np.int64), return_counts=True)
+        assert len(t) > 0.5 * rate * CROP_S, (topic, len(t))
+        assert np.median(n) == per_time, topic
+        assert 1e9 / np.median(np.diff(t)) == pytest.approx(rate, rel=0.01), topic
+    assert "/robot/joints" in stats  # the recording's own blocks are still published
+
+
+def test_live_sync_estimates_equal_the_analysis(short_study):
+    """Fed the first seconds of a trial, the live estimates are the analysis' sync rows."""
+    import foxglove
+
+    from pipeline.acquisition.device import Block
+    from pipeline.acquisition.replay import read_file_blocks
+    from pipeline.api import analyse_trial
+    from pipeline.view.live import live_view
+
+    full = _write_subject(short_study.parent / "full", None)
+    path = TRIAL.path(full)
+    ft = read_file_blocks(path)
+    view = live_view(ft, {t: s.channels for t, s in ft.streams.items()}, foxglove.Context())
+    start = min(ft.blocks[t][0].release_s for t in ft.streams)
+    blocks = sorted(
+        ((b.release_s, t, b) for t in ft.streams for b in ft.blocks[t]
+         if b.release_s < start + 12.0),
+        key=lambda x: x[0],
+    )  # fmt: skip
+    for release_s, topic, b in blocks:
+        if topic != "/emg/raw":
+            view.feed(Block(topic, b.time_s, b.data, b.valid, release_s, b.sequence), release_s)
+    sub = full / "sub-01"
+    calib = analyse_trial(sub / "sub-01_task-calib.mcap", "nesm-gamma")
+    gh = analyse_trial(sub / "sub-01_task-cor.mcap", "nesm-gamma")
+    rows = analyse_trial(path, "nesm-gamma", calibration=calib, gh=gh, emg=False).tables["sync.csv"]
+    offsets = dict(zip(rows["target"], rows["offset_s"], strict=True))
+    assert view.syncs["aurora"].offset_s == pytest.approx(offsets["aurora"], abs=1e-9)
+    # one trigger edge so far: the offset, without the drift the whole trial's two edges give
+    assert view.syncs["emg"].offset_s == pytest.approx(offsets["emg"], abs=1e-3)
