@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import json
 import re
+import shutil
 import struct
 import subprocess
 import sys
@@ -71,28 +72,42 @@ def short_study(tmp_path_factory) -> Path:
 
 async def _listen(port: int, stats: dict) -> None:
     """Subscribe to every advertised channel; count messages and their log times per topic
-    until the server closes the connection (the replay ended) or the timeout."""
+    until the server closes the connection (the replay ended) or the timeout.
+
+    Channels are subscribed once no new one has been advertised for a moment: a channel
+    subscribed in the instant it is advertised can be refused as unknown (seen with
+    foxglove-sdk 0.30 when the client connects before the channels exist)."""
     uri = f"ws://127.0.0.1:{port}"
     async with websockets.connect(
         uri, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
     ) as ws:
         subs: dict[int, str] = {}
+        pending: dict[int, str] = {}
         deadline = time.monotonic() + CLIENT_TIMEOUT_S
         while time.monotonic() < deadline:
             try:
-                msg = await asyncio.wait_for(ws.recv(), timeout=deadline - time.monotonic())
-            except (TimeoutError, websockets.ConnectionClosed):
+                msg = await asyncio.wait_for(ws.recv(), timeout=0.2)
+            except TimeoutError:
+                if pending:
+                    new = []
+                    for cid, topic in pending.items():
+                        sid = len(subs) + 1
+                        subs[sid] = topic
+                        new.append({"id": sid, "channelId": cid})
+                    pending.clear()
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                continue
+            except websockets.ConnectionClosed:
                 return
             if isinstance(msg, str):
                 m = json.loads(msg)
+                if m.get("op") == "status":
+                    stats.setdefault("status", []).append(m.get("message"))
                 if m.get("op") == "advertise":
-                    new = []
                     for c in m["channels"]:
-                        sid = len(subs) + 1
-                        subs[sid] = c["topic"]
-                        stats.setdefault("schemas", {})[c["topic"]] = c.get("schemaName")
-                        new.append({"id": sid, "channelId": c["id"]})
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                        if c["topic"] not in subs.values():
+                            pending[c["id"]] = c["topic"]
+                            stats.setdefault("schemas", {})[c["topic"]] = c.get("schemaName")
             elif msg[0] == 0x01:  # MessageData: opcode, subscription id, log time (ns), payload
                 _, sid, log_ns = struct.unpack_from("<BIQ", msg)
                 stats.setdefault(subs[sid], []).append(log_ns)
@@ -107,10 +122,27 @@ def _port(proc: subprocess.Popen, lines: list[str]) -> int:
     raise AssertionError("replay printed no server address: " + "".join(lines))
 
 
-def test_replay_publishes_frames_and_plots_at_the_trial_rates(short_study):
-    path = TRIAL.path(short_study)
-    cmd = [sys.executable, "-m", "pipeline.cli", "replay", str(path), "--foxglove",
-           "--host", "127.0.0.1", "--port", "0", "--speed", str(SPEED), "--quiet"]  # fmt: skip
+def _command(which: str, study: Path, tmp_path: Path) -> list[str]:
+    """``replay`` of the short trial, or ``record`` of it (replayed as devices) into a study
+    holding copies of the subject's calib, cor and mvc trials."""
+    path = TRIAL.path(study)
+    live = ["--foxglove", "--host", "127.0.0.1", "--port", "0", "--speed", str(SPEED), "--quiet"]
+    if which == "replay":
+        return [sys.executable, "-m", "pipeline.cli", "replay", str(path), *live]
+    out = tmp_path / "recorded"
+    (out / TRIAL.subject).mkdir(parents=True)
+    for f in (study / TRIAL.subject).glob("*_task-*.mcap"):
+        if "_cond-" not in f.name:
+            shutil.copy(f, out / TRIAL.subject / f.name)
+    shutil.copy(study / "study.toml", out / "study.toml")
+    return [sys.executable, "-m", "pipeline.cli", "record", "--protocol", "nesm-gamma",
+            "--subject", TRIAL.subject, "--condition", TRIAL.condition, "--task", TRIAL.task,
+            "--devices", f"replay:{path}", "--out", str(out), *live]  # fmt: skip
+
+
+@pytest.mark.parametrize("which", ["replay", "record"])
+def test_live_frames_and_plots_at_the_trial_rates(which, short_study, tmp_path):
+    cmd = _command(which, short_study, tmp_path)
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     try:
@@ -124,6 +156,7 @@ def test_replay_publishes_frames_and_plots_at_the_trial_rates(short_study):
         if proc.poll() is None:
             proc.kill()
     schemas = stats.pop("schemas")
+    assert "status" not in stats, stats["status"]
     assert schemas[ch.TOPIC_TF_ROBOT] == schemas[ch.TOPIC_TF_TRACKER] == "foxglove.FrameTransforms"
     # log times run on the trial's time scale: sample times step at the devices' rates (robot
     # 100 Hz, tracker 40 Hz with one message per sensor, EMG envelope shown at 100 Hz). The
@@ -142,7 +175,8 @@ def test_replay_publishes_frames_and_plots_at_the_trial_rates(short_study):
         assert len(t) > 0.5 * rate * CROP_S, (topic, len(t))
         assert np.median(n) == per_time, topic
         assert 1e9 / np.median(np.diff(t)) == pytest.approx(rate, rel=0.01), topic
-    assert "/robot/joints" in stats  # the recording's own blocks are still published
+    if which == "replay":
+        assert "/robot/joints" in stats  # the recording's own blocks are still published
 
 
 def test_live_sync_estimates_equal_the_analysis(short_study):

@@ -119,6 +119,7 @@ class Recorder:
         status: LiveStatus | None = None,
         status_interval_s: float = 1.0,
         overwrite: bool = False,
+        observer=None,
     ):
         if not devices:
             raise UsageError("record: no device given")
@@ -133,6 +134,7 @@ class Recorder:
         self.status = status
         self.status_interval_s = float(status_interval_s)
         self.overwrite = overwrite
+        self.observer = observer  # start(infos), offer(block, log_s), close(): e.g. a live view
         self._queue: queue.Queue = queue.Queue(maxsize=queue_blocks)
         self._stop = threading.Event()
         self._quit = threading.Event()  # the writer thread must return now (abort)
@@ -155,6 +157,8 @@ class Recorder:
         except BaseException:
             self._close_all()
             raise
+        if self.observer is not None:
+            self.observer.start(infos)
         previous = self._install_sigint() if handle_sigint else None
         cpu0, wall0 = time.process_time(), monotonic()
         interrupted = False
@@ -193,6 +197,8 @@ class Recorder:
         finally:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
+            if self.observer is not None:
+                self.observer.close()
         self._close_all()
         if self._errors:
             writer.abort()
@@ -374,6 +380,9 @@ class Recorder:
                         DeviceRuntimeError(block.topic, f"delivered a bad block: {exc}")
                     )
                     self._stop.set()
+                else:
+                    if self.observer is not None:
+                        self.observer.offer(block, log_ns / 1e9)
             now = monotonic()
             if (now - last_flush) * scale >= self.flush_interval_s:
                 writer.flush()

@@ -44,6 +44,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="stop after S trial seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing trial file")
     parser.add_argument("--quiet", action="store_true", help="no live status")
+    parser.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="publish the live view (docs/view.md) on a Foxglove WebSocket server",
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="Foxglove server address")
+    parser.add_argument("--port", type=int, default=8765, help="Foxglove server port")
     g = parser.add_argument_group("sim")
     g.add_argument("--cohort", default=None, help="cohort spec (default paper-cohort.toml)")
     g.add_argument("--seed", type=int, default=1, help="master seed of the simulation (1)")
@@ -108,6 +115,17 @@ def run(args) -> int:
         "recorder": RECORDER,
     }
     note = _study_file(out, protocol.name, trial.subject)
+    server = observer = None
+    if args.foxglove:
+        from pipeline.acquisition.device import import_driver
+        from pipeline.view.live import LiveObserver
+
+        fox = import_driver("foxglove", "foxglove", "viewer", "foxglove-sdk")
+        server = fox.start_server(host=args.host, port=args.port, name="exocompat record")
+        print(f"record: Foxglove server on ws://{args.host}:{server.port}", file=sys.stderr)
+        observer = LiveObserver(
+            path, meta, warn=lambda line: print(f"record: {line}", file=sys.stderr)
+        )
     recorder = Recorder(
         path,
         devices,
@@ -116,8 +134,13 @@ def run(args) -> int:
         duration_s=args.duration,
         status=LiveStatus(quiet=args.quiet),
         overwrite=args.overwrite,
+        observer=observer,
     )
-    result = recorder.run()
+    try:
+        result = recorder.run()
+    finally:
+        if server is not None:
+            server.stop()
     how = "stopped" if result.interrupted else "recorded"
     print(
         f"record: {how} {result.elapsed_s:.1f} s to {path} "

@@ -20,7 +20,9 @@ seconds and shown half a second late, where the zero-phase filters have settled.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -396,3 +398,59 @@ def live_view(source, channels: dict[str, tuple[str, ...]], context=None, warn=p
     muscles = [m for m in protocol.devices.emg.muscles if m in mvc]
     view = ViewChannels(context, muscles)
     return LiveView(protocol, trial, view, channels, calib=calib, gh=gh, mvc_v=mvc)
+
+
+class LiveObserver:
+    """The live view of a trial being recorded, fed from the recorder's writer thread.
+
+    ``start(infos)`` (the opened devices) builds the ``LiveView``; ``offer(block, wall_s)``
+    hands a written block over without blocking (a full queue drops it from the view, never
+    from the recording); ``close()`` drains the queue and ends the view's thread.
+    """
+
+    QUEUE_BLOCKS = 2000
+
+    def __init__(self, path, trial: dict[str, str], warn=print):
+        import queue
+        from types import SimpleNamespace
+
+        self._source = SimpleNamespace(path=Path(path), trial=dict(trial))
+        self._warn = warn
+        self._queue: queue.Queue = queue.Queue(maxsize=self.QUEUE_BLOCKS)
+        self._thread: threading.Thread | None = None
+        self.view: LiveView | None = None
+        self.dropped = 0
+
+    def start(self, infos) -> None:
+        channels = {s.topic: s.channels for info in infos for s in info.streams}
+        self.view = live_view(self._source, channels, warn=self._warn)
+        if self.view is not None:
+            self._thread = threading.Thread(target=self._run, name="exocompat-view", daemon=True)
+            self._thread.start()
+
+    def offer(self, block, wall_s: float) -> None:
+        import queue
+
+        if self._thread is None:
+            return
+        try:
+            self._queue.put_nowait((block, wall_s))
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self.view.feed(*item)
+            except Exception as exc:  # a view fault must never stop the recording
+                self._warn(f"live view stopped: {exc!r}")
+                return
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join(timeout=10.0)
+            self._thread = None
