@@ -261,3 +261,13 @@ def test_layout_follows_o_and_plots_view_topics(view_file, tmp_path):
              for p in v["paths"]]  # fmt: skip
     assert {p.split(".")[0] for p in paths} <= topics
     assert {"/plot/theta_lb.deg", "/plot/delta_gh.x_mm", "/plot/emg.PD"} <= set(paths)
+
+
+def test_picture_is_drawn_from_the_file(view_file, tmp_path):
+    from PIL import Image
+
+    from pipeline.view.picture import draw
+
+    out = draw(view_file, tmp_path / "scene.png", time_s=30.0)
+    image = np.asarray(Image.open(out).convert("L"))
+    assert image.shape[0] > 500 and image.std() > 10  # a drawing, not a blank page

@@ -50,6 +50,8 @@ def info(series: ViewSeries, shift_s: float, source: dict[str, str]) -> dict[str
         "gh_center_am_m": json.dumps([float(v) for v in series.gh.center_m]),
         "gh_radius_m": repr(float(series.gh.radius_m)),
         "T_S_O": json.dumps(np.asarray(series.calibration.T_S_O).tolist()),
+        "robot_model": series.model.name if series.model is not None else "",
+        "robot_frames": json.dumps(list(series.model.frames) if series.model is not None else []),
         **{f"source_{k}": v for k, v in source.items()},
     }
 
