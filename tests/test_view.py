@@ -48,6 +48,7 @@ def generate_subject(out: Path, condition: str = "unlocked", mvc: bool = True) -
     if mvc:
         tds += [trials.mvc_trial(ctx, m) for m in protocol.devices.emg.muscles]
     tds.append(trials.task_trial(ctx, TRIAL.task, condition))
+    tds.append(trials.task_trial(ctx, TRIAL.task, "baseline"))
     for td in tds:
         path = td.trial.path(out)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -271,3 +272,27 @@ def test_picture_is_drawn_from_the_file(view_file, tmp_path):
     out = draw(view_file, tmp_path / "scene.png", time_s=30.0)
     image = np.asarray(Image.open(out).convert("L"))
     assert image.shape[0] > 500 and image.std() > 10  # a drawing, not a blank page
+
+
+def test_a_baseline_trial_has_the_tracker_and_no_robot(study, reference, tmp_path):
+    protocol, calib, gh, _ = reference
+    trial = TrialId("sub-01", TRIAL.task, "baseline")
+    out = tmp_path / "baseline.mcap"
+    assert main(["view", str(trial.path(study)), "--out", str(out)]) == 0
+    with open(out, "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert ch.TOPIC_TF_ROBOT not in topics and ch.TOPIC_COR_ERROR not in topics
+    assert _info(out)["clock"] == "emg"
+    series = analysis.task_series(trial.path(study), trial, protocol, calib, gh)
+    theta = _plot(out, ch.TOPIC_THETA)  # from the UA sensor, on the EMG clock
+    np.testing.assert_allclose(theta["deg"], np.rad2deg(series.theta_rad), atol=1e-9)
+    frames = read_transforms(out, ch.TOPIC_TF_TRACKER)
+    times = sorted(frames)
+    k = len(times) // 2
+    got = pose_in(frames[times[k]], ch.GH_FRAME, "O", _rotation)[:3, 3]
+    assert np.abs(got - series.p_gh_m[k]).max() < 1e-6
+    trig = _plot(out, ch.TOPIC_TRIGGER)  # the EMG digital input's first level and its changes
+    from pipeline.recording.reader import load_recording
+
+    level = load_recording(trial.path(study)).stream("/emg/digital").data[:, 0]
+    assert len(trig) == 1 + np.count_nonzero(np.diff(level)) and trig["level"][0] == level[0]

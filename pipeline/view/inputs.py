@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import analysis
-from pipeline.errors import ExocompatError, StudyError, UsageError
+from pipeline.errors import ExocompatError, StageError, UsageError
 from pipeline.layout import TrialId, parse_trial_filename
 from pipeline.protocol import Protocol, load_protocol, load_study
 from pipeline.recording.types import Recording
@@ -125,7 +125,9 @@ def view_inputs(
     try:
         calib = analysis.analyse_calib(_sibling(rec, s, "calib"), protocol).payload
     except ExocompatError as exc:
-        raise StudyError(f"{rec.path}: the subject's calibration failed: {exc}") from None
+        raise StageError(
+            "view-calibration", f"{rec.path}: the subject's calibration failed: {exc}"
+        ) from None
     source = {"calibration": "calib trial"}
     muscles = protocol.devices.emg.muscles
     if results is not None:
@@ -142,7 +144,7 @@ def view_inputs(
     try:
         gh = analysis.analyse_cor(_sibling(rec, s, "cor"), protocol).payload
     except ExocompatError as exc:
-        raise StudyError(f"{rec.path}: the subject's GH fit failed: {exc}") from None
+        raise StageError("view-gh-fit", f"{rec.path}: the subject's GH fit failed: {exc}") from None
     mvc = {}
     for m in muscles:
         path = rec.path.parent / TrialId(s, f"mvc-{m}").filename

@@ -60,7 +60,7 @@ CASES = [
          "give TRIAL.mcap and --out VIEW.mcap"),
     Case("view-no-calib", "view", "the subject's calib trial is missing", _view(), 2,
          "sub-01_task-calib.mcap is not beside it", setup=_remove("task-calib"), after=_no_view),
-    Case("view-cor-truncated", "view", "the subject's cor trial is cut short", _view(), 2,
+    Case("view-cor-truncated", "view", "the subject's cor trial is cut short", _view(), 1,
          "the subject's GH fit failed", setup=_truncate("task-cor"), after=_no_view),
     Case("view-trial-truncated", "view", "the task trial is cut short", _view(), 1,
          "recording was cut short", setup=_truncate(TASK), after=_no_view),
