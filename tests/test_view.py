@@ -29,9 +29,12 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 TRIAL = TrialId("sub-01", "abd-frontal", "unlocked")
 
 
-def generate_subject(out: Path, condition: str = "unlocked", mvc: bool = True) -> Path:
-    """One subject's calib, cor and mvc trials and one task trial (the paper cohort's model,
-    seed 7), written as the generator writes a study; returns the study folder."""
+def generate_subject(
+    out: Path, conditions=("unlocked", "baseline"), crop_s: float | None = None
+) -> Path:
+    """One subject's calib, cor and mvc trials and its task trials in ``conditions`` (the paper
+    cohort's model, seed 7), written as the generator writes a study; with ``crop_s`` the task
+    trials end after that many seconds of host time. Returns the study folder."""
     from pipeline.synth import io as synth_io
     from pipeline.synth import trials
     from pipeline.synth.cohort import GENERATOR, write_study_toml
@@ -45,10 +48,18 @@ def generate_subject(out: Path, condition: str = "unlocked", mvc: bool = True) -
     subj = draw_subject(spec, protocol, 7, 0)
     ctx = trials.Context(spec, protocol, 7, subj, ())
     tds = [trials.calib_trial(ctx), trials.cor_trial(ctx)]
-    if mvc:
-        tds += [trials.mvc_trial(ctx, m) for m in protocol.devices.emg.muscles]
-    tds.append(trials.task_trial(ctx, TRIAL.task, condition))
-    tds.append(trials.task_trial(ctx, TRIAL.task, "baseline"))
+    tds += [trials.mvc_trial(ctx, m) for m in protocol.devices.emg.muscles]
+    for condition in conditions:
+        task = trials.task_trial(ctx, TRIAL.task, condition)
+        if crop_s is not None:
+            t0 = min(float(st["host_time_s"][0]) for st in task.streams.values())
+            for st in task.streams.values():
+                keep = st["host_time_s"] < t0 + crop_s
+                for key in ("time_s", "data", "valid", "host_time_s"):
+                    if key in st:
+                        st[key] = st[key][keep]
+                st.pop("drop_blocks", None)
+        tds.append(task)
     for td in tds:
         path = td.trial.path(out)
         path.parent.mkdir(parents=True, exist_ok=True)

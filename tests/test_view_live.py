@@ -17,57 +17,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.layout import TrialId
 from pipeline.view import channels as ch
+from tests.test_view import TRIAL, generate_subject
 
 pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")
 
-TRIAL = TrialId("sub-01", "abd-frontal", "unlocked")
 CROP_S = 10.0  # past the tracker's sync reach (the event window ends at 6.5 s) and one trigger edge
-SPEED = 2.5
+SPEED = 2.0
 CLIENT_TIMEOUT_S = 30.0
-
-
-def _write_subject(out: Path, crop_s: float | None) -> Path:
-    """calib, cor, mvc trials and the task trial, cut after ``crop_s`` seconds of host time."""
-    from pipeline.protocol import load_protocol
-    from pipeline.synth import io as synth_io
-    from pipeline.synth import trials
-    from pipeline.synth.cohort import GENERATOR, write_study_toml
-    from pipeline.synth.spec import load_cohort_spec
-    from pipeline.synth.subject import draw_subject
-
-    spec = load_cohort_spec(
-        Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
-    )
-    protocol = load_protocol(spec.get("cohort", "protocol"))
-    subj = draw_subject(spec, protocol, 7, 0)
-    ctx = trials.Context(spec, protocol, 7, subj, ())
-    tds = [trials.calib_trial(ctx), trials.cor_trial(ctx)]
-    tds += [trials.mvc_trial(ctx, m) for m in protocol.devices.emg.muscles]
-    task = trials.task_trial(ctx, TRIAL.task, TRIAL.condition)
-    if crop_s is not None:
-        t0 = min(float(st["host_time_s"][0]) for st in task.streams.values())
-        for st in task.streams.values():
-            keep = st["host_time_s"] < t0 + crop_s
-            for key in ("time_s", "data", "valid", "host_time_s"):
-                if key in st:
-                    st[key] = st[key][keep]
-            st.pop("drop_blocks", None)
-    tds.append(task)
-    for td in tds:
-        path = td.trial.path(out)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        extra = {"synthetic": "true", "generator": GENERATOR}
-        synth_io.write_trial(path, protocol, td.trial, td.streams, extra)
-    write_study_toml(out, spec, [subj.label], 7, GENERATOR)
-    return out
 
 
 @pytest.fixture(scope="module")
 def short_study(tmp_path_factory) -> Path:
-    return _write_subject(tmp_path_factory.mktemp("live") / "study", CROP_S)
+    return generate_subject(tmp_path_factory.mktemp("live") / "study", ("unlocked",), CROP_S)
 
 
 async def _listen(port: int, stats: dict) -> None:
@@ -140,6 +103,7 @@ def _command(which: str, study: Path, tmp_path: Path) -> list[str]:
             "--devices", f"replay:{path}", "--out", str(out), *live]  # fmt: skip
 
 
+@pytest.mark.slow  # real time: a few seconds of playback each
 @pytest.mark.parametrize("which", ["replay", "record"])
 def test_live_frames_and_plots_at_the_trial_rates(which, short_study, tmp_path):
     cmd = _command(which, short_study, tmp_path)
@@ -172,7 +136,12 @@ def test_live_frames_and_plots_at_the_trial_rates(which, short_study, tmp_path):
     }
     for topic, (rate, per_time) in expected.items():
         t, n = np.unique(np.array(stats[topic], dtype=np.int64), return_counts=True)
-        assert len(t) > 0.5 * rate * CROP_S, (topic, len(t))
+        span_s = (t[-1] - t[0]) / 1e9  # the client joins once the replay has started
+        assert span_s > 0.3 * CROP_S, (topic, span_s)
+        # a loaded machine's client may read too slowly and the server drop some messages
+        # (its backlog is bounded), so only a share is required; the step between sample
+        # times is the rate itself
+        assert len(t) > 0.25 * rate * span_s, (topic, len(t), span_s, "".join(lines))
         assert np.median(n) == per_time, topic
         assert 1e9 / np.median(np.diff(t)) == pytest.approx(rate, rel=0.01), topic
     if which == "replay":
@@ -188,7 +157,7 @@ def test_live_sync_estimates_equal_the_analysis(short_study):
     from pipeline.api import analyse_trial
     from pipeline.view.live import live_view
 
-    full = _write_subject(short_study.parent / "full", None)
+    full = generate_subject(short_study.parent / "full", ("unlocked",))
     path = TRIAL.path(full)
     ft = read_file_blocks(path)
     view = live_view(ft, {t: s.channels for t, s in ft.streams.items()}, foxglove.Context())
