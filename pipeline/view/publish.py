@@ -26,12 +26,6 @@ def _stamp(fm, t_ns: int):
     return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
 
 
-def transform(fm, t_ns: int, parent: str, child: str, matrix: np.ndarray):
-    """One ``FrameTransform`` of a (4, 4) pose of ``child`` in ``parent`` (m)."""
-    x, y, z, w = ch.quaternion_xyzw(matrix[:3, :3])
-    return _transform(fm, t_ns, parent, child, matrix[:3, 3], (x, y, z, w))
-
-
 def _transform(fm, t_ns: int, parent: str, child: str, p, q_xyzw):
     return fm.FrameTransform(
         timestamp=_stamp(fm, t_ns),
@@ -51,21 +45,15 @@ def batch_xyzw(matrices: np.ndarray) -> np.ndarray:
     return rot.matrix_to_quat(matrices[:, :3, :3])[:, [1, 2, 3, 0]]
 
 
-def translation(p: np.ndarray) -> np.ndarray:
-    """(4, 4) pure translation by ``p`` (3,), m."""
-    t = np.eye(4)
-    t[:3, 3] = p
-    return t
-
-
 class ViewChannels:
     """The view's channels on one SDK context (the file's or the server's)."""
 
     def __init__(self, context, muscles):
         fox = sdk()
         from foxglove import channels as fc
+        from foxglove import messages
 
-        self.fm = __import__("foxglove.messages", fromlist=["messages"])
+        self.fm = messages
         self.tf_robot = fc.FrameTransformsChannel(ch.TOPIC_TF_ROBOT, context=context)
         self.tf_tracker = fc.FrameTransformsChannel(ch.TOPIC_TF_TRACKER, context=context)
         self.scene_robot = fc.SceneUpdateChannel(ch.TOPIC_SCENE_ROBOT, context=context)
