@@ -122,8 +122,9 @@ def view_inputs(
             f"{rec.path}: {trial.task} is not a task trial; exocompat view shows task trials"
         )
     s = trial.subject
+    calib_path = _sibling(rec, s, "calib")
     try:
-        calib = analysis.analyse_calib(_sibling(rec, s, "calib"), protocol).payload
+        calib = analysis.analyse_calib(calib_path, protocol).payload
     except ExocompatError as exc:
         raise StageError(
             "view-calibration", f"{rec.path}: the subject's calibration failed: {exc}"
@@ -141,8 +142,9 @@ def view_inputs(
         source.update(calibration="calib trial, checked against results", gh="results",
                       mvc="results")  # fmt: skip
         return ViewInputs(protocol, trial, calib, gh, mvc, source)
+    cor_path = _sibling(rec, s, "cor")
     try:
-        gh = analysis.analyse_cor(_sibling(rec, s, "cor"), protocol).payload
+        gh = analysis.analyse_cor(cor_path, protocol).payload
     except ExocompatError as exc:
         raise StageError("view-gh-fit", f"{rec.path}: the subject's GH fit failed: {exc}") from None
     mvc = {}
