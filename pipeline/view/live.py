@@ -254,12 +254,18 @@ class LiveView:
         if not self._tracker_sync_pending():
             return
         s, m, d = self.p.sync, self.p.movement, self.p.devices
-        rt, rq = self.buffers[d.robot.joints_topic].arrays()
+        robot = self.buffers[d.robot.joints_topic]
         reach = m.sync_event_window_s[1] + s.window_s + s.max_lag_s + 1.0 + self._tried_abrupt
-        ua = self.buffers.get(d.aurora.topic(d.aurora.arm_sensor))
-        if rt[-1] - rt[0] < reach or ua is None:
+        if robot.t[-1][-1] - robot.t[0][0] < reach:  # no concatenation until then
             return
         self._tried_abrupt += 1
+        ua = self.buffers.get(d.aurora.topic(d.aurora.arm_sensor))
+        if ua is None:
+            self.view.message(
+                int(self._ns(wall_s)), "tracker sync not yet: no UA samples", "Warning"
+            )
+            return
+        rt, rq = robot.arrays()
         ut, ux = ua.arrays()
         names = self.channels[d.robot.joints_topic]
         cols = [names.index(j) for j in d.robot.sync_joints]
