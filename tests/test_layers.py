@@ -82,6 +82,7 @@ LAYERS: dict[str, int] = {
     # 8 the registry (+ load_protocol later), importers, exporters (they read trial analyses)
     "pipeline.kinds": 8,
     "pipeline.importers": 8,
+    "pipeline.view": 8,  # the Foxglove view: reads trial analyses, like export
     "pipeline.export": 8,
     # 9 run_study: any kind through the registry
     "pipeline.runner.study": 9,
