@@ -10,16 +10,32 @@ on this machine:
 - a rerun with nothing changed (cache), as a fraction of the full run;
 - 32 subjects against 8 (stages, one process).
 Timings are medians of ``REPEATS`` runs; the machine is shared, so read ratios, not seconds.
+
+``--before REV`` (issue 30) instead compares REV's code with this tree's on the same 8-subject
+cohort: the whole ``exocompat run --jobs 2 --force`` of each, with the report and with
+``--no-report``, in fresh processes into fresh OUT folders, interleaved (REV, this, this, REV,
+...) so that a change of the machine's load hits both alike. REV's files are extracted with
+``git archive`` into a temporary folder (no worktree left in the repository) and run with the
+same virtual environment, REV's folder first on PYTHONPATH; the benchmark refuses when REV's
+``pyproject.toml`` or ``constraints.txt`` differ from this tree's, and checks in each build's
+interpreter that ``pipeline`` is imported from that build's folder. It prints each run's wall
+and CPU time (the run's process and every process it waited for: its workers), the medians,
+the ratio this / REV of each pair and their median, the report's share of each build's run,
+the load average beside each figure, and whether the tables of the last pair are
+byte-identical (bench/compare_tables.py).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import resource
 import shutil
 import statistics
 import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -82,7 +98,8 @@ def cli_run(study: Path, out: Path, *extra: str) -> tuple[float, float]:
     return wall, max(before, after) / 1024.0
 
 
-def main() -> None:
+def figures() -> None:
+    """The issue-4/7 figures of this tree alone."""
     WORK.mkdir(parents=True, exist_ok=True)
     s8 = cohort(8)
     duration, files = recorded_duration_s(s8)
@@ -118,6 +135,169 @@ def main() -> None:
         f"32 subjects, stages, 1 process: {t32:6.2f} s = {t32 / stages_s:.2f}x the 8-subject "
         "cost (linear: 4.00x)"
     )
+
+
+#: Files that must be equal for REV's code to run in this tree's virtual environment.
+DEPENDENCY_FILES = ("pyproject.toml", "constraints.txt")
+
+
+def git(*args: str) -> bytes:
+    return subprocess.run(["git", *args], cwd=REPO, capture_output=True, check=True).stdout
+
+
+def extract(rev: str, dest: Path) -> str:
+    """REV's tracked files under ``dest`` (``git archive``); returns REV's full commit id."""
+    sha = git("rev-parse", "--verify", f"{rev}^{{commit}}").decode().strip()
+    archive = dest / "rev.tar"
+    archive.write_bytes(git("archive", "--format=tar", sha))
+    with tarfile.open(archive) as tar:
+        tar.extractall(dest / "tree", filter="data")
+    archive.unlink()
+    return sha
+
+
+def same_dependencies(rev_tree: Path) -> list[str]:
+    """The dependency files that differ between REV's tree and this one (empty: none)."""
+    return [
+        name
+        for name in DEPENDENCY_FILES
+        if (rev_tree / name).read_bytes() != (REPO / name).read_bytes()
+    ]
+
+
+def build_env(tree: Path) -> dict:
+    """The environment that makes this interpreter import ``pipeline`` from ``tree``."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(tree), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def imported_from(env: dict) -> Path:
+    """The folder ``pipeline`` is imported from, in a fresh interpreter with ``env``."""
+    code = "import pipeline.cli, pathlib; print(pathlib.Path(pipeline.__file__).resolve().parent)"
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=WORK, capture_output=True, text=True, check=True
+    )
+    return Path(done.stdout.strip())
+
+
+def timed_run(env: dict, study: Path, out: Path, report: bool) -> dict:
+    """Wall and CPU time (s) of one ``exocompat run`` in a fresh process into a fresh ``out``.
+
+    CPU time is user + system of the run's process and of every process it waited for (its
+    workers), from ``wait4``; the load average is the 1-minute one at the start.
+    """
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [sys.executable, "-m", "pipeline.cli", "run", str(study), "--out", str(out)]
+    cmd += ["--jobs", "2", "--force", "--quiet", *([] if report else ["--no-report"])]
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, cwd=WORK, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode not in (0, 1):  # 1: trials excluded, still a complete run
+        raise SystemExit(f"{' '.join(cmd)}: exit {proc.returncode}")
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "load": load}
+
+
+def compare_builds(rev: str, study: Path, pairs: int) -> int:
+    """Interleaved runs of REV's code and this tree's; prints the figures; 1 if tables differ."""
+    from compare_tables import compare
+
+    with tempfile.TemporaryDirectory(prefix="exocompat-before-", dir=WORK) as tmp:
+        sha = extract(rev, Path(tmp))
+        rev_tree = Path(tmp) / "tree"
+        differ = same_dependencies(rev_tree)
+        if differ:
+            print(f"{rev}: {', '.join(differ)} differ from this tree's: REV needs its own venv")
+            return 2
+        builds = {"before": build_env(rev_tree), "this": build_env(REPO)}
+        for name, tree in (("before", rev_tree), ("this", REPO)):
+            where = imported_from(builds[name])
+            if where != (tree / "pipeline").resolve():
+                print(f"{name}: pipeline is imported from {where}, not {tree / 'pipeline'}")
+                return 2
+        head = git("rev-parse", "--short", "HEAD").decode().strip()
+        dirty = " + uncommitted changes" if git("status", "--porcelain", "--", "pipeline") else ""
+        print(f"before = {sha[:7]} ({rev}), this = {head}{dirty}; {study.name}, --jobs 2")
+        print(f"{os.cpu_count()} cores; load average at the start {os.getloadavg()[0]:.1f}")
+        runs = {(b, r): [] for b in builds for r in (True, False)}
+        for i in range(pairs):
+            order = ("before", "this") if i % 2 == 0 else ("this", "before")
+            for report in (True, False):
+                for name in order:
+                    out = WORK / f"out-{name}-{'report' if report else 'tables'}"
+                    fig = timed_run(builds[name], study, out, report)
+                    runs[(name, report)].append(fig)
+                    print(
+                        f"pair {i + 1} {name:6s} {'report' if report else 'no report':9s} "
+                        f"wall {fig['wall_s']:6.1f} s  CPU {fig['cpu_s']:6.1f} s  "
+                        f"load {fig['load']:.1f}",
+                        flush=True,
+                    )
+        print(
+            "\nmedians (s)       |  before wall  CPU |  this wall  CPU | this/before wall  CPU"
+            " | median of pair ratios wall  CPU"
+        )
+        for report in (True, False):
+            a, b = runs[("before", report)], runs[("this", report)]
+            med = {
+                k: [statistics.median(r[k] for r in x) for x in (a, b)] for k in ("wall_s", "cpu_s")
+            }
+            pair = {
+                k: statistics.median(y[k] / x[k] for x, y in zip(a, b, strict=True))
+                for k in ("wall_s", "cpu_s")
+            }
+            print(
+                f"{'with report' if report else 'no report':17s} | {med['wall_s'][0]:11.1f} "
+                f"{med['cpu_s'][0]:5.1f} | {med['wall_s'][1]:9.1f} {med['cpu_s'][1]:5.1f} | "
+                f"{med['wall_s'][1] / med['wall_s'][0]:16.2f} {med['cpu_s'][1] / med['cpu_s'][0]:5.2f}"
+                f" | {pair['wall_s']:26.2f} {pair['cpu_s']:5.2f}"
+            )
+        for name in builds:
+            for k in ("wall_s", "cpu_s"):
+                shares = [
+                    1 - t[k] / r[k]
+                    for r, t in zip(runs[(name, True)], runs[(name, False)], strict=True)
+                ]
+                print(
+                    f"report share of the run, {name:6s} ({k[:-2]}): median of pairs "
+                    f"{statistics.median(shares):.1%} (each: {', '.join(f'{x:.0%}' for x in shares)})"
+                )
+        loads = [r["load"] for x in runs.values() for r in x]
+        print(f"load average during the runs: {min(loads):.1f} to {max(loads):.1f}")
+    bad = 0
+    for report in (True, False):
+        kind = "report" if report else "tables"
+        old, new = WORK / f"out-before-{kind}" / "tables", WORK / f"out-this-{kind}" / "tables"
+        verdicts = {p.name: compare(p, new / p.name) for p in sorted(old.glob("*.csv"))}
+        extra = sorted({p.name for p in new.glob("*.csv")} - set(verdicts))
+        same = [n for n, v in verdicts.items() if v == "identical"]
+        print(
+            f"tables ({'with report' if report else 'no report'}): {len(same)} of "
+            f"{len(verdicts)} byte-identical"
+        )
+        for n, v in verdicts.items():
+            if v != "identical":
+                print(f"  {n}: {v}")
+                bad += 1
+        for n in extra:
+            print(f"  {n}: only in this tree's tables")
+    return 1 if bad else 0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before", metavar="REV", help="compare with REV's code (issue 30)")
+    parser.add_argument("--pairs", type=int, default=3, help="with --before: runs of each")
+    parser.add_argument("--subjects", type=int, default=8, help="with --before: cohort size")
+    args = parser.parse_args()
+    if args.before is None:
+        figures()
+        return
+    WORK.mkdir(parents=True, exist_ok=True)
+    sys.exit(compare_builds(args.before, cohort(args.subjects), args.pairs))
 
 
 if __name__ == "__main__":

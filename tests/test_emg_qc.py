@@ -6,9 +6,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfiltfilt, welch
 
 from pipeline.protocol import load_protocol
+from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_qc import (
     band_power_ratio,
@@ -17,6 +18,7 @@ from pipeline.stages.emg_qc import (
     check_peak_vs_mvc,
     is_usable,
     qc_record,
+    welch_density,
 )
 
 REFERENCE = load_protocol("nesm-gamma")
@@ -117,6 +119,69 @@ def test_band_power_ratio_of_pure_tone_and_gaps():
     assert r > 0.99  # all power of a 50 Hz tone sits in the mains band
     valid[::500] = False  # no run >= 1 s left
     assert np.isnan(band_power_ratio(tone, valid, FS, 50.0, 1.0, (20.0, 450.0), 1.0))
+
+
+def scipy_welch_density(x, rate_hz, nper):
+    """The spectrum of one valid run as the mains check computed it before issue 30."""
+    return welch(x, fs=rate_hz, nperseg=nper)[1]
+
+
+@pytest.mark.parametrize(
+    ("n", "rate_hz", "nper"),
+    [(10_000, 1000.0, 1000), (9_700, 1926.0, 1926), (8_001, 2000.0, 2000), (3_000, 1000.0, 333)],
+)
+def test_welch_density_is_scipy_welch(n, rate_hz, nper):
+    x = np.random.default_rng(n).standard_normal(n) * 1e-4 + 1e-3  # with an electrode offset
+    ours = welch_density(x, rate_hz, nper)
+    assert ours.shape == (nper // 2 + 1,)
+    np.testing.assert_allclose(ours, welch(x, fs=rate_hz, nperseg=nper)[1], rtol=1e-12, atol=0)
+
+
+def limit_amplitude(x, tone, ratio_of) -> float:
+    """The amplitude ``a`` (V) at which ``ratio_of(x + a * tone)`` crosses the mains limit
+    (bisection in log a; the ratio grows with a)."""
+    lo, hi = 1e-3 * x.std(), 1e3 * x.std()
+    for _ in range(40):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ratio_of(x + mid * tone) < QC.mains_ratio_limit else (lo, mid)
+    return float(np.sqrt(lo * hi))
+
+
+def check_mains_of(x, valid):
+    """check_mains of ``x`` (V, at FS) with its own band-passed + notched signal, over ``valid``."""
+    env = emg_envelope(np.arange(x.size) / FS, x, FS, EMG)
+    return emg_qc.check_mains(
+        x, env.filtered[:, 0], valid & env.valid, FS, "MD", EMG.notch_hz, EMG.bandpass_hz, QC
+    )
+
+
+def test_mains_decisions_near_the_limit_equal_scipy_welch(monkeypatch):
+    """Channels whose mains share before or after the notch lies within ±20 % of the limit (on
+    and off nominal, with and without a dropped block): the same qc rows, messages with their
+    percentages included, as with scipy's welch per valid run."""
+    t, x = clean_emg(duration_s=6.0, seed=5)
+    whole = np.ones(t.size, bool)
+    gap = whole.copy()
+    gap[2500:2540] = False
+
+    def before(y):
+        return band_power_ratio(y, whole, FS, 50.0, QC.mains_half_width_hz, EMG.bandpass_hz, 1.0)
+
+    def after(y):
+        return before(emg_envelope(t, y, FS, EMG).filtered[:, 0])
+
+    signals = []
+    for f, ratio_of in ((50.0, before), (50.4, before), (50.4, after), (51.3, after)):
+        tone = np.sin(2 * np.pi * f * t)
+        a = limit_amplitude(x, tone, ratio_of)
+        for factor in np.linspace(0.9, 1.1, 9):  # the ratio goes about as a²
+            signals += [(x + factor * a * tone, v) for v in (whole, gap)]
+    ours = [check_mains_of(y, v) for y, v in signals]
+    monkeypatch.setattr(emg_qc, "welch_density", scipy_welch_density)
+    assert [check_mains_of(y, v) for y, v in signals] == ours
+    for code in ("emg-mains", "emg-mains-residual"):  # the grid straddles both limits
+        flagged = [any(r["code"] == code for r in recs) for recs in ours]
+        assert 0 < sum(flagged) < len(flagged), code
 
 
 def test_dropped_blocks():

@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt
+from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt, welch
 
 from pipeline.protocol import load_protocol
+from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import ContractionSettings, mvc_from_trial
-from pipeline.stages.emg_qc import channel_qc, is_usable
+from pipeline.stages.emg_qc import band_power_ratio, channel_qc, is_usable
 
 REFERENCE = load_protocol("nesm-gamma")
 
@@ -160,3 +161,38 @@ def test_biosppy_bursts_1000hz_contractions():
     # the file's global envelope maximum lies in the long burst, so the MVC is that maximum
     assert res.mvc_v == np.max(out.envelope[:, 0])
     assert 15.5 < t[np.argmax(out.envelope[:, 0])] < 17.0
+
+
+def real_channels():
+    """(name, rate_hz, raw (n,) V) of every recorded channel of the three files."""
+    rate_hz, names, x = load_pyomeca(_need("pyomeca-shoulder-analogs-2000hz.csv"))
+    out = [(n, rate_hz, x[:, i]) for i, n in enumerate(names) if np.ptp(x[:, i]) > 0]
+    t, bb = load_kineticstoolkit(_need("kineticstoolkit-biceps-brachii-1926hz.csv"))
+    out.append(("BB", (len(t) - 1) / (t[-1] - t[0]), bb))
+    rate_hz, v, _ = load_biosppy(_need("biosppy-emg-bursts-1000hz.txt"))
+    return [*out, ("EMG", rate_hz, v)]
+
+
+def test_mains_check_equals_scipy_welch_on_real_channels(monkeypatch):
+    """The mains check's rows and ratios (raw and filtered) on every recorded channel equal
+    those from scipy's welch per valid run, the check's route before issue 30."""
+    checked = []
+    for name, rate_hz, raw in real_channels():
+        out = emg_envelope(np.arange(raw.size) / rate_hz, raw, rate_hz, SETTINGS)
+        args = (out.valid, rate_hz, 50.0, QC.mains_half_width_hz, SETTINGS.bandpass_hz)
+        ratios = [band_power_ratio(y, *args, QC.welch_segment_s) for y in (raw, out.filtered[:, 0])]
+        rows = emg_qc.check_mains(
+            raw, out.filtered[:, 0], out.valid, rate_hz, name, 50.0, SETTINGS.bandpass_hz, QC
+        )
+        checked.append((name, rate_hz, raw, out, ratios, rows))
+    monkeypatch.setattr(
+        emg_qc, "welch_density", lambda x, rate_hz, nper: welch(x, fs=rate_hz, nperseg=nper)[1]
+    )
+    assert len(checked) == 15  # 13 recorded pyomeca channels, the biceps, the bursts
+    for name, rate_hz, raw, out, ratios, rows in checked:
+        args = (out.valid, rate_hz, 50.0, QC.mains_half_width_hz, SETTINGS.bandpass_hz)
+        theirs = [band_power_ratio(y, *args, QC.welch_segment_s) for y in (raw, out.filtered[:, 0])]
+        np.testing.assert_allclose(ratios, theirs, rtol=1e-12, err_msg=name)
+        assert rows == emg_qc.check_mains(
+            raw, out.filtered[:, 0], out.valid, rate_hz, name, 50.0, SETTINGS.bandpass_hz, QC
+        ), name

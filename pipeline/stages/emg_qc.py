@@ -13,9 +13,12 @@ far above MVC (the normalisation may be unreliable).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-from scipy.signal import welch
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.fft import rfft, rfftfreq
+from scipy.signal import get_window
 
 from pipeline.protocol_keys import about
 from pipeline.stages.emg_segments import as_gap_array, true_runs
@@ -140,6 +143,35 @@ def check_saturation(
     ]
 
 
+@lru_cache(maxsize=8)
+def _hann(nper: int) -> np.ndarray:
+    """scipy.signal.welch's window of ``nper`` samples: the periodic Hann window, read-only."""
+    w = get_window("hann", nper)
+    w.flags.writeable = False
+    return w
+
+
+def welch_density(x: np.ndarray, rate_hz: float, nper: int) -> np.ndarray:
+    """``scipy.signal.welch(x, fs=rate_hz, nperseg=nper)[1]``: the same estimate, V²/Hz.
+
+    Hann window, 50 % overlap, each segment's mean removed, one-sided density, mean over the
+    segments; the bins are ``numpy.fft.rfftfreq(nper, 1 / rate_hz)``. welch reaches its FFTs
+    through its general short-time-FFT machinery (7 ms for a minute at 1 kHz here); the
+    segments as one strided view and one batched real FFT are the same arithmetic in a tenth of
+    that. ``x``: ``(n,)`` float64, ``n >= nper``.
+    """
+    win = _hann(nper)
+    segments = sliding_window_view(x, nper)[:: nper - nper // 2]
+    detrended = segments - segments.mean(axis=1, keepdims=True)
+    detrended *= win
+    parts = rfft(detrended, axis=1, overwrite_x=True).view(np.float64)  # re, im, re, im ...
+    squares = np.einsum("ij,ij->j", parts, parts)  # summed over the segments
+    psd = squares[0::2] + squares[1::2]
+    psd *= 1.0 / (len(segments) * rate_hz * float(win @ win))
+    psd[1 : None if nper % 2 else -1] *= 2.0  # one-sided: all but DC (and Nyquist, n even)
+    return psd
+
+
 def band_power_ratio(
     x: np.ndarray,
     valid: np.ndarray,
@@ -157,20 +189,22 @@ def band_power_ratio(
 
     Args:
         x: ``(n,)`` signal, V. valid: ``(n,) bool``. rate_hz: Hz. band_hz: (low, high), Hz.
-        segment_s: Welch segment length, s (Hann window, 50 % overlap).
+        segment_s: Welch segment length, s (Hann window, 50 % overlap; ``welch_density``).
     """
     x = np.asarray(x, dtype=float)
     nper = int(round(segment_s * rate_hz))
     psd_sum, weight = None, 0
-    for a, b in true_runs(np.asarray(valid, dtype=bool) & np.isfinite(x)):
+    usable = np.asarray(valid, dtype=bool) & np.isfinite(x)
+    for a, b in [(0, x.size)] if usable.all() else true_runs(usable):
         if b - a < nper:
             continue
-        f, p = welch(x[a:b], fs=rate_hz, nperseg=nper)
+        p = welch_density(x[a:b], rate_hz, nper)
         psd_sum = p * (b - a) if psd_sum is None else psd_sum + p * (b - a)
         weight += b - a
     if psd_sum is None:
         return float("nan")
     psd = psd_sum / weight
+    f = rfftfreq(nper, 1.0 / rate_hz)
     in_mains = np.abs(f - mains_hz) <= half_width_hz
     in_band = (f >= band_hz[0]) & (f <= band_hz[1])
     total = psd[in_band].sum()
