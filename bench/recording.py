@@ -6,13 +6,21 @@ subject's worth of trials (default 12 trials of 60 s: robot 100 Hz, 3 tracker se
 with a JSON encoding of the same arrays in the same run, and prints medians over the runs.
 "Values" count one number per sample and channel (times not counted); EMG values per second
 divide the EMG values by the time to load the whole file, so they are conservative.
+
+First, ``load_recording`` beside two baselines on the same files, interleaved, in CPU time of
+this process (the machine is shared), with the load average: the floor (read the file and
+zstd-decompress its chunks, nothing else) and the standard route (the ``mcap`` package's reader
+with the generated protobuf classes, building each stream's time and value arrays; no checks).
+The target is load_recording <= 1.5x the floor.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -21,8 +29,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+import zstandard
 
 from pipeline.recording import sample
+from pipeline.recording.proto import exocompat_recording_pb2 as pb2
 from pipeline.recording.reader import load_recording
 
 
@@ -78,6 +88,118 @@ def read_all(paths, reader) -> None:
         reader(path)
 
 
+_CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, record length, start, end, size, crc
+
+
+def chunk_offsets(path: Path) -> list[int]:
+    """Byte offsets of the file's chunk records, from its summary (not timed)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return [c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes]
+
+
+def floor_load(path: Path, offsets: list[int]) -> int:
+    """The least a reader must do: read the file, decompress every chunk; bytes out."""
+    with open(path, "rb") as f:
+        buf = f.read()
+    out = 0
+    for pos in offsets:
+        *_, size, _crc = _CHUNK_HEAD.unpack_from(buf, pos)
+        p = pos + _CHUNK_HEAD.size
+        (n,) = struct.unpack_from("<I", buf, p)
+        p += 4 + n  # compression name
+        (length,) = struct.unpack_from("<Q", buf, p)
+        data = memoryview(buf)[p + 8 : p + 8 + length]
+        out += len(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+    return out
+
+
+#: Repeated value fields of each block type, in the reader's column order.
+_VALUES = {
+    "JointsBlock": (
+        "theta1", "theta2", "theta3", "theta4", "p1", "theta_p2", "theta_p3", "theta_p4", "p7"
+    ),
+    "PoseBlock": ("x", "y", "z", "qw", "qx", "qy", "qz", "error"),
+}  # fmt: skip
+
+
+def standard_load(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The route a user of the ``mcap`` package takes: its reader, the protobuf classes, and
+    each stream's (time_s (n,), values (n, c)) concatenated from its blocks; no checks."""
+    from mcap.reader import make_reader
+
+    parts: dict[str, tuple[list, list]] = {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            name = schema.name.rsplit(".", 1)[-1]
+            block = getattr(pb2, name).FromString(message.data)
+            times, values = parts.setdefault(channel.topic, ([], []))
+            if name in ("TriggerEvent", "MarkerEvent"):
+                times.append(np.array([block.time_s]))
+                continue
+            n = len(block.time_s)
+            if n:
+                times.append(np.asarray(block.time_s))
+            if name in _VALUES:
+                cols = [np.asarray(getattr(block, c)) for c in _VALUES[name]]
+                n = n or len(cols[0])
+                values.append(np.stack(cols, axis=1))
+            else:
+                flat = block.samples if name == "EmgBlock" else block.levels
+                dtype = np.float32 if name == "EmgBlock" else np.uint32
+                data = np.asarray(flat, dtype=dtype).reshape(-1, len(block.channel_names))
+                n = n or len(data)
+                values.append(data)
+            if not len(block.time_s):
+                times.append(block.t0_s + block.period_s * np.arange(n))
+    return {
+        topic: (np.concatenate(t), np.concatenate(v) if v else np.empty((0, 0)))
+        for topic, (t, v) in parts.items()
+    }
+
+
+def same_arrays(path: Path) -> bool:
+    """True when the standard route's arrays equal load_recording's (times; values of the
+    samples the device did not mark missing)."""
+    rec, std = load_recording(path), standard_load(path)
+    for topic, (t, v) in std.items():
+        s = rec.streams[topic]
+        ok = np.ones(len(t), bool) if s.valid is None else s.valid  # the reader NaNs the rest
+        if not np.array_equal(s.time_s, t) or (v.size and not np.array_equal(s.data[ok], v[ok])):
+            return False
+    return set(std) == set(rec.streams)
+
+
+def baselines(paths: list[Path], runs: int) -> None:
+    """load_recording beside the floor and the standard route, interleaved, CPU time."""
+    offsets = {p: chunk_offsets(p) for p in paths}
+    routes = {
+        "floor (read + zstd)": lambda: [floor_load(p, offsets[p]) for p in paths],
+        "load_recording": lambda: [load_recording(p) for p in paths],
+        "mcap + protobuf": lambda: [standard_load(p) for p in paths],
+    }
+    cpu: dict[str, list[float]] = {k: [] for k in routes}
+    load = [os.getloadavg()[0]]
+    for _ in range(runs):
+        for name, fn in routes.items():
+            t0 = time.process_time()
+            fn()
+            cpu[name].append(time.process_time() - t0)
+        load.append(os.getloadavg()[0])
+    floor = statistics.median(cpu["floor (read + zstd)"])
+    print(
+        f"\nloading {len(paths)} files, CPU s (median of {runs} interleaved runs, load "
+        f"average {min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores)"
+    )
+    for name, times in cpu.items():
+        med = statistics.median(times)
+        print(f"{name:22s} {med:8.3f} s  {med / floor:5.2f}x the floor")
+    ok = all(same_arrays(p) for p in paths[:2])
+    print(f"standard route's arrays equal load_recording's: {'yes' if ok else 'NO'} (2 files)")
+    print("target: load_recording <= 1.50x the floor")
+
+
 MEMORY_CHILD = textwrap.dedent(
     """
     import sys, tracemalloc
@@ -117,6 +239,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--trials", type=int, default=12)
     parser.add_argument("--duration", type=float, default=60.0, help="s per trial")
+    parser.add_argument(
+        "--baselines-only", action="store_true", help="only load_recording beside its baselines"
+    )
     args = parser.parse_args()
 
     trials = [sample.streams(duration_s=args.duration, seed=i) for i in range(args.trials)]
@@ -132,6 +257,10 @@ def main() -> None:
         tmp = Path(tmp)
         mcaps = [tmp / f"t{i}.mcap" for i in range(args.trials)]
         jsons = [tmp / f"t{i}.json" for i in range(args.trials)]
+        write_all(mcaps, trials, sample.write)
+        baselines(mcaps, max(args.runs, 5))
+        if args.baselines_only:
+            return
         res: dict[str, list[float]] = {k: [] for k in ("mw", "mr", "jw", "jr")}
         for _ in range(args.runs):
             res["mw"].append(timed(write_all, mcaps, trials, sample.write))

@@ -15,8 +15,10 @@ Timings are medians of ``REPEATS`` runs; the machine is shared, so read ratios, 
 cohort: the whole ``exocompat run --jobs 2 --force`` of each, with the report and with
 ``--no-report``, in fresh processes into fresh OUT folders, interleaved (REV, this, this, REV,
 ...) so that a change of the machine's load hits both alike. REV's files are extracted with
-``git archive`` into a temporary folder (no worktree left in the repository) and run with the
-same virtual environment, REV's folder first on PYTHONPATH; the benchmark refuses when REV's
+``git archive`` into a temporary folder (no worktree left in the repository), this tree's
+package, protocols and cohort specs copied beside them at the start (edits made during the
+benchmark do not reach it), and each run with the same virtual environment, its build's folder
+first on PYTHONPATH; the benchmark refuses when REV's
 ``pyproject.toml`` or ``constraints.txt`` differ from this tree's, and checks in each build's
 interpreter that ``pipeline`` is imported from that build's folder. It prints each run's wall
 and CPU time (the run's process and every process it waited for: its workers), the medians,
@@ -156,6 +158,16 @@ def extract(rev: str, dest: Path) -> str:
     return sha
 
 
+def snapshot(dest: Path) -> Path:
+    """This tree's code as it is now, copied under ``dest`` (the files a run reads: the
+    package, the protocols, the cohort specs), so that editing the tree during a long
+    benchmark cannot mix two versions into one figure."""
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc")
+    for top in ("pipeline", "protocols", "data/synthetic"):
+        shutil.copytree(REPO / top, dest / top, ignore=skip, dirs_exist_ok=True)
+    return dest
+
+
 def same_dependencies(rev_tree: Path) -> list[str]:
     """The dependency files that differ between REV's tree and this one (empty: none)."""
     return [
@@ -212,8 +224,9 @@ def compare_builds(rev: str, study: Path, pairs: int) -> int:
         if differ:
             print(f"{rev}: {', '.join(differ)} differ from this tree's: REV needs its own venv")
             return 2
-        builds = {"before": build_env(rev_tree), "this": build_env(REPO)}
-        for name, tree in (("before", rev_tree), ("this", REPO)):
+        this_tree = snapshot(Path(tmp) / "this")
+        builds = {"before": build_env(rev_tree), "this": build_env(this_tree)}
+        for name, tree in (("before", rev_tree), ("this", this_tree)):
             where = imported_from(builds[name])
             if where != (tree / "pipeline").resolve():
                 print(f"{name}: pipeline is imported from {where}, not {tree / 'pipeline'}")
