@@ -213,7 +213,9 @@ def timed_run(env: dict, study: Path, out: Path, report: bool) -> dict:
     return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "load": load}
 
 
-def compare_builds(rev: str, study: Path, pairs: int) -> int:
+def compare_builds(
+    rev: str, study: Path, pairs: int, modes: tuple[bool, ...] = (True, False)
+) -> int:
     """Interleaved runs of REV's code and this tree's; prints the figures; 1 if tables differ."""
     from compare_tables import compare
 
@@ -235,10 +237,10 @@ def compare_builds(rev: str, study: Path, pairs: int) -> int:
         dirty = " + uncommitted changes" if git("status", "--porcelain", "--", "pipeline") else ""
         print(f"before = {sha[:7]} ({rev}), this = {head}{dirty}; {study.name}, --jobs 2")
         print(f"{os.cpu_count()} cores; load average at the start {os.getloadavg()[0]:.1f}")
-        runs = {(b, r): [] for b in builds for r in (True, False)}
+        runs = {(b, r): [] for b in builds for r in modes}
         for i in range(pairs):
             order = ("before", "this") if i % 2 == 0 else ("this", "before")
-            for report in (True, False):
+            for report in modes:
                 for name in order:
                     out = WORK / f"out-{name}-{'report' if report else 'tables'}"
                     fig = timed_run(builds[name], study, out, report)
@@ -253,7 +255,7 @@ def compare_builds(rev: str, study: Path, pairs: int) -> int:
             "\nmedians (s)       |  before wall  CPU |  this wall  CPU | this/before wall  CPU"
             " | median of pair ratios wall  CPU"
         )
-        for report in (True, False):
+        for report in modes:
             a, b = runs[("before", report)], runs[("this", report)]
             med = {
                 k: [statistics.median(r[k] for r in x) for x in (a, b)] for k in ("wall_s", "cpu_s")
@@ -268,7 +270,7 @@ def compare_builds(rev: str, study: Path, pairs: int) -> int:
                 f"{med['wall_s'][1] / med['wall_s'][0]:16.2f} {med['cpu_s'][1] / med['cpu_s'][0]:5.2f}"
                 f" | {pair['wall_s']:26.2f} {pair['cpu_s']:5.2f}"
             )
-        for name in builds:
+        for name in builds if len(modes) == 2 else ():
             for k in ("wall_s", "cpu_s"):
                 shares = [
                     1 - t[k] / r[k]
@@ -281,7 +283,7 @@ def compare_builds(rev: str, study: Path, pairs: int) -> int:
         loads = [r["load"] for x in runs.values() for r in x]
         print(f"load average during the runs: {min(loads):.1f} to {max(loads):.1f}")
     bad = 0
-    for report in (True, False):
+    for report in modes:
         kind = "report" if report else "tables"
         old, new = WORK / f"out-before-{kind}" / "tables", WORK / f"out-this-{kind}" / "tables"
         verdicts = {p.name: compare(p, new / p.name) for p in sorted(old.glob("*.csv"))}
@@ -305,12 +307,19 @@ def main() -> None:
     parser.add_argument("--before", metavar="REV", help="compare with REV's code (issue 30)")
     parser.add_argument("--pairs", type=int, default=3, help="with --before: runs of each")
     parser.add_argument("--subjects", type=int, default=8, help="with --before: cohort size")
+    parser.add_argument(
+        "--runs",
+        choices=("both", "report", "no-report"),
+        default="both",
+        help="with --before: runs with the report, without it, or both (the report's share)",
+    )
     args = parser.parse_args()
     if args.before is None:
         figures()
         return
     WORK.mkdir(parents=True, exist_ok=True)
-    sys.exit(compare_builds(args.before, cohort(args.subjects), args.pairs))
+    modes = {"both": (True, False), "report": (True,), "no-report": (False,)}[args.runs]
+    sys.exit(compare_builds(args.before, cohort(args.subjects), args.pairs, modes))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ used unchanged for tracker and EMG data mapped onto it.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -990,14 +991,15 @@ def cohort_statistics(
 
 
 def cohort_spm(
-    tables: dict[str, pd.DataFrame], protocol: Protocol
+    tables: dict[str, pd.DataFrame], protocol: Protocol, map_fn: Callable = map
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
     """spm_clusters.csv, spm_curves.csv and group_curves.csv (the mean ± SD bands the SPM
-    figures draw) from the mean-cycle tables, plus qc rows."""
+    figures draw) from the mean-cycle tables, plus qc rows; ``map_fn`` runs the families
+    (``pipeline.stats.spm.spm_tables``)."""
     st = protocol.statistics
     settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
     clusters, curves, qc = spm_tables(
-        tables["trajectories.csv"], tables["emg_profiles.csv"], settings
+        tables["trajectories.csv"], tables["emg_profiles.csv"], settings, map_fn
     )
     bands = group_curves(tables["trajectories.csv"], tables["emg_profiles.csv"])
     return {"spm_clusters.csv": clusters, "spm_curves.csv": curves, "group_curves.csv": bands}, qc

@@ -254,3 +254,31 @@ def test_too_few_subjects_gives_no_test_and_a_qc_warning(curves):
     clusters, curves_rows, qc = spm.spm_tables(traj, emg, SETTINGS)
     assert clusters.empty and curves_rows.empty
     assert {q["code"] for q in qc} == {"stats-too-few-subjects"}
+
+
+def test_families_on_the_run_workers_assemble_to_the_same_tables(curves):
+    """Families computed by a local pool of the run's workers, or here in reverse order, give
+    the tables (CSV text) and qc of one family after another in this process: each test's
+    permutations are seeded, and the rows are assembled in the families' order."""
+    from functools import partial
+
+    from pipeline.atomic import csv_text
+    from pipeline.runner.execute import Executor, map_on
+
+    traj, emg = _tables(curves)
+    few, few_emg = _tables(curves[:7] + 0.5)  # 7 subjects: no normality test, permutations
+    traj = pd.concat([traj, few.assign(task="flex-sagittal")], ignore_index=True)
+    emg = pd.concat([emg, few_emg.assign(task="flex-sagittal")], ignore_index=True)
+    families, _ = spm.spm_families(traj, emg)
+    assert len(families) == 4
+    settings = spm.SpmSettings(alpha=0.05, correction="sidak", permutations=60, seed=3)
+    serial = spm.spm_tables(traj, emg, settings)
+    assert set(serial[0]["test"]) >= {"snpm-paired-t", "snpm-anova1rm", "spm-paired-t"}
+
+    def backwards(fn, items):
+        return [fn(item) for item in list(items)[::-1]][::-1]
+
+    pooled = spm.spm_tables(traj, emg, settings, partial(map_on, Executor("local", jobs=2)))
+    for got in (pooled, spm.spm_tables(traj, emg, settings, backwards)):
+        assert [csv_text(t) for t in got[:2]] == [csv_text(t) for t in serial[:2]]
+        assert got[2] == serial[2]

@@ -7,7 +7,7 @@ cache (``pipeline.runner.trial``), atomic writing and Parquet.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,11 +25,16 @@ class CohortInputs:
     text of the named tables (so an unchanged input reuses the statistics).
     ``tables_ready(tables)``: the step calls it with the tables so far after each part, so a
     report started early (``StudyKind.start_report``) can draw what they suffice for.
+    ``map(fn, items)``: ``[fn(item) for item in items]`` in the items' order, computed on the
+    run's workers (``pipeline.runner.execute.map_on``); ``fn`` and the items must pickle.
     """
 
     study_root: Path
     cached: Callable[[str, tuple[str, ...], Callable[[], Any]], Any]
     tables_ready: Callable[[dict[str, pd.DataFrame]], None] = lambda tables: None
+    map: Callable[[Callable[[Any], Any], Sequence[Any]], list] = lambda fn, items: [
+        fn(item) for item in items
+    ]
 
 
 @dataclass(frozen=True)

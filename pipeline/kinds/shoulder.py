@@ -189,7 +189,7 @@ def cohort(
         spm_tables, spm_qc = inputs.cached(
             "spm",
             ("trajectories.csv", "emg_profiles.csv"),
-            partial(analysis.cohort_spm, tables, protocol),
+            partial(analysis.cohort_spm, tables, protocol, inputs.map),
         )
         new, qc = {**new, **spm_tables}, [*qc, *spm_qc]
         inputs.tables_ready({**tables, **new})  # the SPM figures start now, not at the report

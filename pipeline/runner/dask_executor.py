@@ -289,3 +289,10 @@ def iter_dask(
                 results[t.key] = result
                 stats.result_bytes[t.key] = size
             yield subject, results
+
+
+def map_dask(scheduler: str, fn: Callable[[Any], Any], items: Sequence[Any]) -> list:
+    """``[fn(item) for item in items]`` on the workers of the cluster at ``scheduler``, in the
+    items' order (the cohort step's parts, ``execute.map_on``)."""
+    with _connected(scheduler, 0, RETRIES) as client:
+        return client.gather(client.map(fn, list(items), pure=False))

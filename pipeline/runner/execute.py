@@ -7,7 +7,9 @@ Both return what ``run_serial`` returns, so the choice never changes a table
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 from pipeline.errors import UsageError
 from pipeline.runner.plan import Task, TaskResult, collect, iter_local
@@ -74,3 +76,23 @@ def iter_plan(
         workers=workers,
         on_dashboard=lambda a: note(f"dask: local cluster of {workers} workers, dashboard {a}"),
     )
+
+
+def map_on(executor: Executor, fn: Callable[[Any], Any], items: Sequence[Any]) -> list:
+    """``[fn(item) for item in items]``, in the items' order, on ``executor``'s workers.
+
+    For the cohort step's independent parts (the SPM families): ``local`` and a Dask local
+    cluster, a pool of as many processes on this machine (``jobs``; the cluster's ``workers``),
+    one item at a time to whichever is free; a Dask ``scheduler``, its cluster's workers. One
+    item, or one worker: this process. ``fn`` and the items must pickle.
+    """
+    items = list(items)
+    if executor.name == "dask" and executor.scheduler is not None and len(items) > 1:
+        from pipeline.runner.dask_executor import map_dask
+
+        return map_dask(executor.scheduler, fn, items)
+    workers = min(executor.workers or executor.jobs, len(items))
+    if workers <= 1:
+        return [fn(item) for item in items]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, items))

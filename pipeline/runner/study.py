@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
@@ -26,7 +27,7 @@ from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.layout import Discovery, check_out_dir, discover_trials
 from pipeline.progress import Progress
 from pipeline.protocol import Protocol, Study, load_protocol, load_study
-from pipeline.runner.execute import Executor, iter_plan, prepare
+from pipeline.runner.execute import Executor, iter_plan, map_on, prepare
 from pipeline.runner.parts import (
     Selection,
     in_subject_order,
@@ -131,7 +132,9 @@ def run_study(
     hashes = {**done.sha256, **{n: _sha256(t) for n, t in texts.items()}}
     started = start_report(kind, report, jobs, tables, protocol, study, representative)
     if cohort:  # a report implies the cohort step (report = report and cohort)
-        tables = cohort_step(kind, tables, hashes, protocol, study, cache_root, progress, started)
+        tables = cohort_step(
+            kind, tables, hashes, protocol, study, cache_root, progress, started, executor
+        )
     wide = wide_tables(tables)
     tables.update({name: table for name, (table, _) in wide.items()})
     units = {n: u for n, (_, u) in wide.items()}
@@ -325,12 +328,14 @@ def cohort_step(
     cache_root: Path | None,
     progress: Progress,
     started=None,
+    executor: Executor | None = None,
 ) -> dict[str, pd.DataFrame]:
     """The tables with the kind's cohort tables added and its qc rows in qc.csv.
 
     Each cached part of the step depends only on the CSV text of the tables it names (``hashes``:
     name -> sha256 of that text) and the protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
-    early, told about the tables after each part.
+    early, told about the tables after each part. ``executor``: whose workers run the step's
+    independent parts (``CohortInputs.map``; None: this process).
     """
     cache = Cache(cache_root, protocol.sha256)
 
@@ -339,7 +344,8 @@ def cohort_step(
 
     progress.start("statistics", 1)
     ready = started.update if started is not None else (lambda tables: None)
-    new, qc = kind.cohort(tables, protocol, CohortInputs(study.root, cached, ready))
+    inputs = CohortInputs(study.root, cached, ready, partial(map_on, executor or Executor()))
+    new, qc = kind.cohort(tables, protocol, inputs)
     progress.advance("statistics")
     progress.finish()
     undeclared = sorted(set(new) - set(kind.cohort_tables))

@@ -34,8 +34,9 @@ from __future__ import annotations
 
 import warnings
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -387,20 +388,48 @@ def _too_few(task: str, label: str, n: int) -> dict[str, str]:
     )
 
 
-def spm_tables(
-    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame, settings: SpmSettings
-) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
-    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc records.
+@dataclass(frozen=True)
+class Family:
+    """One SPM family: a task's kinematic curve (quantity, axis) or muscle profile.
 
-    Args:
-        trajectories: tidy trajectories.csv (``mean`` per ``point``; deg or mm).
-        emg_profiles: tidy emg_profiles.csv (``mean_pct_mvc`` per ``point``; % MVC).
-        settings: α, correction, permutations and seed (protocol ``[statistics.spm]``).
-
-    Returns:
-        ``(clusters, curves, qc)`` with :data:`CLUSTER_COLUMNS` and :data:`CURVE_COLUMNS`.
+    ``ident``: its task, quantity, axis and muscle columns; ``y``: the complete-case curves
+    ``(n_subjects, 3 conditions, points)``; ``skip``: leading points not tested (ΔP curves are
+    zero at their first point); ``emg``: an rm-ANOVA family (omnibus, then post hoc pairs).
     """
-    clusters, curves, qc = [], [], []
+
+    ident: dict
+    y: np.ndarray
+    skip: int
+    emg: bool
+
+
+def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
+    """(spm_clusters rows, spm_curves rows) of one family: its tests, in table order.
+
+    A pure function of its arguments (the permutation draws are seeded per test), so families
+    may run in any process and order; ``spm_tables`` assembles them in the fixed order.
+    """
+    clusters: list = []
+    curves: list = []
+    y, ident, n = family.y, family.ident, family.y.shape[0]
+    if not family.emg:
+        for comparison, res in _family_pairs(y, settings.alpha, settings, skip=family.skip):
+            _extend(clusters, curves, _rows(ident, comparison, n, res))
+        return clusters, curves
+    par = rm_normal(y, settings.alpha)
+    omni = anova1rm(y, settings.alpha, parametric=par, s=settings)
+    _extend(clusters, curves, _rows(ident, OMNIBUS, n, omni))
+    for comparison, res in _family_pairs(y, settings.alpha, settings, parametric=par):
+        _extend(clusters, curves, _rows(ident, comparison, n, res))
+    return clusters, curves
+
+
+def spm_families(
+    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame
+) -> tuple[list[Family], list[dict[str, str]]]:
+    """The families to test, in table order (tasks in protocol order; kinematic curves, then
+    muscles), and the qc records of subjects dropped and families with too few subjects."""
+    families, qc = [], []
     drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
 
     def family(task, label, group, value):
@@ -425,9 +454,7 @@ def spm_tables(
                 continue
             ident = {"task": task, "quantity": quantity, "axis": axis, "muscle": ""}
             # ΔP is offset by its first point: zero there for everyone, so not tested
-            skip = 1 if quantity.startswith("delta_") else 0
-            for comparison, res in _family_pairs(y, settings.alpha, settings, skip=skip):
-                _extend(clusters, curves, _rows(ident, comparison, y.shape[0], res))
+            families.append(Family(ident, y, 1 if quantity.startswith("delta_") else 0, False))
     emg = emg_profiles
     for task in _present(emg["task"], _table.TASK_ORDER):
         for muscle in _present(emg.loc[emg["task"] == task, "muscle"], _table.MUSCLE_ORDER):
@@ -435,15 +462,43 @@ def spm_tables(
             if (y := family(task, f"{muscle} profile", g, "mean_pct_mvc")) is None:
                 continue
             ident = {"task": task, "quantity": EMG_QUANTITY, "axis": "", "muscle": muscle}
-            par = rm_normal(y, settings.alpha)
-            omni = anova1rm(y, settings.alpha, parametric=par, s=settings)
-            _extend(clusters, curves, _rows(ident, OMNIBUS, y.shape[0], omni))
-            for comparison, res in _family_pairs(y, settings.alpha, settings, parametric=par):
-                _extend(clusters, curves, _rows(ident, comparison, y.shape[0], res))
+            families.append(Family(ident, y, 0, True))
+    return families, _table.dropped_qc(drops, "SPM") + qc
+
+
+def spm_tables(
+    trajectories: pd.DataFrame,
+    emg_profiles: pd.DataFrame,
+    settings: SpmSettings,
+    map_fn: Callable = map,
+) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
+    """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc records.
+
+    Args:
+        trajectories: tidy trajectories.csv (``mean`` per ``point``; deg or mm).
+        emg_profiles: tidy emg_profiles.csv (``mean_pct_mvc`` per ``point``; % MVC).
+        settings: α, correction, permutations and seed (protocol ``[statistics.spm]``).
+        map_fn: ``map_fn(fn, families)`` -> each family's rows in the families' order: the
+            builtin ``map`` (this process) or the run's workers (``pipeline.runner.execute``).
+
+    Returns:
+        ``(clusters, curves, qc)`` with :data:`CLUSTER_COLUMNS` and :data:`CURVE_COLUMNS`.
+    """
+    families, qc = spm_families(trajectories, emg_profiles)
+    if families:
+        _spm1d()  # imported once here, before any worker forks, not in each worker
+    # The rm-ANOVA families (four tests, permutations) go to the workers first, so that the
+    # last family left running alone is a short kinematic one; assembled in the fixed order.
+    order = sorted(range(len(families)), key=lambda i: not families[i].emg)
+    done = map_fn(partial(family_rows, settings=settings), [families[i] for i in order])
+    by_family = dict(zip(order, done, strict=True))
+    clusters, curves = [], []
+    for i in range(len(families)):
+        _extend(clusters, curves, by_family[i])
     return (
         pd.DataFrame(clusters, columns=list(CLUSTER_COLUMNS)),
         pd.DataFrame(curves, columns=list(CURVE_COLUMNS)),
-        _table.dropped_qc(drops, "SPM") + qc,
+        qc,
     )
 
 
