@@ -128,8 +128,9 @@ def scipy_welch_density(x, rate_hz, nper):
 
 @pytest.mark.parametrize(
     ("n", "rate_hz", "nper"),
-    [(10_000, 1000.0, 1000), (9_700, 1926.0, 1926), (8_001, 2000.0, 2000), (3_000, 1000.0, 333)],
-)
+    [(10_000, 1000.0, 1000), (9_700, 1926.0, 1926), (8_001, 2000.0, 2000), (3_000, 1000.0, 333),
+     (40_000, 1000.0, 1000)],  # 79 segments: three blocks of WELCH_BLOCK_BYTES
+)  # fmt: skip
 def test_welch_density_is_scipy_welch(n, rate_hz, nper):
     x = np.random.default_rng(n).standard_normal(n) * 1e-4 + 1e-3  # with an electrode offset
     ours = welch_density(x, rate_hz, nper)

@@ -151,21 +151,31 @@ def _hann(nper: int) -> np.ndarray:
     return w
 
 
+#: Bytes of segments transformed at a time: a block and its spectrum stay in the CPU's cache
+#: (the whole minute at once, 1 MB each, took 2.5 times as long).
+WELCH_BLOCK_BYTES = 1 << 18
+
+
 def welch_density(x: np.ndarray, rate_hz: float, nper: int) -> np.ndarray:
     """``scipy.signal.welch(x, fs=rate_hz, nperseg=nper)[1]``: the same estimate, V²/Hz.
 
     Hann window, 50 % overlap, each segment's mean removed, one-sided density, mean over the
     segments; the bins are ``numpy.fft.rfftfreq(nper, 1 / rate_hz)``. welch reaches its FFTs
     through its general short-time-FFT machinery (7 ms for a minute at 1 kHz here); the
-    segments as one strided view and one batched real FFT are the same arithmetic in a tenth of
-    that. ``x``: ``(n,)`` float64, ``n >= nper``.
+    segments as one strided view, transformed a cache-sized block at a time by one batched
+    real FFT, are the same arithmetic in a tenth to a fifth of that. ``x``: ``(n,)`` float64,
+    ``n >= nper``.
     """
     win = _hann(nper)
     segments = sliding_window_view(x, nper)[:: nper - nper // 2]
-    detrended = segments - segments.mean(axis=1, keepdims=True)
-    detrended *= win
-    parts = rfft(detrended, axis=1, overwrite_x=True).view(np.float64)  # re, im, re, im ...
-    squares = np.einsum("ij,ij->j", parts, parts)  # summed over the segments
+    rows = max(1, WELCH_BLOCK_BYTES // (8 * nper))
+    squares = np.zeros(2 * (nper // 2 + 1))  # re², im² per bin, summed over the segments
+    for i in range(0, len(segments), rows):
+        block = segments[i : i + rows]
+        detrended = block - block.mean(axis=1, keepdims=True)
+        detrended *= win
+        parts = rfft(detrended, axis=1, overwrite_x=True).view(np.float64)  # re, im, ...
+        squares += np.einsum("ij,ij->j", parts, parts)
     psd = squares[0::2] + squares[1::2]
     psd *= 1.0 / (len(segments) * rate_hz * float(win @ win))
     psd[1 : None if nper % 2 else -1] *= 2.0  # one-sided: all but DC (and Nyquist, n even)
