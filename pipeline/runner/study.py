@@ -335,7 +335,7 @@ def cohort_step(
     Each cached part of the step depends only on the CSV text of the tables it names (``hashes``:
     name -> sha256 of that text) and the protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
     early, told about the tables after each part. ``executor``: whose workers run the step's
-    independent parts (``CohortInputs.map``; None: this process).
+    independent parts (``CohortInputs.map``; None, or a report started: this process).
     """
     cache = Cache(cache_root, protocol.sha256)
 
@@ -344,7 +344,12 @@ def cohort_step(
 
     progress.start("statistics", 1)
     ready = started.update if started is not None else (lambda tables: None)
-    inputs = CohortInputs(study.root, cached, ready, partial(map_on, executor or Executor()))
+    # While a started report draws its figures on the cores, SPM in this process (as before)
+    # cost 5.6 s less CPU than in a pool beside them (two interleaved pairs, docs/scale.md).
+    spread = started is None and executor is not None
+    inputs = CohortInputs(
+        study.root, cached, ready, partial(map_on, executor if spread else Executor())
+    )
     new, qc = kind.cohort(tables, protocol, inputs)
     progress.advance("statistics")
     progress.finish()
