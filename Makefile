@@ -29,8 +29,10 @@ demo: install
 	$(EXO) synth --cohort data/synthetic/armswing-bench.toml --seed 1 --out $(SWING_STUDY) --force
 	$(EXO) run $(SWING_STUDY) --out $(SWING_OUT) --quiet
 
+# Test files are shared out over two processes (pytest-xdist; a file's tests stay in one process,
+# so its module fixtures are built once): 535 s instead of 858 s on this project's 2-core machine.
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 # Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
 test-fast: install
