@@ -19,10 +19,26 @@ VOLT_SCALE = {
     "µV": 1e-6,  # micro sign
     "μV": 1e-6,  # Greek mu
     "uV": 1e-6,
+    "volt": 1.0,
     "volts": 1.0,
+    "millivolt": 1e-3,
     "millivolts": 1e-3,
+    "microvolt": 1e-6,
     "microvolts": 1e-6,
 }
+#: Length units of positions, and the factor to m.
+LENGTH_TO_M = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+_VOLT_SCALE_ANY_CASE = {u.lower(): f for u, f in VOLT_SCALE.items()}
+
+
+def volt_factor(unit: str, *, any_case: bool = False) -> float | None:
+    """Factor from ``unit`` to V, or None when it is not a voltage of ``VOLT_SCALE``.
+
+    ``any_case``: compare without case and surrounding blanks (C3D files write ``mv``, ``VOLT``).
+    """
+    if any_case:
+        return _VOLT_SCALE_ANY_CASE.get(unit.strip().lower())
+    return VOLT_SCALE.get(unit)
 
 
 def not_volts(units: Sequence[str]) -> list[int]:

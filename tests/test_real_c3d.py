@@ -19,9 +19,16 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.importers.c3d import volts
 from pipeline.recording.reader import load_recording
 from tests.conftest import REAL_DATA
+
+#: The voltage units these five files state, and their factor to V (written out here, not taken
+#: from the importer, so a wrong factor there fails the comparison).
+FILE_VOLTS = {"V": 1.0, "mV": 1e-3}
+
+
+def volts(unit: str) -> float | None:
+    return FILE_VOLTS.get(unit.strip())
 
 ezc3d = pytest.importorskip("ezc3d")
 c3d = pytest.importorskip("c3d")

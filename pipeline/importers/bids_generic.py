@@ -35,6 +35,7 @@ from pipeline.errors import ExocompatError
 from pipeline.importers.common import Part, SourceError, Topic, source_error, write_trial
 from pipeline.importers.trial import add_subject, study_protocol, trial_path
 from pipeline.layout import TrialId, required_topics
+from pipeline.units import LENGTH_TO_M
 
 #: Gain to V of an EDF physical dimension, as MNE applies it (other units keep gain 1).
 EDF_GAIN = {"V": 1.0, "mV": 1e-3, "uV": 1e-6, "\u00b5V": 1e-6, "\u03bcV": 1e-6}
@@ -47,7 +48,6 @@ TSV_GAIN = {
     "milliV": 1e-3,
     "volt": 1.0,
 }
-LENGTH_TO_M = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 DEFAULT_ENTITIES = {"subject": "sub-{sub}", "task": "{task}", "condition": "{acq}", "run": "{run}"}
 TRIAL_ENTITIES = ("sub", "ses", "task", "acq", "run")
 DATA_SUFFIXES = {"emg": ("_emg.edf", "_emg.bdf"), "motion": ("_motion.tsv",)}

@@ -31,28 +31,15 @@ from pipeline.importers.c3d_file import C3DContent, as_float32, load_c3d
 from pipeline.importers.common import Part, SourceError, Topic, setting, source_error
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.synth.clocks import regular_times
+from pipeline.units import LENGTH_TO_M, volt_factor
 
-#: Voltage units (lower case, as files spell them) -> factor to V.
-UNIT_TO_V = {
-    "v": 1.0,
-    "volt": 1.0,
-    "volts": 1.0,
-    "mv": 1e-3,
-    "millivolt": 1e-3,
-    "millivolts": 1e-3,
-    "uv": 1e-6,
-    "µv": 1e-6,  # U+00B5 micro sign
-    "μv": 1e-6,  # U+03BC Greek mu
-    "microvolt": 1e-6,
-    "microvolts": 1e-6,
-}
-_UNIT_TO_M = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 _SHOWN_LABELS = 12  # labels an error line lists before "... (N in all)"
 
 
 def volts(unit: str) -> float | None:
-    """Factor from ``unit`` to V, or None when ``unit`` is not a voltage."""
-    return UNIT_TO_V.get(unit.strip().lower())
+    """Factor from ``unit`` to V, or None when ``unit`` is not a voltage (any case: C3D files
+    write ``mv`` and ``VOLT``)."""
+    return volt_factor(unit, any_case=True)
 
 
 def match_label(labels: Sequence[str], wanted: str) -> int | None:
@@ -257,7 +244,7 @@ def _points(f: C3DContent, cfg: dict, t0: float, part: Part) -> list[Topic]:
             if not markers:
                 skipped.setdefault("points", []).append(lab)
                 continue
-            scale = _UNIT_TO_M.get(unit.lower())
+            scale = LENGTH_TO_M.get(unit.lower())
             if scale is None:
                 skipped.setdefault(f"points in {unit!r}, not a length unit", []).append(lab)
                 continue

@@ -37,6 +37,7 @@ from pipeline.importers.common import (
 )
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import POSE_CHANNELS, POSE_UNITS
+from pipeline.units import LENGTH_TO_M
 
 #: NDI's missing-value sentinel in numeric cells; a cell within this relative distance is it.
 SENTINEL = -3.697314e28
@@ -45,7 +46,6 @@ _SENTINEL_RTOL = 1e-6
 _PORT = re.compile(
     r"^(?:port\s*)?(0x[0-9a-f]+|\d+)\s*(?::\s*(.*?))?\s*(?:s/n:\s*(\S*))?$", re.IGNORECASE
 )
-_UNIT_TO_M = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 #: Column roles of one tool group, in pose channel order after the port, frame and state.
 _POSE_ROLES = ("tx", "ty", "tz", "q0", "qx", "qy", "qz", "error")
 #: Roles a map may leave empty: time (then frame / frame_rate_hz) and tool (the tool's name).
@@ -153,10 +153,10 @@ def _settings(cfg: dict) -> tuple[dict, float, float, set[str], dict[str, str]]:
     rate = float(setting(cfg, "frame_rate_hz", (int, float)))
     if not rate > 0:
         raise source_error(cfg["path"], f"ndi-csv.frame_rate_hz: must be > 0, got {rate!r}")
-    scale = _UNIT_TO_M.get(setting(cfg, "position_unit", str))
+    scale = LENGTH_TO_M.get(setting(cfg, "position_unit", str))
     if scale is None:
         raise source_error(
-            cfg["path"], f"ndi-csv.position_unit must be one of {', '.join(_UNIT_TO_M)}"
+            cfg["path"], f"ndi-csv.position_unit must be one of {', '.join(LENGTH_TO_M)}"
         )
     missing_states = {str(s).lower() for s in setting(cfg, "missing_states", list)}
     tools = {str(k): str(v) for k, v in setting(cfg, "tools", dict).items()}
