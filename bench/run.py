@@ -299,6 +299,10 @@ def compare_builds(
                 bad += 1
         for n in extra:
             print(f"  {n}: only in this tree's tables")
+            bad += 1
+        if not verdicts:
+            print(f"  no tables from {old}: nothing was compared")
+            bad += 1
     return 1 if bad else 0
 
 

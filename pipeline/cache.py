@@ -27,7 +27,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TypeVar
 
-from pipeline import __version__, codec
+from pipeline import codec
+from pipeline._version import __version__
 from pipeline.atomic import write_bytes, write_text
 
 T = TypeVar("T")

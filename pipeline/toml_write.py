@@ -19,10 +19,11 @@ _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 def _key(key: str) -> str:
-    return key if _BARE_KEY.match(key) else _string(key)
+    return key if _BARE_KEY.match(key) else string(key)
 
 
-def _string(text: str) -> str:
+def string(text: str) -> str:
+    """``text`` as a TOML basic string."""
     # JSON's escapes (\" \\ \b \f \n \r \t \uXXXX) are TOML's; TOML also escapes DEL.
     return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
 
@@ -39,7 +40,7 @@ def _value(value: object) -> str:
             return "inf" if value > 0 else "-inf"
         return repr(value)
     if isinstance(value, str):
-        return _string(value)
+        return string(value)
     if isinstance(value, datetime.date | datetime.time):
         return value.isoformat()
     if isinstance(value, list):

@@ -125,10 +125,13 @@ def test_armswing_settings_are_what_its_code_reads():
 
 def test_a_task_trial_key_holds_its_dependencies_settings_too():
     # its result uses the calib, cor and MVC payloads, computed under their own settings
-    own = set(shoulder.TRIAL_SETTINGS["task"])
-    deps = set().union(*(shoulder.TRIAL_SETTINGS[s] for s in ("calibrate", "ghfit", "mvc")))
-    assert set(shoulder.key_settings("task")) == own | deps
-    assert "statistics" not in own | deps and "protocol" not in own | deps  # description, alpha
+    # (what the four stages' code reads, found by the walk, not the declared TRIAL_SETTINGS)
+    read = set().union(
+        *(protocol_reads(fn, "protocol", Protocol) for fn in SHOULDER_TASKS.values())
+    )
+    key = set(shoulder.key_settings("task"))
+    assert key == read
+    assert "statistics" not in key and "protocol" not in key  # description, alpha
 
 
 # --- the walk itself ---------------------------------------------------------------------------

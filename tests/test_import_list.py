@@ -71,15 +71,6 @@ def test_write_map_never_replaces_a_file_unasked(source, tmp_path, capsys):
     assert load_map(mapfile)["format"] == "c3d"
 
 
-def test_list_of_a_format_without_describe_is_one_line(source, monkeypatch, capsys):
-    import pipeline.importers.c3d as module
-
-    monkeypatch.delattr(module, "describe")
-    assert main(["import", str(source), "--list"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["exocompat import: error: --list is not available for c3d yet"]
-
-
 def test_list_of_a_cut_file_is_one_line(source, capsys):
     source.write_bytes(source.read_bytes()[:3000])
     assert main(["import", str(source), "--list"]) == 1

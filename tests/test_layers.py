@@ -107,26 +107,6 @@ ALLOWED: list[tuple[str, str, str]] = [
         "pipeline.kinds",
         "expected_trials/required_topics ask the registry; callers should pass the kind's trials",
     ),
-    (
-        "pipeline.cache",
-        "pipeline",
-        "the package version for the cache key; import it from pipeline._version",
-    ),
-    (
-        "pipeline.report.builder",
-        "pipeline",
-        "the package version in the report footer; import it from pipeline._version",
-    ),
-    (
-        "pipeline.synth.cohort",
-        "pipeline",
-        "the package version in the cohort's truth; import it from pipeline._version",
-    ),
-    (
-        "pipeline.export.bids",
-        "pipeline",
-        "the package version in dataset_description.json; import it from pipeline._version",
-    ),
 ]
 
 

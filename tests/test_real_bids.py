@@ -33,6 +33,10 @@ def bids(real_data) -> Path:
     return real_data / "bids"
 
 
+#: Each dataset's task, mapped onto a task of the study's protocol (labels follow its rule).
+TASKS = {"emg_CustomBipolar": "holdWeight", "emg_TwoWristbands": "typing"}
+
+
 def _map(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "map.toml"
     path.write_text(f'[map]\nformat = "bids"\n\n[bids]\n{text}\n')
@@ -63,7 +67,7 @@ def test_real_emg_equals_mne(name, units, bids, tmp_path):
             tmp_path / "s",
             "--allow-missing",
             "--map",
-            _map(tmp_path, f'emg_units = "{units}"'),
+            _map(tmp_path, f'emg_units = "{units}"\n[bids.tasks]\n{TASKS[name]} = "mvc-TD"'),
         )
         == 0
     )
@@ -80,7 +84,8 @@ def test_real_emg_equals_mne(name, units, bids, tmp_path):
 def test_multimodal_motion_imports_and_broken_edfs_are_one_line_each(bids, tmp_path, capsys):
     mne = pytest.importorskip("mne")
     src = bids / "emg_Multimodal"
-    assert _import(src, tmp_path / "s", "--allow-missing") == 1  # two files not imported
+    tasks = _map(tmp_path, '[bids.tasks]\npullstand = "calib"')
+    assert _import(src, tmp_path / "s", "--allow-missing", "--map", tasks) == 1  # two not imported
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line]
     eeg, emg = (
@@ -92,7 +97,7 @@ def test_multimodal_motion_imports_and_broken_edfs_are_one_line_each(bids, tmp_p
     assert len(lines) == 2 and "Traceback" not in err
     with pytest.raises(ValueError):  # MNE cannot read it either: the header is one byte short
         mne.io.read_raw_edf(emg, preload=True, verbose="error")
-    rec = load_recording(tmp_path / "s/sub-01/sub-01_task-pullstand.mcap")
+    rec = load_recording(tmp_path / "s/sub-01/sub-01_task-calib.mcap")
     stem = src / "sub-01/motion/sub-01_task-pullstand_tracksys-mocap"
     table = pd.read_csv(f"{stem}_motion.tsv", sep="\t", header=None).to_numpy()
     channels = pd.read_csv(f"{stem}_channels.tsv", sep="\t")

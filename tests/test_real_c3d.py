@@ -30,6 +30,7 @@ FILE_VOLTS = {"V": 1.0, "mV": 1e-3}
 def volts(unit: str) -> float | None:
     return FILE_VOLTS.get(unit.strip())
 
+
 ezc3d = pytest.importorskip("ezc3d")
 c3d = pytest.importorskip("c3d")
 

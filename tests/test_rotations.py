@@ -142,15 +142,18 @@ def test_medoid_ignores_a_minority_of_outliers():
     assert rot.relative_angle(med, good.mean().as_quat()[[3, 0, 1, 2]]) < 0.05
 
 
-def test_interp_over_many_intervals_equals_one_slerp_per_interval():
+def test_interp_over_many_intervals_equals_the_closed_form_slerp():
     q = _random_quats(6, 7)
     t = np.array([0.0, 0.1, 0.3, 0.35, 0.9, 1.0])
     at = np.array([0.05, 0.2, 0.31, 0.34, 0.5, 0.95, 1.0])
     got = rot.quat_interp(t, q, at)
     k = np.searchsorted(t, at, side="right").clip(1, len(t) - 1) - 1
     for i, (ki, ti) in enumerate(zip(k, at, strict=True)):
-        frac = (ti - t[ki]) / (t[ki + 1] - t[ki])
-        assert rot.relative_angle(got[i], rot.quat_slerp(q[ki], q[ki + 1], frac)) < 1e-12
+        f = (ti - t[ki]) / (t[ki + 1] - t[ki])
+        a, b = q[ki], q[ki + 1] if q[ki] @ q[ki + 1] >= 0 else -q[ki + 1]  # the shorter arc
+        th = np.arccos(np.clip(a @ b, -1.0, 1.0))
+        want = (np.sin((1 - f) * th) * a + np.sin(f * th) * b) / np.sin(th)  # Shoemake 1985
+        assert abs(abs(want @ got[i]) - 1) < 1e-12
     with pytest.raises(ValueError):
         rot.quat_interp(t, q, [1.5])
 

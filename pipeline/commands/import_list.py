@@ -26,14 +26,11 @@ MODULES = {
 }
 
 
-def _describe(path: Path, fmt: str | None, what: str) -> tuple[str, list[SourceStream]]:
+def _describe(path: Path, fmt: str | None) -> tuple[str, list[SourceStream]]:
     if not path.is_file():
         raise SourceError(f"{path}: no such source file")
     fmt = fmt or detect_format(path)
-    describe = getattr(importlib.import_module(MODULES[fmt]), "describe", None)
-    if describe is None:
-        raise UsageError(f"{what} is not available for {fmt} yet")
-    return fmt, describe(path)
+    return fmt, importlib.import_module(MODULES[fmt]).describe(path)
 
 
 def _protocol(args):
@@ -52,7 +49,7 @@ def run_list(args) -> int:
         raise UsageError("give the FILE to list or to write a map for")
     if args.write_map is None:
         for path in args.files:
-            fmt, streams = _describe(path, args.format, "--list")
+            fmt, streams = _describe(path, args.format)
             print("\n".join(format_listing(str(path), fmt, streams)))
         return 0
     if len(args.files) != 1:
@@ -61,7 +58,7 @@ def run_list(args) -> int:
     target = Path(args.write_map)
     if target.exists() and not args.force:
         raise UsageError(f"{target}: exists (use --force to replace it)")
-    fmt, streams = _describe(path, args.format, "--write-map")
+    fmt, streams = _describe(path, args.format)
     proto = _protocol(args)
     aurora = proto.devices.aurora
     text = starting_map(

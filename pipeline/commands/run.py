@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from pipeline.progress import Progress
+from pipeline.runner.arguments import FORMATS
 from pipeline.runner.execute import CONNECT_TIMEOUT_S, Executor
 
 HELP = "run a study: sync, calibration, kinematics, EMG, statistics, tables and report"
@@ -163,9 +164,10 @@ def table_formats(text: str) -> tuple[str, ...]:
     from pipeline.errors import UsageError
 
     formats = tuple(f.strip() for f in text.split(",") if f.strip())
-    unknown = sorted(set(formats) - {"csv", "parquet"})
+    unknown = sorted(set(formats) - set(FORMATS))
     if unknown or not formats:
-        raise UsageError(f"--format {text!r}: choose from csv, parquet (e.g. csv,parquet)")
+        choices = ", ".join(FORMATS)
+        raise UsageError(f"--format {text!r}: choose from {choices} (e.g. csv,parquet)")
     if "parquet" in formats:
         from pipeline.parquet import require_pyarrow
 

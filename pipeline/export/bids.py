@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline import __version__
+from pipeline._version import __version__
 from pipeline.atomic import atomic_path, write_bytes, write_text
 from pipeline.cache import file_sha256
 from pipeline.errors import ExocompatError, UsageError
@@ -232,9 +232,6 @@ def _motion_sidecar(names: TrialNames, base: Stream, desc: dict, channels: pd.Da
     return sidecar
 
 
-MOTION_DEVICES = {"aurora": "/aurora/", "robot": "/robot/joints"}
-
-
 def _motion_streams(rec: Recording) -> dict[str, list[Stream]]:
     """Tracking system -> its streams with samples (the Aurora sensors, the robot encoders)."""
     groups = {
@@ -410,8 +407,8 @@ def _write_other_streams(root: Path, names: TrialNames, rec: Recording, manifest
 # ---------------------------------------------------------------------------------------------
 # Events
 
-#: The device clock of each recording that can carry events, and the stream it starts with.
-EVENT_CLOCKS = {"robot": "robot", "emg": "emg"}
+#: The recordings that can carry events; each is named by the device whose clock it runs on.
+EVENT_CLOCKS = ("robot", "emg")
 
 
 def _events(rec: Recording, trial: TrialId, cycles: pd.DataFrame | None) -> pd.DataFrame:
@@ -470,17 +467,17 @@ def _write_events(root: Path, names: TrialNames, events: pd.DataFrame, data: dic
     data: device -> (data file relative to the subject folder, its first sample time (s)).
     """
     written = []
-    for device, clock in EVENT_CLOCKS.items():
-        if device not in data:
+    for clock in EVENT_CLOCKS:
+        if clock not in data:
             continue
-        mine = recording_events(events, clock, data[device][1])
+        mine = recording_events(events, clock, data[clock][1])
         if not len(mine):
             continue
-        stem = re.sub(r"_(motion\.tsv|emg\.edf)$", "", data[device][0])
+        stem = re.sub(r"_(motion\.tsv|emg\.edf)$", "", data[clock][0])
         rel = f"{names.subject}/{stem}_events.tsv"
         _write_tsv(root / rel, mine)
         written.append(rel)
-        if device == "robot" and (mine["trial_type"] == "sync_trigger_robot").any():
+        if clock == "robot" and (mine["trial_type"] == "sync_trigger_robot").any():
             manifest["/robot/trigger"] = {"events": rel, "trial_type": "sync_trigger_robot"}
     return written
 

@@ -34,7 +34,7 @@ import pandas as pd
 from pipeline.errors import ExocompatError
 from pipeline.importers.common import Part, SourceError, Topic, source_error, write_trial
 from pipeline.importers.trial import add_subject, study_protocol, trial_path
-from pipeline.layout import TrialId, required_topics
+from pipeline.layout import TrialId, check_inside, required_topics, trial_problems
 from pipeline.units import LENGTH_TO_M
 
 #: Gain to V of an EDF physical dimension, as MNE applies it (other units keep gain 1).
@@ -440,10 +440,18 @@ def import_foreign_dataset(
                 parts.append(read_events(events))
             except ExocompatError as exc:
                 say(str(exc), False)
-        out = trial_path(study, trial, run)
-        if study.resolve() not in out.resolve().parents:
+        problems = trial_problems(protocol, trial, run)  # the rule of every other entry
+        if problems:
             for path, _ in items:
-                say(f"{path}: its trial labels lead outside the study folder", False)
+                rules = "; ".join(f"{k}: {rule}" for k, rule in problems.items())
+                say(f"{path}: its trial labels break the label rule ({rules})", False)
+            continue
+        out = trial_path(study, trial, run)
+        try:
+            check_inside(study, out)
+        except ExocompatError as exc:
+            for path, _ in items:
+                say(f"{path}: {exc}", False)
             continue
         info = {
             "subject": trial.subject,

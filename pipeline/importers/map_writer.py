@@ -18,18 +18,13 @@ count, and sets what can be read from the file; the user edits it and passes it 
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Sequence
 
 from pipeline.importers.common import DEFAULT_MAPS, MAPS_DIR
 from pipeline.importers.listing import SourceChannel, SourceStream, format_listing
+from pipeline.toml_write import string as _q
 from pipeline.units import VOLT_SCALE
-
-
-def _q(text: str) -> str:
-    """``text`` as a TOML basic string (JSON's escapes are TOML's)."""
-    return json.dumps(text, ensure_ascii=False)
 
 
 def _clean(text: str) -> str:

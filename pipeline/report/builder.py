@@ -25,7 +25,7 @@ from typing import ClassVar
 import jinja2
 from markupsafe import Markup
 
-from pipeline import __version__ as _pkg_version
+from pipeline._version import __version__ as _pkg_version
 from pipeline.atomic import write_bytes, write_text
 from pipeline.report.figure_output import (
     FigurePool,

@@ -425,8 +425,20 @@ def iter_dask(
             yield subject, results
 
 
-def map_dask(scheduler: str, fn: Callable[[Any], Any], items: Sequence[Any]) -> list:
+def map_dask(
+    scheduler: str,
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    *,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    log_file: Path | None = None,
+    on_note: Callable[[str], None] | None = None,
+) -> list:
     """``[fn(item) for item in items]`` on the workers of the cluster at ``scheduler``, in the
-    items' order (the cohort step's parts, ``execute.map_on``)."""
-    with _connected(scheduler, 0, RETRIES) as client:
+    items' order (the cohort step's parts, ``execute.map_on``); the connection and the logs
+    follow the run's settings, as in ``iter_dask``."""
+    with (
+        _logs_to_file(log_file, on_note or (lambda line: None)),
+        _connected(scheduler, 0, RETRIES, connect_timeout_s) as client,
+    ):
         return client.gather(client.map(fn, list(items), pure=False))

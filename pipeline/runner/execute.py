@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,9 +110,18 @@ def map_on(executor: Executor, fn: Callable[[Any], Any], items: Sequence[Any]) -
     if executor.name == "dask" and executor.scheduler is not None and len(items) > 1:
         from pipeline.runner.dask_executor import map_dask
 
-        return map_dask(executor.scheduler, fn, items)
+        return map_dask(
+            executor.scheduler,
+            fn,
+            items,
+            connect_timeout_s=executor.connect_timeout_s,
+            log_file=executor.log_file,
+        )
     workers = min(executor.workers or executor.jobs, len(items))
     if workers <= 1:
         return [fn(item) for item in items]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(fn, items))
+    try:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(fn, items))
+    except BrokenProcessPool:  # a worker was killed (OOM, kill -9): the parts are pure, redo here
+        return [fn(item) for item in items]

@@ -108,80 +108,69 @@ def run_study(
     )  # fmt: skip
     study, protocol, kind, out_dir = open_study(study_root, out_dir, representative)
     with out_lock(out_dir):  # one run at a time into OUT, --subjects runs included
-        return _run_locked(
-            study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
-            command, formats, executor, subjects, stats,
-        )  # fmt: skip
-
-
-def _run_locked(
-    study, protocol, kind, out_dir, jobs, use_cache, progress, report, representative,
-    command, formats, executor, subjects, stats,
-) -> RunResult:  # fmt: skip
-    """``run_study`` once OUT is locked (the arguments as there, the study opened)."""
-    if executor is not None:
-        prepare(executor, [kind.plan.__module__])  # while the recordings are hashed
-    progress = progress or Progress(quiet=True)
-    disc = discover_trials(study.root, protocol, study.subjects)
-    study_qc = discovery_rows(study, protocol, disc)
-    file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
-    cache_root = out_dir / "cache" if use_cache else None
-    # --subjects: the other subjects' parts come from earlier runs into this OUT, if any.
-    part_cache = Cache(cache_root, protocol.sha256)
-    trial_sha256 = trial_sha256_by_subject(disc, file_hashes)
-    sel = select(part_cache, study.subjects, subjects, trial_sha256)
-    study_qc = [row for row in study_qc if row["subject"] not in sel.absent]
-    cohort = not sel.absent or stats
-    report = report and cohort
-    inputs, options = _manifest_key(
-        study, protocol, file_hashes, study_qc, report, representative, formats
-    )
-    if sel.absent or stats:
-        options.update(subjects=sel.present, stats=stats)
-    study = replace(study, subjects=tuple(sel.present))
-    if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
-        n = len(file_hashes)
-        return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
-    manifest.remove(out_dir)
-    jobs = max(1, jobs or _default_jobs())
-    executor = replace(executor or Executor(), jobs=jobs, log_file=out_dir / "dask.log")
-    planned = replace(study, subjects=tuple(sel.selected))
-    tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
-    done = execute(kind, tasks, executor, progress, sel, part_cache, trial_sha256, out_dir)
-    tables, texts = done.tables(study_qc, part_cache)
-    hashes = {**done.sha256, **{n: _sha256(t) for n, t in texts.items()}}
-    started = start_report(kind, report, jobs, tables, protocol, study, representative)
-    if cohort:  # a report implies the cohort step (report = report and cohort)
-        tables = cohort_step(
-            kind, tables, hashes, protocol, study, cache_root, progress, started, executor
+        if executor is not None:
+            prepare(executor, [kind.plan.__module__])  # while the recordings are hashed
+        progress = progress or Progress(quiet=True)
+        disc = discover_trials(study.root, protocol, study.subjects)
+        study_qc = discovery_rows(study, protocol, disc)
+        file_hashes = {str(p): _trial_sha256(p) for _, p in sorted(disc.found.items())}
+        cache_root = out_dir / "cache" if use_cache else None
+        # --subjects: the other subjects' parts come from earlier runs into this OUT, if any.
+        part_cache = Cache(cache_root, protocol.sha256)
+        trial_sha256 = trial_sha256_by_subject(disc, file_hashes)
+        sel = select(part_cache, study.subjects, subjects, trial_sha256)
+        study_qc = [row for row in study_qc if row["subject"] not in sel.absent]
+        cohort = not sel.absent or stats
+        report = report and cohort
+        inputs, options = _manifest_key(
+            study, protocol, file_hashes, study_qc, report, representative, formats
         )
-    wide = wide_tables(tables)
-    tables.update({name: table for name, (table, _) in wide.items()})
-    units = {n: u for n, (_, u) in wide.items()}
-    write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))
-    hashes.update({n: _sha256(t) for n, t in texts.items()})  # with the cohort's tables
-    write_errors_log(out_dir, done.tracebacks)
-    if not cohort:
-        remove_stale_outputs(out_dir, written_files(out_dir, tables, formats, False))
-        progress.note(
-            f"{len(sel.present)} of {len(sel.present) + len(sel.absent)} subjects in {out_dir}: "
-            "the cohort statistics and report follow when all are there (or with --stats)"
+        if sel.absent or stats:
+            options.update(subjects=sel.present, stats=stats)
+        study = replace(study, subjects=tuple(sel.present))
+        if use_cache and (previous := _previous_run(out_dir, inputs, options)) is not None:
+            n = len(file_hashes)
+            return RunResult(study, protocol, previous, dict(sorted(file_hashes.items())), n, 0)
+        manifest.remove(out_dir)
+        jobs = max(1, jobs or _default_jobs())
+        executor = replace(executor or Executor(), jobs=jobs, log_file=out_dir / "dask.log")
+        planned = replace(study, subjects=tuple(sel.selected))
+        tasks = plan_study(kind, planned, protocol, disc, file_hashes, cache_root)
+        done = execute(kind, tasks, executor, progress, sel, part_cache, trial_sha256, out_dir)
+        tables, texts = done.tables(study_qc, part_cache)
+        hashes = {**done.sha256, **{n: _sha256(t) for n, t in texts.items()}}
+        started = start_report(kind, report, jobs, tables, protocol, study, representative)
+        if cohort:  # a report implies the cohort step (report = report and cohort)
+            tables = cohort_step(
+                kind, tables, hashes, protocol, study, cache_root, progress, started, executor
+            )
+        wide = wide_tables(tables)
+        tables.update({name: table for name, (table, _) in wide.items()})
+        units = {n: u for n, (_, u) in wide.items()}
+        write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))
+        hashes.update({n: _sha256(t) for n, t in texts.items()})  # with the cohort's tables
+        write_errors_log(out_dir, done.tracebacks)
+        if not cohort:
+            remove_stale_outputs(out_dir, written_files(out_dir, tables, formats, False))
+            progress.note(
+                f"{len(sel.present)} of {len(sel.present) + len(sel.absent)} subjects in {out_dir}: "
+                "the cohort statistics and report follow when all are there (or with --stats)"
+            )
+        result = RunResult(
+            study=study,
+            protocol=protocol,
+            tables=tables,
+            input_sha256=dict(sorted(file_hashes.items())),
+            cache_hits=done.cache_hits,
+            cache_misses=done.cache_misses,
         )
-    result = RunResult(
-        study=study,
-        protocol=protocol,
-        tables=tables,
-        input_sha256=dict(sorted(file_hashes.items())),
-        cache_hits=done.cache_hits,
-        cache_misses=done.cache_misses,
-    )
-    if report:
-        options_ = ReportInputs(
-            result, representative, command, use_cache, jobs, started, table_sha256=hashes
-        )
-        report_step(kind, result, out_dir, options_, progress)
-    manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
-    return result
+        if report:
+            options_ = ReportInputs(
+                result, representative, command, use_cache, jobs, started, table_sha256=hashes
+            )
+            report_step(kind, result, out_dir, options_, progress)
+        manifest.write(out_dir, inputs, options, written_files(out_dir, tables, formats, report))
+        return result
 
 
 def open_study(
@@ -350,15 +339,15 @@ def cohort_step(
     study: Study,
     cache_root: Path | None,
     progress: Progress,
-    started=None,
-    executor: Executor | None = None,
+    started,
+    executor: Executor,
 ) -> dict[str, pd.DataFrame]:
     """The tables with the kind's cohort tables added and its qc rows in qc.csv.
 
     Each cached part of the step depends only on the CSV text of the tables it names (``hashes``:
     name -> sha256 of that text) and the protocol, so a rerun whose inputs did not change reuses it. ``started``: the report begun
     early, told about the tables after each part. ``executor``: whose workers run the step's
-    independent parts (``CohortInputs.map``; None, or a report started: this process).
+    independent parts (``CohortInputs.map``; with a report started: this process).
     """
     cache = Cache(cache_root, protocol.sha256)
 
@@ -369,10 +358,8 @@ def cohort_step(
     ready = started.update if started is not None else (lambda tables: None)
     # While a started report draws its figures on the cores, SPM in this process (as before)
     # cost 5.6 s less CPU than in a pool beside them (two interleaved pairs, docs/scale.md).
-    spread = started is None and executor is not None
-    inputs = CohortInputs(
-        study.root, cached, ready, partial(map_on, executor if spread else Executor())
-    )
+    spread = [partial(map_on, executor)] if started is None else []  # else CohortInputs' own
+    inputs = CohortInputs(study.root, cached, ready, *spread)
     new, qc = kind.cohort(tables, protocol, inputs)
     progress.advance("statistics")
     progress.finish()

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import __version__, toml_write
+from pipeline import toml_write
+from pipeline._version import __version__
 from pipeline.atomic import write_csv, write_text
 from pipeline.errors import UsageError
 from pipeline.labels import subject_problem

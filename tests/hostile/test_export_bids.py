@@ -307,7 +307,7 @@ CASES = [
          after=_nothing_imported),
     Case("bids-in-foreign-escape", "BIDS import", "a map whose subject template is ../../x",
          _foreign_import("--map", "{out}/map.toml"), 1,
-         "its trial labels lead outside the study folder", setup=_foreign(template="../../x"),
+         "its trial labels break the label rule", setup=_foreign(template="../../x"),
          after=_nothing_imported),
     Case("bids-in-rerun", "BIDS import", "a rerun after a failed import into the same STUDY",
          _import, 0, "recording(s) written into", setup=_failed_then_fixed),
