@@ -809,6 +809,13 @@ def _task_kinematics(path, protocol, calib, gh, tracker: _Tracker, clocks: _Cloc
     return means, bounds, keep, p_gh
 
 
+def robot_cor(model, column, protocol: Protocol) -> np.ndarray:
+    """(n, 3) the robot's centre of rotation O_GH in O (m, eq. 5) from the passive encoders
+    the protocol names; ``column(name)`` gives a joint's (n,) samples (rad)."""
+    passive = protocol.devices.robot.passive_joints
+    return gh_point(model, np.column_stack([column(j) for j in passive]))
+
+
 def _task_cor_tracking(rows: _Rows, rec: Recording, protocol: Protocol, p_gh, trk_t, bounds, keep):
     """Robot CoR (passive encoders, eq. 5) against P_GH on the tracker samples: cor_tracking.csv
     rows and the CoR's mean cycle (trajectories.csv ``delta_cor``, from GH's first point).
@@ -818,9 +825,7 @@ def _task_cor_tracking(rows: _Rows, rec: Recording, protocol: Protocol, p_gh, tr
     """
     joints = rec.stream(protocol.devices.robot.joints_topic)
     model = cached_device_model(str(protocol.robot_model_path))
-    cor = gh_point(
-        model, np.column_stack([joints.column(j) for j in protocol.devices.robot.passive_joints])
-    )
+    cor = robot_cor(model, joints.column, protocol)
     long_gaps = cor_tracking.encoder_long_gaps(
         joints.time_s, joints.valid, joints.nominal_rate_hz, protocol.gaps.max_fill_samples
     )

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.kinematics.fk import forward_kinematics, frame_poses
+from pipeline.kinematics.fk import frame_poses
 from pipeline.kinematics.model import load_device_model, parse_device_model
 from pipeline.kinematics.urdf import (
     input_joints,
@@ -37,11 +37,15 @@ def _check(model, tmp_path, n=20, seed=0):
     rng = np.random.default_rng(seed)
     q = _random_q(model, rng, n)
     poses = frame_poses(model, q)
+    links = link_transforms(model, q)  # what the view publishes as FrameTransforms
     for k in range(n):
         robot.update_cfg(dict(zip(model.joint_names, q[k], strict=True)))
         for i, frame in enumerate(model.frames):
             got = robot.get_transform(frame, model.base_frame)
             np.testing.assert_allclose(got, poses[i][k], rtol=0, atol=1e-9, err_msg=frame)
+        for parent, child, m in links:  # each link against yourdfpy's own parent -> child
+            want = robot.get_transform(child, parent)
+            np.testing.assert_allclose(m[k], want, rtol=0, atol=1e-9, err_msg=child)
 
 
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
@@ -79,20 +83,6 @@ def test_standard_dh_and_a_scaled_joint(tmp_path):
     model = parse_device_model(STANDARD, "std-test")
     assert input_joints(model) == ("q3",)
     _check(model, tmp_path)
-
-
-@pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
-def test_link_transforms_compose_to_forward_kinematics(path):
-    model = load_device_model(path)
-    q = _random_q(model, np.random.default_rng(1), 5)
-    links = {child: (parent, m) for parent, child, m in link_transforms(model, q)}
-    t = np.broadcast_to(np.eye(4), (5, 4, 4))
-    frame = model.end_frame
-    while frame != model.base_frame:
-        parent, m = links[frame]
-        t = m @ t
-        frame = parent
-    np.testing.assert_allclose(t, forward_kinematics(model, q), rtol=0, atol=1e-12)
 
 
 def test_rpy_round_trip_at_and_near_gimbal_lock():

@@ -15,9 +15,10 @@ from pipeline import analysis
 from pipeline.cli import main
 from pipeline.kinematics.fk import forward_kinematics
 from pipeline.kinematics.model import cached_device_model
-from pipeline.kinematics.passive import PASSIVE_JOINTS, gh_point
+from pipeline.kinematics.passive import gh_point
 from pipeline.layout import TrialId
 from pipeline.protocol import load_protocol
+from pipeline.stages import cor_tracking
 from pipeline.view import channels as ch
 from pipeline.view.chain import pose_in, read_transforms
 
@@ -174,8 +175,9 @@ def test_link_tip_and_cor_equal_the_device_model(view_file, reference):
     tip = np.array([pose_in(frames[times[k]], model.end_frame, "O", _rotation) for k in pick])
     np.testing.assert_allclose(tip, forward_kinematics(model, q[ok][pick]), rtol=0, atol=1e-9)
     cor = np.array([pose_in(frames[times[k]], ch.COR_FRAME, "O", _rotation)[:3, 3] for k in pick])
-    passive = q[ok][pick][:, [model.joint_index(j) for j in PASSIVE_JOINTS]]
-    np.testing.assert_allclose(cor, gh_point(model, passive), rtol=0, atol=1e-12)
+    # the CoR of cor_tracking.csv: the passive joints the protocol names, eq. 5
+    passive = np.column_stack([joints.column(j) for j in protocol.devices.robot.passive_joints])
+    np.testing.assert_allclose(cor, gh_point(model, passive[ok][pick]), rtol=0, atol=1e-12)
 
 
 def _plot(path: Path, topic: str) -> pd.DataFrame:
@@ -205,9 +207,15 @@ def test_plot_channels_carry_the_analysis_values(view_file, reference):
         == np.isfinite(p[(t >= series.bounds_s[0]) & (t < series.bounds_s[-1])]).all(1).sum()
     )
     err = _plot(view_file, ch.TOPIC_COR_ERROR)
-    np.testing.assert_allclose(
-        err["norm_mm"], np.linalg.norm(err[["x_mm", "y_mm", "z_mm"]].to_numpy(), axis=1)
-    )
+    model = cached_device_model(str(protocol.robot_model_path))
+    j = series.joints
+    passive = np.column_stack([j.column(name) for name in protocol.devices.robot.passive_joints])
+    cor = cor_tracking.cor_on_samples(j.time_s, gh_point(model, passive), j.valid, t)
+    rows = np.searchsorted(t, err["t_s"].to_numpy())
+    np.testing.assert_allclose(t[rows], err["t_s"], rtol=0, atol=1e-9)
+    want_mm = (cor[rows] - p[rows]) * 1e3  # the CoR on the tracker samples minus P_GH
+    np.testing.assert_allclose(err[["x_mm", "y_mm", "z_mm"]], want_mm, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(err["norm_mm"], np.linalg.norm(want_mm, axis=1), atol=1e-9)
     emg = _plot(view_file, ch.TOPIC_EMG)
     assert set(emg.columns) == {"t_s", *protocol.devices.emg.muscles}
     assert emg["t_s"].diff().median() == pytest.approx(0.01, rel=1e-4)  # 1 kHz EMG shown at 100 Hz

@@ -36,7 +36,7 @@ from pipeline.stages.emg_cycles import normalise_to_mvc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.view import channels as ch
 from pipeline.view.publish import ViewChannels
-from pipeline.view.series import EMG_VIEW_RATE_HZ, cor_on_robot_samples
+from pipeline.view.series import EMG_VIEW_RATE_HZ
 
 #: EMG seconds the live envelope is computed over, and how late (s) it is shown.
 EMG_WINDOW_S = 3.0
@@ -200,12 +200,12 @@ class LiveView:
     def _robot(self, block, wall_s: float) -> None:
         q = self._q(block)
         t_wall = self._wall("robot", block.time_s, wall_s)
-        cor = cor_on_robot_samples(self.model, q)
+        names = self.channels[block.topic]
+        cor = analysis.robot_cor(self.model, lambda j: block.data[:, names.index(j)], self.p)
         self.buffers.setdefault("cor", _Buffer(5.0)).add(block.time_s, cor)
         self._cor_error()
         t_ns = self._ns(t_wall)
         self.view.robot_frames(self.model, t_ns, q, cor)
-        names = self.channels[block.topic]
         enc = {
             s: block.data[:, names.index(c)]
             for s, c in zip(

@@ -1,7 +1,8 @@
 """What a view of one task trial shows, on the trial's reference clock: the analysis' own series.
 
 Everything comes from the pipeline's stages as the study runs them (``analysis.task_series``,
-``emg_envelope``, ``normalise_to_mvc``, ``passive.gh_point``, ``cor_tracking.cor_on_samples``):
+``analysis.robot_cor``, the analysis' EMG envelope, ``normalise_to_mvc``,
+``cor_tracking.cor_on_samples``):
 the view draws what the analysis used, and computes nothing of its own but differences for the
 Plot panel.
 """
@@ -14,14 +15,12 @@ import numpy as np
 
 from pipeline import analysis
 from pipeline.kinematics.model import DeviceModel, cached_device_model
-from pipeline.kinematics.passive import PASSIVE_JOINTS, gh_point
 from pipeline.layout import TrialId
 from pipeline.protocol import Protocol
 from pipeline.recording.types import Recording
 from pipeline.stages import cor_tracking
 from pipeline.stages.calibrate import TrackerCalibration
 from pipeline.stages.emg_cycles import normalise_to_mvc
-from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.ghfit import SphereFit
 
 #: Highest rate (Hz) at which the EMG envelopes are published: the envelope is a moving average
@@ -76,11 +75,6 @@ def joint_matrix(model: DeviceModel, joints) -> np.ndarray:
     return np.column_stack([joints.column(name) for name in model.joint_names])
 
 
-def cor_on_robot_samples(model: DeviceModel, q: np.ndarray) -> np.ndarray:
-    """(n, 3) O_GH in O (m) from the passive encoders, as the CoR-tracking analysis computes it."""
-    return gh_point(model, q[:, [model.joint_index(j) for j in PASSIVE_JOINTS]])
-
-
 def delta_from_cycle_start(t: np.ndarray, p: np.ndarray, bounds_s: np.ndarray) -> np.ndarray:
     """(m, 3) ``p(t) - p(start of the cycle holding t)``, NaN outside the cycles.
 
@@ -119,7 +113,7 @@ def view_series(
     if s.joints is not None:
         model = cached_device_model(str(protocol.robot_model_path))
         robot_t, q = s.joints.time_s, joint_matrix(model, s.joints)
-        cor = cor_on_robot_samples(model, q)
+        cor = analysis.robot_cor(model, s.joints.column, protocol)
         cor_s = cor_tracking.cor_on_samples(robot_t, cor, s.joints.valid, s.tracker_t)
         cor_err = cor_s - s.p_gh_m
         trig = rec.stream(r.trigger_topic)
@@ -127,9 +121,7 @@ def view_series(
     else:
         dig = rec.stream(protocol.devices.emg.digital_topic)  # on the EMG clock = reference
         trig_t, trig_level = level_changes(s.emg_t, dig.data[:, 0])
-    env = emg_envelope(
-        s.emg.time_s, s.emg.data, s.emg.nominal_rate_hz, protocol.emg, s.emg.gaps, s.emg.valid
-    )
+    env = analysis._envelope(s.emg, protocol)
     step = max(1, int(np.ceil(s.emg.nominal_rate_hz / EMG_VIEW_RATE_HZ)))
     emg_pct = {}
     for i, muscle in enumerate(s.emg.channels):
