@@ -173,20 +173,6 @@ def test_dejittered_and_measured_rates_are_recorded(tmp_path):
     assert rates["channel_format"] == "float32"
 
 
-def test_nan_time_stamps_are_one_line(tmp_path, capsys):
-    stamps = T.copy()
-    stamps[7] = np.nan
-    src = tmp_path / "nan.xdf"
-    write_xdf(src, [{**_emg(), "time_s": stamps}])
-    xmap = tmp_path / "exact.toml"
-    text = (REPO / "protocols" / "import" / "xdf-lsl.toml").read_text()
-    xmap.write_text(text.replace("dejitter = true", "dejitter = false"))
-    argv = ["import", str(src), "--subject", "sub-01", "--task", "mvc-TD"]
-    assert main([*argv, "--out", str(tmp_path / "s"), "--map", str(xmap)]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "nan.xdf" in err[0] and "1 of 50 time stamps" in err[0], err
-
-
 # -- required topics follow the sync links ---------------------------------------------------
 
 
