@@ -16,9 +16,11 @@ from pipeline.stages.emg_qc import (
     channel_qc,
     check_gaps,
     check_peak_vs_mvc,
+    fast_band_power_ratio,
     is_usable,
     qc_record,
-    welch_density,
+    settled,
+    welch_power,
 )
 
 REFERENCE = load_protocol("nesm-gamma")
@@ -121,21 +123,90 @@ def test_band_power_ratio_of_pure_tone_and_gaps():
     assert np.isnan(band_power_ratio(tone, valid, FS, 50.0, 1.0, (20.0, 450.0), 1.0))
 
 
-def scipy_welch_density(x, rate_hz, nper):
-    """The spectrum of one valid run as the mains check computed it before issue 30."""
-    return welch(x, fs=rate_hz, nperseg=nper)[1]
-
-
 @pytest.mark.parametrize(
     ("n", "rate_hz", "nper"),
     [(10_000, 1000.0, 1000), (9_700, 1926.0, 1926), (8_001, 2000.0, 2000), (3_000, 1000.0, 333),
-     (40_000, 1000.0, 1000)],  # 79 segments: three blocks of WELCH_BLOCK_BYTES
+     (40_000, 1000.0, 1000)],  # 79 segments: two blocks of WELCH_BLOCK_BYTES
 )  # fmt: skip
-def test_welch_density_is_scipy_welch(n, rate_hz, nper):
+def test_welch_power_is_scipy_welch(n, rate_hz, nper):
+    """Scaled as welch scales it, the per-bin power is welch's density: every bin when the
+    segments' means are removed, every bin from 2 on when they are not."""
     x = np.random.default_rng(n).standard_normal(n) * 1e-4 + 1e-3  # with an electrode offset
-    ours = welch_density(x, rate_hz, nper)
-    assert ours.shape == (nper // 2 + 1,)
-    np.testing.assert_allclose(ours, welch(x, fs=rate_hz, nperseg=nper)[1], rtol=1e-12, atol=0)
+    theirs = welch(x, fs=rate_hz, nperseg=nper)[1]
+    k = np.arange(nper // 2 + 1)
+    one_sided = np.where((k > 0) & (2 * k != nper), 2.0, 1.0)
+    scale = one_sided / (rate_hz * float(emg_qc._hann(nper) @ emg_qc._hann(nper)) * n)
+    for detrend, first in ((True, 0), (False, 2)):
+        ours = welch_power(x, [(0, n)], nper, detrend) * scale
+        np.testing.assert_allclose(ours[first:], theirs[first:], rtol=1e-11, atol=0)
+    assert not np.isclose(welch_power(x, [(0, n)], nper, False)[0] * scale[0], theirs[0])
+
+
+def hostile_signals(count: int):
+    """(x, valid, rate_hz, band_hz, segment_s, half_width_hz) of signals with offsets up to 1e5
+    times their noise, drifts, float32, dropped stretches, several rates and bands."""
+    rng = np.random.default_rng(7)
+    for _ in range(count):
+        rate_hz = float(rng.choice([1000.0, 1926.0, 2000.0]))
+        n = int(rng.integers(1500, 12_000))
+        t = np.arange(n) / rate_hz
+        x = (
+            rng.standard_normal(n) * 10 ** rng.uniform(-6, -3)
+            + rng.choice([0, 1]) * 10 ** rng.uniform(-5, -1)
+            + 10 ** rng.uniform(-7, -3) * np.sin(2 * np.pi * rng.uniform(45, 55) * t)
+            + rng.choice([0, 1]) * 10 ** rng.uniform(-6, -2) * t
+        )
+        x = x.astype(np.float32) if rng.random() < 0.5 else x
+        valid = np.ones(n, bool)
+        for _ in range(rng.integers(0, 4)):
+            a = rng.integers(0, n)
+            valid[a : a + rng.integers(1, 300)] = False
+        band_hz = (float(rng.choice([0.0, 1.0, 20.0])), float(rng.choice([450.0, 1000.0])))
+        segment_s = float(rng.choice([1.0, 0.5, 0.333]))
+        yield x, valid, rate_hz, band_hz, segment_s, float(rng.choice([0.0, 1.0, 2.5]))
+
+
+def test_fast_ratio_within_its_bound_of_scipy_welch():
+    """On 150 hostile signals the fast ratio lies within its error bound of welch's (with room
+    to spare: measured at most 1e-3 of the bound), and is NaN exactly where welch's is."""
+    worst = 0.0
+    for x, valid, rate_hz, band_hz, segment_s, half_width_hz in hostile_signals(150):
+        args = (valid, rate_hz, 50.0, half_width_hz, band_hz, segment_s)
+        theirs = band_power_ratio(x, *args)
+        ours, bound = fast_band_power_ratio(x, *args)
+        assert np.isnan(ours) == np.isnan(theirs)
+        if np.isfinite(theirs):
+            assert abs(ours - theirs) <= bound
+            worst = max(worst, abs(ours - theirs) / bound if bound else 0.0)
+    assert worst < 0.1
+
+
+def test_settled_leaves_the_limit_and_the_printed_digit_to_welch():
+    assert settled(0.05, 1e-12, 0.1) and settled(0.2, 1e-12, 0.1)
+    assert not settled(0.1 + 1e-13, 1e-13, 0.1)  # the decision could go either way
+    assert not settled(0.12350000000001, 1e-13, 0.1)  # prints 12.4 %, or 12.3 % if 1e-13 less
+    assert settled(0.12349, 1e-13, 0.1) and settled(0.12351, 1e-13, 0.1)
+    assert not settled(0.3, float("inf"), 0.1)
+    assert settled(float("nan"), 0.0, 0.1) and not settled(float("nan"), float("inf"), 0.1)
+
+
+def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
+    t, x = clean_emg(duration_s=3.0)
+    valid = np.ones(t.size, bool)
+    args = (FS, 50.0, QC.mains_half_width_hz, EMG.bandpass_hz, QC.welch_segment_s)
+    theirs = band_power_ratio(x, valid, *args)
+    for ratio, bound in ((0.1235, 1e-12), (0.3, float("inf"))):
+        monkeypatch.setattr(emg_qc, "fast_band_power_ratio", lambda *a, r=(ratio, bound): r)
+        assert emg_qc.mains_ratio(x, valid, 0.1, *args) == theirs
+    monkeypatch.setattr(emg_qc, "fast_band_power_ratio", lambda *a: (0.3, 1e-12))
+    assert emg_qc.mains_ratio(x, valid, 0.1, *args) == 0.3
+
+
+def welch_rows(monkeypatch):
+    """Make check_mains take welch's ratios (the check before issue 30) for its rows."""
+    monkeypatch.setattr(
+        emg_qc, "fast_band_power_ratio", lambda *a: (band_power_ratio(*a), float("inf"))
+    )
 
 
 def limit_amplitude(x, tone, ratio_of) -> float:
@@ -178,7 +249,7 @@ def test_mains_decisions_near_the_limit_equal_scipy_welch(monkeypatch):
         for factor in np.linspace(0.9, 1.1, 9):  # the ratio goes about as a²
             signals += [(x + factor * a * tone, v) for v in (whole, gap)]
     ours = [check_mains_of(y, v) for y, v in signals]
-    monkeypatch.setattr(emg_qc, "welch_density", scipy_welch_density)
+    welch_rows(monkeypatch)
     assert [check_mains_of(y, v) for y, v in signals] == ours
     for code in ("emg-mains", "emg-mains-residual"):  # the grid straddles both limits
         flagged = [any(r["code"] == code for r in recs) for recs in ours]

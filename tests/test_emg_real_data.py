@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.ndimage import uniform_filter1d
-from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt, welch
+from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt
 
 from pipeline.protocol import load_protocol
 from pipeline.stages import emg_qc
@@ -174,25 +174,26 @@ def real_channels():
 
 
 def test_mains_check_equals_scipy_welch_on_real_channels(monkeypatch):
-    """The mains check's rows and ratios (raw and filtered) on every recorded channel equal
-    those from scipy's welch per valid run, the check's route before issue 30."""
+    """The mains check's rows on every recorded channel equal those from scipy's welch per
+    valid run (the check's route before issue 30), and its fast ratios (raw and filtered) lie
+    within their bounds of welch's, the bounds far inside the printed digit."""
     checked = []
     for name, rate_hz, raw in real_channels():
         out = emg_envelope(np.arange(raw.size) / rate_hz, raw, rate_hz, SETTINGS)
         args = (out.valid, rate_hz, 50.0, QC.mains_half_width_hz, SETTINGS.bandpass_hz)
-        ratios = [band_power_ratio(y, *args, QC.welch_segment_s) for y in (raw, out.filtered[:, 0])]
+        for y in (raw, out.filtered[:, 0]):
+            ours, bound = emg_qc.fast_band_power_ratio(y, *args, QC.welch_segment_s)
+            theirs = band_power_ratio(y, *args, QC.welch_segment_s)
+            assert abs(ours - theirs) <= bound < 1e-9, name
         rows = emg_qc.check_mains(
             raw, out.filtered[:, 0], out.valid, rate_hz, name, 50.0, SETTINGS.bandpass_hz, QC
         )
-        checked.append((name, rate_hz, raw, out, ratios, rows))
+        checked.append((name, rate_hz, raw, out, rows))
     monkeypatch.setattr(
-        emg_qc, "welch_density", lambda x, rate_hz, nper: welch(x, fs=rate_hz, nperseg=nper)[1]
+        emg_qc, "fast_band_power_ratio", lambda *a: (band_power_ratio(*a), float("inf"))
     )
     assert len(checked) == 15  # 13 recorded pyomeca channels, the biceps, the bursts
-    for name, rate_hz, raw, out, ratios, rows in checked:
-        args = (out.valid, rate_hz, 50.0, QC.mains_half_width_hz, SETTINGS.bandpass_hz)
-        theirs = [band_power_ratio(y, *args, QC.welch_segment_s) for y in (raw, out.filtered[:, 0])]
-        np.testing.assert_allclose(ratios, theirs, rtol=1e-12, err_msg=name)
+    for name, rate_hz, raw, out, rows in checked:
         assert rows == emg_qc.check_mains(
             raw, out.filtered[:, 0], out.valid, rate_hz, name, 50.0, SETTINGS.bandpass_hz, QC
         ), name

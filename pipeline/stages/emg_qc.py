@@ -18,7 +18,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.fft import rfft, rfftfreq
-from scipy.signal import get_window
+from scipy.signal import get_window, welch
 
 from pipeline.protocol_keys import about
 from pipeline.stages.emg_segments import as_gap_array, true_runs
@@ -153,35 +153,17 @@ def _hann(nper: int) -> np.ndarray:
     return w
 
 
-#: Bytes of segments transformed at a time: a block and its spectrum stay in the CPU's cache
-#: (the whole minute at once, 1 MB each, took 2.5 times as long).
-WELCH_BLOCK_BYTES = 1 << 18
+def _long_runs(x: np.ndarray, valid: np.ndarray, nper: int) -> list:
+    """``[start, stop)`` pairs of the runs of valid, finite samples at least ``nper`` long."""
+    usable = np.asarray(valid, dtype=bool) & np.isfinite(x)
+    runs = [(0, x.size)] if usable.all() else true_runs(usable).tolist()
+    return [(a, b) for a, b in runs if b - a >= nper]
 
 
-def welch_density(x: np.ndarray, rate_hz: float, nper: int) -> np.ndarray:
-    """``scipy.signal.welch(x, fs=rate_hz, nperseg=nper)[1]``: the same estimate, V²/Hz.
-
-    Hann window, 50 % overlap, each segment's mean removed, one-sided density, mean over the
-    segments; the bins are ``numpy.fft.rfftfreq(nper, 1 / rate_hz)``. welch reaches its FFTs
-    through its general short-time-FFT machinery (7 ms for a minute at 1 kHz here); the
-    segments as one strided view, transformed a cache-sized block at a time by one batched
-    real FFT, are the same arithmetic in a tenth to a fifth of that. ``x``: ``(n,)`` float64,
-    ``n >= nper``.
-    """
-    win = _hann(nper)
-    segments = sliding_window_view(x, nper)[:: nper - nper // 2]
-    rows = max(1, WELCH_BLOCK_BYTES // (8 * nper))
-    squares = np.zeros(2 * (nper // 2 + 1))  # re², im² per bin, summed over the segments
-    for i in range(0, len(segments), rows):
-        block = segments[i : i + rows]
-        detrended = block - block.mean(axis=1, keepdims=True)
-        detrended *= win
-        parts = rfft(detrended, axis=1, overwrite_x=True).view(np.float64)  # re, im, ...
-        squares += np.einsum("ij,ij->j", parts, parts)
-    psd = squares[0::2] + squares[1::2]
-    psd *= 1.0 / (len(segments) * rate_hz * float(win @ win))
-    psd[1 : None if nper % 2 else -1] *= 2.0  # one-sided: all but DC (and Nyquist, n even)
-    return psd
+def _band_masks(rate_hz: float, nper: int, mains_hz: float, half_width_hz: float, band_hz):
+    """(in_mains, in_band): ``(nper // 2 + 1,) bool`` masks of the one-sided Welch bins."""
+    f = rfftfreq(nper, 1.0 / rate_hz)
+    return np.abs(f - mains_hz) <= half_width_hz, (f >= band_hz[0]) & (f <= band_hz[1])
 
 
 def band_power_ratio(
@@ -196,31 +178,157 @@ def band_power_ratio(
     """Welch power in ``mains_hz ± half_width_hz`` over power in ``band_hz``, valid runs only.
 
     Each contiguous run of valid samples at least one Welch segment long is analysed separately
-    (no segment spans a gap); the spectra are averaged weighted by run length. NaN if no run is
-    long enough.
+    (no segment spans a gap) by ``scipy.signal.welch``; the spectra are averaged weighted by run
+    length. NaN if no run is long enough. This is the reference the mains check falls back to
+    (``mains_ratio``); ``fast_band_power_ratio`` is the same estimate at a twentieth of the cost.
 
     Args:
         x: ``(n,)`` signal, V. valid: ``(n,) bool``. rate_hz: Hz. band_hz: (low, high), Hz.
-        segment_s: Welch segment length, s (Hann window, 50 % overlap; ``welch_density``).
+        segment_s: Welch segment length, s (Hann window, 50 % overlap).
     """
     x = np.asarray(x, dtype=float)
     nper = int(round(segment_s * rate_hz))
     psd_sum, weight = None, 0
-    usable = np.asarray(valid, dtype=bool) & np.isfinite(x)
-    for a, b in [(0, x.size)] if usable.all() else true_runs(usable):
-        if b - a < nper:
-            continue
-        p = welch_density(x[a:b], rate_hz, nper)
+    for a, b in _long_runs(x, valid, nper):
+        p = welch(x[a:b], fs=rate_hz, nperseg=nper)[1]
         psd_sum = p * (b - a) if psd_sum is None else psd_sum + p * (b - a)
         weight += b - a
     if psd_sum is None:
         return float("nan")
     psd = psd_sum / weight
-    f = rfftfreq(nper, 1.0 / rate_hz)
-    in_mains = np.abs(f - mains_hz) <= half_width_hz
-    in_band = (f >= band_hz[0]) & (f <= band_hz[1])
+    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, band_hz)
     total = psd[in_band].sum()
     return float(psd[in_mains].sum() / total) if total > 0 else float("nan")
+
+
+#: Bytes of windowed segments transformed at a time. A block and its spectrum are reused from
+#: the allocator's free lists and stay in the CPU's cache; a minute at 1 kHz in one piece
+#: (1 MB in and out, fresh pages on every call) took up to four times as long.
+WELCH_BLOCK_BYTES = 1 << 19
+
+
+def welch_power(x: np.ndarray, runs, nper: int, detrend: bool) -> np.ndarray:
+    """Welch's averaged periodogram over ``runs``, per one-sided bin, up to a constant factor.
+
+    Each run's segments (``nper`` samples, hop ``nper - nper // 2``: scipy.signal.welch's 50 %
+    overlap) are windowed by the periodic Hann window and transformed, a block of
+    ``WELCH_BLOCK_BYTES`` at a time, by one batched real FFT; the run's ``|X[k]|²`` summed over
+    its segments is weighted by its length over its segment count, as ``band_power_ratio``
+    weights the runs' densities. Left to the caller: the factor common to every bin
+    (``1 / (rate_hz * sum(w²) * total length)``) and the one-sided doubling. ``detrend``
+    removes each segment's mean first (welch's ``detrend="constant"``); without it only bins 0
+    and 1 differ, as the Hann window's own spectrum is zero beyond bin 1 (``w = (1 - cos(2 pi n
+    / nper)) / 2``), and a float32 ``x`` is windowed without a float64 copy.
+
+    Args:
+        x: ``(n,)`` float signal. runs: ``[start, stop)`` index pairs, each ``>= nper`` long.
+        nper: segment length, samples.
+
+    Returns:
+        ``(nper // 2 + 1,)`` float64.
+    """
+    win = _hann(nper)
+    step = nper - nper // 2
+    rows = max(1, WELCH_BLOCK_BYTES // (8 * nper))
+    out = np.zeros(nper // 2 + 1)
+    for a, b in runs:
+        segments = sliding_window_view(x[a:b], nper)[::step]
+        squares = np.zeros(2 * out.size)  # re², im² per bin, summed over the run's segments
+        for i in range(0, len(segments), rows):
+            block = segments[i : i + rows]
+            if detrend:
+                block = block - block.mean(axis=1, keepdims=True, dtype=np.float64)
+            parts = rfft(block * win, axis=1, overwrite_x=True).view(np.float64)  # re, im, ...
+            squares += np.einsum("ij,ij->j", parts, parts)
+        out += (squares[0::2] + squares[1::2]) * ((b - a) / len(segments))
+    return out
+
+
+#: Relative normwise rounding error of one windowed real FFT of ``nper`` samples is at most
+#: ``FFT_ERROR_PER_STAGE * log2(nper) * eps`` (Higham, Accuracy and Stability of Numerical
+#: Algorithms, SIAM 2002, section 24.1: about 6 per radix-2 stage; 20 leaves room for
+#: pocketfft's mixed radices and the window's product).
+FFT_ERROR_PER_STAGE = 20.0
+
+
+def fast_band_power_ratio(
+    x: np.ndarray,
+    valid: np.ndarray,
+    rate_hz: float,
+    mains_hz: float,
+    half_width_hz: float,
+    band_hz,
+    segment_s: float,
+) -> tuple[float, float]:
+    """``band_power_ratio`` from ``welch_power`` (no segment means removed unless a band
+    reaches bin 0 or 1), with a bound on how far it can lie from the exact ratio.
+
+    The bound: with ``g`` the FFT's relative error (``FFT_ERROR_PER_STAGE``), ``T`` the power of
+    all bins, ``B`` of the EMG band and ``M`` of the mains band (as the FFT saw them, an
+    electrode offset included), ``|dB| <= 4 g sqrt(B T) + 2 g² T`` and the same for M (Cauchy-
+    Schwarz over the bins and the segments), plus the sums' own rounding; then ``|d ratio| <=
+    (|dM| + ratio |dB|) / (B - |dB|)``. An offset a thousand times the signal's RMS gives a
+    bound near 1e-10 at 1 kHz.
+
+    Returns:
+        (ratio, bound on its error): (NaN, 0) where ``band_power_ratio`` is NaN for want of a run
+        or of band bins; an infinite bound where the estimate cannot be trusted (no power in
+        the band, or a bound as large as the band's power).
+    """
+    x = np.asarray(x)
+    if x.dtype.kind != "f":
+        x = x.astype(float)
+    nper = int(round(segment_s * rate_hz))
+    runs = _long_runs(x, valid, nper)
+    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, band_hz)
+    if not runs or not in_band.any():
+        return float("nan"), 0.0
+    needed = np.flatnonzero(in_mains | in_band)
+    power = welch_power(x, runs, nper, detrend=bool(needed[0] < 2))
+    k = np.arange(power.size)
+    power[(k > 0) & (2 * k != nper)] *= 2.0  # one-sided: all but DC (and Nyquist, nper even)
+    total, band, mains = power.sum(), power[in_band].sum(), power[in_mains].sum()
+    if not band > 0:  # welch's detrended segments may still hold some: let it decide
+        return float("nan"), float("inf")
+    eps = np.finfo(float).eps
+    g = (FFT_ERROR_PER_STAGE * np.log2(max(nper, 2)) + 1) * eps
+    n_terms = sum((b - a) // (nper - nper // 2) + 1 for a, b in runs) + power.size
+    sums = n_terms * eps  # relative rounding of the sums of squares
+    d_band = 4 * g * np.sqrt(band * total) + 2 * g * g * total + sums * band
+    d_mains = 4 * g * np.sqrt(mains * total) + 2 * g * g * total + sums * mains
+    ratio = mains / band
+    if d_band >= band / 2:
+        return float(ratio), float("inf")
+    return float(ratio), float((d_mains + ratio * d_band) / (band - d_band))
+
+
+#: Decimals of the percentages the mains rows print.
+PERCENT_DECIMALS = 1
+
+
+def settled(ratio: float, error: float, limit: float) -> bool:
+    """True when every value within ``4 * error`` of ``ratio`` (the estimate's bound, and thrice
+    that for the reference's own rounding: welch transforms the same segments, their means
+    removed) is on the same side of ``limit`` and prints the same percentage to
+    ``PERCENT_DECIMALS``; a NaN with a zero bound is settled."""
+    if not np.isfinite(ratio):
+        return error == 0
+    if not np.isfinite(error):
+        return False
+    margin = 4 * error + 4 * np.finfo(float).eps * abs(ratio)
+    if abs(ratio - limit) <= margin:
+        return False
+    scale = 100 * 10**PERCENT_DECIMALS  # the printed digits' last place, as a ratio's units
+    rounding_edge = abs((scale * ratio) % 1.0 - 0.5)
+    return rounding_edge > scale * margin
+
+
+def mains_ratio(x: np.ndarray, valid: np.ndarray, limit: float, *args) -> float:
+    """The mains ratio of ``band_power_ratio`` (``args``: rate_hz, mains_hz, half_width_hz,
+    band_hz, segment_s), from ``fast_band_power_ratio`` unless its bound leaves the decision
+    against ``limit`` or the printed percentage open; then from ``band_power_ratio`` itself."""
+    ratio, error = fast_band_power_ratio(x, valid, *args)
+    return ratio if settled(ratio, error, limit) else band_power_ratio(x, valid, *args)
 
 
 def check_mains(
@@ -237,18 +345,19 @@ def check_mains(
 
     ``raw`` is the recorded signal, ``filtered`` the band-passed and notched one (both ``(n,)``, V).
     """
-    args = (valid, rate_hz, mains_hz, settings.mains_half_width_hz, band_hz)
-    before = band_power_ratio(raw, *args, settings.welch_segment_s)
-    after = band_power_ratio(filtered, *args, settings.welch_segment_s)
     limit = settings.mains_ratio_limit
+    args = (rate_hz, mains_hz, settings.mains_half_width_hz, band_hz, settings.welch_segment_s)
+    before = mains_ratio(raw, valid, limit, *args)
+    after = mains_ratio(filtered, valid, limit, *args)
+    d = PERCENT_DECIMALS
     out = []
     if before > limit:
         out.append(
             qc_record(
                 "info",
                 "emg-mains",
-                f"{mains_hz:g} Hz band holds {100 * before:.1f} % of the EMG-band power "
-                f"before the notch ({100 * after:.1f} % after)",
+                f"{mains_hz:g} Hz band holds {100 * before:.{d}f} % of the EMG-band power "
+                f"before the notch ({100 * after:.{d}f} % after)",
                 muscle,
             )
         )
@@ -257,7 +366,7 @@ def check_mains(
             qc_record(
                 "warning",
                 "emg-mains-residual",
-                f"{mains_hz:g} Hz band still holds {100 * after:.1f} % of the EMG-band power "
+                f"{mains_hz:g} Hz band still holds {100 * after:.{d}f} % of the EMG-band power "
                 "after the notch (mains frequency off nominal?)",
                 muscle,
             )
