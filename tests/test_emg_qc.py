@@ -167,17 +167,19 @@ def hostile_signals(count: int):
 
 
 def test_fast_ratio_within_its_bound_of_scipy_welch():
-    """On 150 hostile signals the fast ratio lies within its error bound of welch's (with room
-    to spare: measured at most 1e-3 of the bound), and is NaN exactly where welch's is."""
+    """On 150 hostile signals the fast ratio, in float64 and in float32, lies within its error
+    bound of welch's (with room to spare: measured at most 1e-3 of the bound in float64), and is
+    NaN exactly where welch's is."""
     worst = 0.0
     for x, valid, rate_hz, band_hz, segment_s, half_width_hz in hostile_signals(150):
         args = (valid, rate_hz, 50.0, half_width_hz, band_hz, segment_s)
         theirs = band_power_ratio(x, *args)
-        ours, bound = fast_band_power_ratio(x, *args)
-        assert np.isnan(ours) == np.isnan(theirs)
-        if np.isfinite(theirs):
-            assert abs(ours - theirs) <= bound
-            worst = max(worst, abs(ours - theirs) / bound if bound else 0.0)
+        for dtype in (np.float64, np.float32):
+            ours, bound = fast_band_power_ratio(x, *args, dtype=dtype)
+            assert np.isnan(ours) == np.isnan(theirs)
+            if np.isfinite(theirs):
+                assert abs(ours - theirs) <= bound
+                worst = max(worst, abs(ours - theirs) / bound if bound else 0.0)
     assert worst < 0.1
 
 
@@ -188,6 +190,7 @@ def test_settled_leaves_the_limit_and_the_printed_digit_to_welch():
     assert settled(0.12349, 1e-13, 0.1) and settled(0.12351, 1e-13, 0.1)
     assert not settled(0.3, float("inf"), 0.1)
     assert settled(float("nan"), 0.0, 0.1) and not settled(float("nan"), float("inf"), 0.1)
+    assert settled(0.12350000000001, 1e-13, 0.1, printed=False)  # only its side of the limit
 
 
 def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
@@ -205,7 +208,7 @@ def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
 def welch_rows(monkeypatch):
     """Make check_mains take welch's ratios (the check before issue 30) for its rows."""
     monkeypatch.setattr(
-        emg_qc, "fast_band_power_ratio", lambda *a: (band_power_ratio(*a), float("inf"))
+        emg_qc, "fast_band_power_ratio", lambda *a, **kw: (band_power_ratio(*a), float("inf"))
     )
 
 

@@ -190,7 +190,7 @@ def test_mains_check_equals_scipy_welch_on_real_channels(monkeypatch):
         )
         checked.append((name, rate_hz, raw, out, rows))
     monkeypatch.setattr(
-        emg_qc, "fast_band_power_ratio", lambda *a: (band_power_ratio(*a), float("inf"))
+        emg_qc, "fast_band_power_ratio", lambda *a, **kw: (band_power_ratio(*a), float("inf"))
     )
     assert len(checked) == 15  # 13 recorded pyomeca channels, the biceps, the bursts
     for name, rate_hz, raw, out, rows in checked:

@@ -146,9 +146,9 @@ def check_saturation(
 
 
 @lru_cache(maxsize=8)
-def _hann(nper: int) -> np.ndarray:
+def _hann(nper: int, dtype=np.float64) -> np.ndarray:
     """scipy.signal.welch's window of ``nper`` samples: the periodic Hann window, read-only."""
-    w = get_window("hann", nper)
+    w = get_window("hann", nper).astype(dtype)
     w.flags.writeable = False
     return w
 
@@ -207,7 +207,7 @@ def band_power_ratio(
 WELCH_BLOCK_BYTES = 1 << 19
 
 
-def welch_power(x: np.ndarray, runs, nper: int, detrend: bool) -> np.ndarray:
+def welch_power(x: np.ndarray, runs, nper: int, detrend: bool, dtype=np.float64) -> np.ndarray:
     """Welch's averaged periodogram over ``runs``, per one-sided bin, up to a constant factor.
 
     Each run's segments (``nper`` samples, hop ``nper - nper // 2``: scipy.signal.welch's 50 %
@@ -218,7 +218,9 @@ def welch_power(x: np.ndarray, runs, nper: int, detrend: bool) -> np.ndarray:
     (``1 / (rate_hz * sum(w²) * total length)``) and the one-sided doubling. ``detrend``
     removes each segment's mean first (welch's ``detrend="constant"``); without it only bins 0
     and 1 differ, as the Hann window's own spectrum is zero beyond bin 1 (``w = (1 - cos(2 pi n
-    / nper)) / 2``), and a float32 ``x`` is windowed without a float64 copy.
+    / nper)) / 2``), and a float32 ``x`` is windowed without a float64 copy. ``dtype``: the
+    precision of the window, the FFT and the sums within a block (float32: half the work, for
+    decisions far from a limit, ``fast_band_power_ratio``).
 
     Args:
         x: ``(n,)`` float signal. runs: ``[start, stop)`` index pairs, each ``>= nper`` long.
@@ -227,7 +229,9 @@ def welch_power(x: np.ndarray, runs, nper: int, detrend: bool) -> np.ndarray:
     Returns:
         ``(nper // 2 + 1,)`` float64.
     """
-    win = _hann(nper)
+    if dtype is np.float32 and x.dtype != np.float32:
+        x = x.astype(np.float32)  # one cast of the signal, not one per segment's copy
+    win = _hann(nper, dtype)
     step = nper - nper // 2
     rows = max(1, WELCH_BLOCK_BYTES // (8 * nper))
     out = np.zeros(nper // 2 + 1)
@@ -238,7 +242,8 @@ def welch_power(x: np.ndarray, runs, nper: int, detrend: bool) -> np.ndarray:
             block = segments[i : i + rows]
             if detrend:
                 block = block - block.mean(axis=1, keepdims=True, dtype=np.float64)
-            parts = rfft(block * win, axis=1, overwrite_x=True).view(np.float64)  # re, im, ...
+            windowed = np.multiply(block, win, dtype=dtype, casting="same_kind")
+            parts = rfft(windowed, axis=1, overwrite_x=True).view(dtype)  # re, im, ...
             squares += np.einsum("ij,ij->j", parts, parts)
         out += (squares[0::2] + squares[1::2]) * ((b - a) / len(segments))
     return out
@@ -259,9 +264,11 @@ def fast_band_power_ratio(
     half_width_hz: float,
     band_hz,
     segment_s: float,
+    dtype=np.float64,
 ) -> tuple[float, float]:
     """``band_power_ratio`` from ``welch_power`` (no segment means removed unless a band
-    reaches bin 0 or 1), with a bound on how far it can lie from the exact ratio.
+    reaches bin 0 or 1), with a bound on how far it can lie from the exact ratio; ``dtype`` is
+    ``welch_power``'s (float32: a bound about 1e8 times wider).
 
     The bound: with ``g`` the FFT's relative error (``FFT_ERROR_PER_STAGE``), ``T`` the power of
     all bins, ``B`` of the EMG band and ``M`` of the mains band (as the FFT saw them, an
@@ -284,14 +291,14 @@ def fast_band_power_ratio(
     if not runs or not in_band.any():
         return float("nan"), 0.0
     needed = np.flatnonzero(in_mains | in_band)
-    power = welch_power(x, runs, nper, detrend=bool(needed[0] < 2))
+    power = welch_power(x, runs, nper, bool(needed[0] < 2), dtype)
     k = np.arange(power.size)
     power[(k > 0) & (2 * k != nper)] *= 2.0  # one-sided: all but DC (and Nyquist, nper even)
     total, band, mains = power.sum(), power[in_band].sum(), power[in_mains].sum()
     if not band > 0:  # welch's detrended segments may still hold some: let it decide
         return float("nan"), float("inf")
-    eps = np.finfo(float).eps
-    g = (FFT_ERROR_PER_STAGE * np.log2(max(nper, 2)) + 1) * eps
+    eps = float(np.finfo(dtype).eps)
+    g = (FFT_ERROR_PER_STAGE * np.log2(max(nper, 2)) + 2) * eps  # + the input's cast, window
     n_terms = sum((b - a) // (nper - nper // 2) + 1 for a, b in runs) + power.size
     sums = n_terms * eps  # relative rounding of the sums of squares
     d_band = 4 * g * np.sqrt(band * total) + 2 * g * g * total + sums * band
@@ -306,11 +313,11 @@ def fast_band_power_ratio(
 PERCENT_DECIMALS = 1
 
 
-def settled(ratio: float, error: float, limit: float) -> bool:
+def settled(ratio: float, error: float, limit: float, printed: bool = True) -> bool:
     """True when every value within ``4 * error`` of ``ratio`` (the estimate's bound, and thrice
     that for the reference's own rounding: welch transforms the same segments, their means
-    removed) is on the same side of ``limit`` and prints the same percentage to
-    ``PERCENT_DECIMALS``; a NaN with a zero bound is settled."""
+    removed) is on the same side of ``limit`` and, where the ratio is ``printed``, prints the
+    same percentage to ``PERCENT_DECIMALS``; a NaN with a zero bound is settled."""
     if not np.isfinite(ratio):
         return error == 0
     if not np.isfinite(error):
@@ -318,6 +325,8 @@ def settled(ratio: float, error: float, limit: float) -> bool:
     margin = 4 * error + 4 * np.finfo(float).eps * abs(ratio)
     if abs(ratio - limit) <= margin:
         return False
+    if not printed:
+        return True
     scale = 100 * 10**PERCENT_DECIMALS  # the printed digits' last place, as a ratio's units
     rounding_edge = abs((scale * ratio) % 1.0 - 0.5)
     return rounding_edge > scale * margin
@@ -329,6 +338,14 @@ def mains_ratio(x: np.ndarray, valid: np.ndarray, limit: float, *args) -> float:
     against ``limit`` or the printed percentage open; then from ``band_power_ratio`` itself."""
     ratio, error = fast_band_power_ratio(x, valid, *args)
     return ratio if settled(ratio, error, limit) else band_power_ratio(x, valid, *args)
+
+
+def below_limit(x: np.ndarray, valid: np.ndarray, limit: float, *args) -> bool:
+    """True when the ratio of ``band_power_ratio`` is provably at most ``limit``, from a float32
+    ``fast_band_power_ratio`` (for a ratio that is not printed when it is below); False means
+    "not shown", not "above": ask ``mains_ratio``."""
+    ratio, error = fast_band_power_ratio(x, valid, *args, dtype=np.float32)
+    return bool(ratio <= limit) and settled(ratio, error, limit, printed=False)
 
 
 def check_mains(
@@ -348,6 +365,8 @@ def check_mains(
     limit = settings.mains_ratio_limit
     args = (rate_hz, mains_hz, settings.mains_half_width_hz, band_hz, settings.welch_segment_s)
     before = mains_ratio(raw, valid, limit, *args)
+    if before <= limit and below_limit(filtered, valid, limit, *args):
+        return []  # nothing prints the residual ratio: its side of the limit is all we need
     after = mains_ratio(filtered, valid, limit, *args)
     d = PERCENT_DECIMALS
     out = []
