@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -22,6 +23,7 @@ from pipeline.stages.emg_qc import (
     settled,
     welch_power,
 )
+from pipeline.stages.emg_segments import true_runs
 
 REFERENCE = load_protocol("nesm-gamma")
 
@@ -140,6 +142,24 @@ def test_welch_power_is_scipy_welch(n, rate_hz, nper):
         ours = welch_power(x, [(0, n)], nper, detrend) * scale
         np.testing.assert_allclose(ours[first:], theirs[first:], rtol=1e-11, atol=0)
     assert not np.isclose(welch_power(x, [(0, n)], nper, False)[0] * scale[0], theirs[0])
+
+
+def test_true_runs_against_a_scan_of_the_mask():
+    """Every run of True (start inclusive, stop exclusive), from a plain scan with groupby: empty,
+    all-True, all-False masks and runs touching either end included."""
+    rng = np.random.default_rng(3)
+    masks = [np.zeros(0, bool), np.ones(5, bool), np.zeros(5, bool)]
+    masks += [rng.random(n) < p for n in (1, 2, 7, 300) for p in (0.2, 0.5, 0.9) for _ in range(5)]
+    for mask in masks:
+        runs, i = [], 0
+        for value, group in itertools.groupby(mask.tolist()):
+            size = len(list(group))
+            if value:
+                runs.append((i, i + size))
+            i += size
+        got = true_runs(mask)
+        assert got.dtype == np.int64 and got.shape == (len(runs), 2)
+        assert [tuple(r) for r in got.tolist()] == runs
 
 
 def hostile_signals(count: int):

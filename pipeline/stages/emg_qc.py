@@ -155,15 +155,24 @@ def _hann(nper: int, dtype=np.float64) -> np.ndarray:
 
 def _long_runs(x: np.ndarray, valid: np.ndarray, nper: int) -> list:
     """``[start, stop)`` pairs of the runs of valid, finite samples at least ``nper`` long."""
-    usable = np.asarray(valid, dtype=bool) & np.isfinite(x)
-    runs = [(0, x.size)] if usable.all() else true_runs(usable).tolist()
+    valid = np.asarray(valid, dtype=bool)
+    if valid.all() and np.isfinite(x.sum()):  # no term is NaN or infinite (one pass, no mask)
+        runs = [(0, x.size)]
+    else:  # a sum that overflowed comes here too, and is decided by the mask
+        usable = valid & np.isfinite(x)
+        runs = [(0, x.size)] if usable.all() else true_runs(usable).tolist()
     return [(a, b) for a, b in runs if b - a >= nper]
 
 
+@lru_cache(maxsize=32)
 def _band_masks(rate_hz: float, nper: int, mains_hz: float, half_width_hz: float, band_hz):
-    """(in_mains, in_band): ``(nper // 2 + 1,) bool`` masks of the one-sided Welch bins."""
+    """(in_mains, in_band): ``(nper // 2 + 1,) bool`` masks of the one-sided Welch bins,
+    read-only (``band_hz`` a tuple)."""
     f = rfftfreq(nper, 1.0 / rate_hz)
-    return np.abs(f - mains_hz) <= half_width_hz, (f >= band_hz[0]) & (f <= band_hz[1])
+    masks = np.abs(f - mains_hz) <= half_width_hz, (f >= band_hz[0]) & (f <= band_hz[1])
+    for m in masks:
+        m.flags.writeable = False
+    return masks
 
 
 def band_power_ratio(
@@ -196,7 +205,7 @@ def band_power_ratio(
     if psd_sum is None:
         return float("nan")
     psd = psd_sum / weight
-    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, band_hz)
+    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, tuple(band_hz))
     total = psd[in_band].sum()
     return float(psd[in_mains].sum() / total) if total > 0 else float("nan")
 
@@ -287,7 +296,7 @@ def fast_band_power_ratio(
         x = x.astype(float)
     nper = int(round(segment_s * rate_hz))
     runs = _long_runs(x, valid, nper)
-    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, band_hz)
+    in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, tuple(band_hz))
     if not runs or not in_band.any():
         return float("nan"), 0.0
     needed = np.flatnonzero(in_mains | in_band)
