@@ -213,16 +213,32 @@ def test_settled_leaves_the_limit_and_the_printed_digit_to_welch():
     assert settled(0.12350000000001, 1e-13, 0.1, printed=False)  # only its side of the limit
 
 
+BOTH = (np.float32, np.float64)
+
+
 def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
     t, x = clean_emg(duration_s=3.0)
     valid = np.ones(t.size, bool)
     args = (FS, 50.0, QC.mains_half_width_hz, EMG.bandpass_hz, QC.welch_segment_s)
     theirs = band_power_ratio(x, valid, *args)
-    for ratio, bound in ((0.1235, 1e-12), (0.3, float("inf"))):
-        monkeypatch.setattr(emg_qc, "fast_band_power_ratio", lambda *a, r=(ratio, bound): r)
-        assert emg_qc.mains_ratio(x, valid, 0.1, *args) == theirs
-    monkeypatch.setattr(emg_qc, "fast_band_power_ratio", lambda *a: (0.3, 1e-12))
-    assert emg_qc.mains_ratio(x, valid, 0.1, *args) == 0.3
+    for ratio, bound in ((0.1235, 1e-12), (0.3, float("inf")), (0.1 + 1e-13, 1e-13)):
+        fast = lambda *a, r=(ratio, bound), **kw: r  # noqa: E731
+        monkeypatch.setattr(emg_qc, "fast_band_power_ratio", fast)
+        assert emg_qc.mains_ratio(x, valid, 0.1, *args, printed=False, precisions=BOTH) == theirs
+    monkeypatch.setattr(emg_qc, "fast_band_power_ratio", lambda *a, **kw: (0.0735, 1e-12))
+    assert (
+        emg_qc.mains_ratio(x, valid, 0.1, *args, printed=False, precisions=BOTH) == 0.0735
+    )  # not printed
+    assert emg_qc.mains_ratio(x, valid, 0.1, *args, printed=True, precisions=BOTH) == theirs
+    precisions = []
+
+    def fast(*a, dtype):  # float32 leaves it open, float64 settles it
+        precisions.append(dtype)
+        return (0.3, 1e-3) if dtype is np.float32 else (0.3, 1e-12)
+
+    monkeypatch.setattr(emg_qc, "fast_band_power_ratio", fast)
+    assert emg_qc.mains_ratio(x, valid, 0.1, *args, printed=False, precisions=BOTH) == 0.3
+    assert precisions == [np.float32, np.float64]
 
 
 def welch_rows(monkeypatch):

@@ -228,8 +228,9 @@ def welch_power(x: np.ndarray, runs, nper: int, detrend: bool, dtype=np.float64)
     removes each segment's mean first (welch's ``detrend="constant"``); without it only bins 0
     and 1 differ, as the Hann window's own spectrum is zero beyond bin 1 (``w = (1 - cos(2 pi n
     / nper)) / 2``), and a float32 ``x`` is windowed without a float64 copy. ``dtype``: the
-    precision of the window, the FFT and the sums within a block (float32: half the work, for
-    decisions far from a limit, ``fast_band_power_ratio``).
+    precision of the window, the FFT and the sums within a block; in float32 each run's mean is
+    removed first (in float64, which again changes bins 0 and 1 only), so that an electrode
+    offset does not widen the bound of ``fast_band_power_ratio``.
 
     Args:
         x: ``(n,)`` float signal. runs: ``[start, stop)`` index pairs, each ``>= nper`` long.
@@ -238,14 +239,15 @@ def welch_power(x: np.ndarray, runs, nper: int, detrend: bool, dtype=np.float64)
     Returns:
         ``(nper // 2 + 1,)`` float64.
     """
-    if dtype is np.float32 and x.dtype != np.float32:
-        x = x.astype(np.float32)  # one cast of the signal, not one per segment's copy
     win = _hann(nper, dtype)
     step = nper - nper // 2
     rows = max(1, WELCH_BLOCK_BYTES // (8 * nper))
     out = np.zeros(nper // 2 + 1)
     for a, b in runs:
-        segments = sliding_window_view(x[a:b], nper)[::step]
+        run = x[a:b]
+        if dtype is np.float32:  # the run's mean off first, in float64: the FFT sees less power
+            run = np.subtract(run, run.mean(dtype=np.float64), dtype=np.float64).astype(dtype)
+        segments = sliding_window_view(run, nper)[::step]
         squares = np.zeros(2 * out.size)  # re², im² per bin, summed over the run's segments
         for i in range(0, len(segments), rows):
             block = segments[i : i + rows]
@@ -277,7 +279,7 @@ def fast_band_power_ratio(
 ) -> tuple[float, float]:
     """``band_power_ratio`` from ``welch_power`` (no segment means removed unless a band
     reaches bin 0 or 1), with a bound on how far it can lie from the exact ratio; ``dtype`` is
-    ``welch_power``'s (float32: a bound about 1e8 times wider).
+    ``welch_power``'s (float32: eps 1.2e-7 in the bound instead of 2.2e-16).
 
     The bound: with ``g`` the FFT's relative error (``FFT_ERROR_PER_STAGE``), ``T`` the power of
     all bins, ``B`` of the EMG band and ``M`` of the mains band (as the FFT saw them, an
@@ -341,20 +343,26 @@ def settled(ratio: float, error: float, limit: float, printed: bool = True) -> b
     return rounding_edge > scale * margin
 
 
-def mains_ratio(x: np.ndarray, valid: np.ndarray, limit: float, *args) -> float:
+def mains_ratio(
+    x: np.ndarray, valid: np.ndarray, limit: float, *args, printed: bool, precisions
+) -> float:
     """The mains ratio of ``band_power_ratio`` (``args``: rate_hz, mains_hz, half_width_hz,
-    band_hz, segment_s), from ``fast_band_power_ratio`` unless its bound leaves the decision
-    against ``limit`` or the printed percentage open; then from ``band_power_ratio`` itself."""
-    ratio, error = fast_band_power_ratio(x, valid, *args)
-    return ratio if settled(ratio, error, limit) else band_power_ratio(x, valid, *args)
+    band_hz, segment_s) from ``fast_band_power_ratio`` in each of ``precisions`` in turn, the
+    first whose bound settles it (``settled``: its side of ``limit``, and its printed percentage
+    where it is ``printed`` or above the limit, which prints it); else from
+    ``band_power_ratio``."""
+    for dtype in precisions:
+        ratio, error = fast_band_power_ratio(x, valid, *args, dtype=dtype)
+        if settled(ratio, error, limit, printed or bool(ratio > limit)):
+            return ratio
+    return band_power_ratio(x, valid, *args)
 
 
-def below_limit(x: np.ndarray, valid: np.ndarray, limit: float, *args) -> bool:
-    """True when the ratio of ``band_power_ratio`` is provably at most ``limit``, from a float32
-    ``fast_band_power_ratio`` (for a ratio that is not printed when it is below); False means
-    "not shown", not "above": ask ``mains_ratio``."""
-    ratio, error = fast_band_power_ratio(x, valid, *args, dtype=np.float32)
-    return bool(ratio <= limit) and settled(ratio, error, limit, printed=False)
+#: Precisions tried for the raw and the filtered ratio. The float32 bound grows as
+#: ``sqrt(ratio) + ratio``: after the notch (ratios near 0.003) it settles the printed digit of
+#: about 96 % of ratios; before it (0.02 to 0.4) often not, and the float64 FFT then runs too.
+RAW_PRECISIONS = (np.float64,)
+FILTERED_PRECISIONS = (np.float32, np.float64)
 
 
 def check_mains(
@@ -373,10 +381,10 @@ def check_mains(
     """
     limit = settings.mains_ratio_limit
     args = (rate_hz, mains_hz, settings.mains_half_width_hz, band_hz, settings.welch_segment_s)
-    before = mains_ratio(raw, valid, limit, *args)
-    if before <= limit and below_limit(filtered, valid, limit, *args):
-        return []  # nothing prints the residual ratio: its side of the limit is all we need
-    after = mains_ratio(filtered, valid, limit, *args)
+    before = mains_ratio(raw, valid, limit, *args, printed=False, precisions=RAW_PRECISIONS)
+    after = mains_ratio(
+        filtered, valid, limit, *args, printed=bool(before > limit), precisions=FILTERED_PRECISIONS
+    )
     d = PERCENT_DECIMALS
     out = []
     if before > limit:
