@@ -201,3 +201,21 @@ def test_abrupt_movement_ambiguous_event():
         sync.sync_abrupt_movement(t, one, t, two, search_s=(0.0, 5.0), **ABRUPT)
     assert err.value.code == "sync-event-ambiguous"
     assert "ratio 0.97" in str(err.value)
+
+
+def test_window_correlations_equal_one_window_at_a_time():
+    """Bit for bit the loop over the lags they replaced (1-s window at 1 kHz, 250 lags each
+    way, a flat stretch included for the zero-SD rows)."""
+    rng = np.random.default_rng(4)
+    n_w, n_l = 1000, 250
+    a = rng.standard_normal(2 * n_w + 1)
+    y = rng.standard_normal(2 * (n_w + n_l) + 1) * 30.0 + 7.0
+    y[: 2 * n_w + 1] = 2.5  # the window at the largest lag is flat
+    c = n_w + n_l
+    expected = []
+    for lag in range(-n_l, n_l + 1):
+        b = y[c - n_w - lag : c + n_w + 1 - lag]
+        sd = b.std()
+        expected.append(np.mean(a * (b - b.mean())) / sd if sd > 0 else 0.0)
+    got = sync._window_correlations(a, y)
+    assert got[-1] == 0.0 and np.array_equal(got, np.array(expected))
