@@ -258,12 +258,14 @@ def limit_amplitude(x, tone, ratio_of) -> float:
     return float(np.sqrt(lo * hi))
 
 
-def check_mains_of(x, valid):
-    """check_mains of ``x`` (V, at FS) with its own band-passed + notched signal, over ``valid``."""
+def with_filtered(x, valid):
+    """(x, its band-passed + notched signal, ``valid`` and the envelope's valid samples)."""
     env = emg_envelope(np.arange(x.size) / FS, x, FS, EMG)
-    return emg_qc.check_mains(
-        x, env.filtered[:, 0], valid & env.valid, FS, "MD", EMG.notch_hz, EMG.bandpass_hz, QC
-    )
+    return x, env.filtered[:, 0], valid & env.valid
+
+
+def check_mains_of(x, filtered, valid):
+    return emg_qc.check_mains(x, filtered, valid, FS, "MD", EMG.notch_hz, EMG.bandpass_hz, QC)
 
 
 def test_mains_decisions_near_the_limit_equal_scipy_welch(monkeypatch):
@@ -275,8 +277,9 @@ def test_mains_decisions_near_the_limit_equal_scipy_welch(monkeypatch):
     gap = whole.copy()
     gap[2500:2540] = False
 
-    def before(y):
-        return band_power_ratio(y, whole, FS, 50.0, QC.mains_half_width_hz, EMG.bandpass_hz, 1.0)
+    def before(y):  # only to place the grid: the fast ratio is accurate enough for that
+        args = (whole, FS, 50.0, QC.mains_half_width_hz, EMG.bandpass_hz, 1.0)
+        return fast_band_power_ratio(y, *args)[0]
 
     def after(y):
         return before(emg_envelope(t, y, FS, EMG).filtered[:, 0])
@@ -287,9 +290,10 @@ def test_mains_decisions_near_the_limit_equal_scipy_welch(monkeypatch):
         a = limit_amplitude(x, tone, ratio_of)
         for factor in np.linspace(0.9, 1.1, 9):  # the ratio goes about as a²
             signals += [(x + factor * a * tone, v) for v in (whole, gap)]
-    ours = [check_mains_of(y, v) for y, v in signals]
+    signals = [with_filtered(y, v) for y, v in signals]
+    ours = [check_mains_of(*signal) for signal in signals]
     welch_rows(monkeypatch)
-    assert [check_mains_of(y, v) for y, v in signals] == ours
+    assert [check_mains_of(*signal) for signal in signals] == ours
     for code in ("emg-mains", "emg-mains-residual"):  # the grid straddles both limits
         flagged = [any(r["code"] == code for r in recs) for recs in ours]
         assert 0 < sum(flagged) < len(flagged), code
