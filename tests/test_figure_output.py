@@ -277,3 +277,64 @@ def test_fixed_title_position_draws_what_automatic_placement_draws():
 
     assert _RC["axes.titley"] == 1.0
     assert svg(_RC) == svg({**_RC, "axes.titley": None})
+
+
+def _busy_figure() -> Figure:
+    """A report-style grid with every kind of artist the report figures use: lines, bands,
+    boxes, dots, brackets with marks, rotated and multi-line text, annotations and a legend."""
+    import numpy as np
+
+    from pipeline.report.figures import _grid
+
+    fig, axes = _grid(2, 2, title=True)
+    x = np.linspace(0.0, 100.0, 51)
+    for i, ax in enumerate(axes.flat):
+        ax.fill_between(x, np.sin(x / 9) - 0.3, np.sin(x / 9) + 0.3, alpha=0.2, linewidth=0)
+        ax.plot(x, np.sin(x / 9 + i), linewidth=1.0)
+        ax.boxplot([np.arange(5.0) + i], positions=[50], widths=20, patch_artist=True)
+        ax.scatter([20, 40, 60], [0.1, -0.2, 0.3], s=6, linewidths=0)
+        ax.text(50, 1.2, "**", ha="center", va="bottom", fontsize=7)
+        ax.set_title(f"RMSE ΔP_GH {i}\n(mm)", fontsize=7)
+        ax.set_xticks([0, 50, 100], ["baseline", "unlocked", "locked"], rotation=35, ha="right")
+    axes[0, 0].annotate(
+        "abd-frontal",
+        xy=(0, 0.5),
+        xycoords="axes fraction",
+        xytext=(-22, 0),
+        textcoords="offset points",
+        rotation=90,
+        ha="right",
+        va="center",
+    )
+    fig.suptitle("Representative subject sub-01", fontsize=8, y=0.995, va="top")
+    fig.legend(["a", "b"], loc="lower center", ncols=2, fontsize=7, frameon=False)
+    return fig  # fmt: skip
+
+
+def test_one_draw_gives_the_pdf_bytes_and_the_svg_of_separate_saves(monkeypatch):
+    """``save_svg_and_pdf`` draws the figure once (``Figure.draw`` runs once) and gives the
+    PDF bytes of a PDF save and the SVG of an SVG save: the same elements and text, numbers
+    equal but for text placed by the PDF's text metrics (< 0.05 pt apart: a fifth of a pixel at
+    300 dpi)."""
+    import re
+
+    import matplotlib
+
+    from pipeline.report.figure_output import _RC, _save, save_svg_and_pdf
+
+    with matplotlib.rc_context(_RC):
+        fig = _busy_figure()
+        svg_alone, pdf_alone = _save(fig, "svg"), _save(fig, "pdf")
+        draws = []
+        original = Figure.draw
+        monkeypatch.setattr(Figure, "draw", lambda self, r: draws.append(r) or original(self, r))
+        svg, pdf = save_svg_and_pdf(fig)
+    assert len(draws) == 1
+    assert pdf == pdf_alone
+    number = re.compile(rb"-?\d+\.?\d*(?:e-?\d+)?")
+    assert number.sub(b"#", svg) == number.sub(b"#", svg_alone)  # same elements, same text
+    a, b = (
+        [float(v) for v in number.findall(s) if b"." in v or v.isdigit()] for s in (svg, svg_alone)
+    )
+    assert len(a) == len(b) and max(abs(u - v) for u, v in zip(a, b, strict=True)) < 0.05
+    assert svg.count(b"<text") == svg_alone.count(b"<text") > 20  # text stays text

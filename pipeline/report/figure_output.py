@@ -1,9 +1,10 @@
-"""Rendering and files of the report figures: SVG (HTML and PDF report), PDF and 300-dpi PNG.
+"""Rendering and files of the report figures: SVG (HTML report), PDF (PDF report), 300-dpi PNG.
 
-Any ``ReportFigure`` (``pipeline.report.figure_registry``) goes through here: ``render`` draws it
-once, saves the same ``Figure`` as SVG and PDF and rasterises that PDF as the PNG; the SVG is embedded in report.html and, as
-vectors, in report.pdf; ``write_figure_files`` writes ``OUT/figures/<id>.svg|.pdf|.png`` and the
-caption as ``<id>.txt``. Text is kept as text in the SVG (DejaVu Sans, searchable, small) and as
+Any ``ReportFigure`` (``pipeline.report.figure_registry``) goes through here: ``render`` makes its
+``Figure`` and draws it ONCE into both its SVG and its PDF (``vector_pair``), then rasterises that
+PDF as the PNG (no further draw). The SVG is embedded in report.html; the PDF is stamped, as
+vectors, into report.pdf (``pdf_figures``); ``write_figure_files`` writes these three as
+``OUT/figures/<id>.svg|.pdf|.png`` and the caption as ``<id>.txt``. Text is kept as text in the SVG (DejaVu Sans, searchable, small) and as
 embedded TrueType (Type 42) fonts in the PDF, which journals ask for. No dates or tool versions
 in the files, so the same tables give the same bytes.
 """
@@ -27,6 +28,7 @@ from matplotlib.figure import Figure
 from matplotlib.text import Text
 
 from pipeline.atomic import write_bytes, write_text
+from pipeline.report import vector_pair
 from pipeline.report.figure_registry import ReportFigure
 from pipeline.report.raster import pixel_size, png_from_pdf
 
@@ -114,6 +116,8 @@ FILE_SUFFIXES = (".svg", ".pdf", ".png", ".txt")
 
 
 def _save(fig: Figure, fmt: str) -> bytes:
+    """``fig`` saved as ``fmt`` alone (a draw of its own): what ``save_svg_and_pdf`` does in one
+    draw for both, kept for its tests and bench/report.py's comparison."""
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=72, metadata=_METADATA[fmt])
     return buf.getvalue()
@@ -128,23 +132,39 @@ def draw(figure: ReportFigure) -> Figure | None:
     return fig
 
 
+def save_svg_and_pdf(fig: Figure) -> tuple[bytes, bytes]:
+    """(SVG, PDF) bytes of ``fig`` from one draw (``vector_pair``; call within ``_RC``)."""
+    pdf, svg = io.BytesIO(), io.BytesIO()
+    fig.savefig(
+        pdf,
+        format="pdf",
+        backend=vector_pair.BACKEND,
+        dpi=72,
+        metadata=_METADATA["pdf"],
+        svg_file=svg,
+        svg_metadata=_METADATA["svg"],
+    )
+    return svg.getvalue(), pdf.getvalue()
+
+
 def render(figure: ReportFigure) -> RenderedFigure:
-    """Draw ``figure`` once and save it as SVG and PDF, and the PDF rasterised as a
-    ``PNG_DPI`` PNG (``raster.png_from_pdf``); all None when it has no data."""
+    """Draw ``figure`` once into its SVG and PDF (``save_svg_and_pdf``), and rasterise that PDF
+    as a ``PNG_DPI`` PNG (``raster.png_from_pdf``); all None when it has no data."""
     with matplotlib.rc_context(_RC):
         fig = draw(figure)
-        files = {fmt: _save(fig, fmt) if fig is not None else None for fmt in ("svg", "pdf")}
+        svg, pdf = save_svg_and_pdf(fig) if fig is not None else (None, None)
     width, height = fig.get_size_inches() if fig is not None else (0.0, 0.0)
     png = None
-    if files["pdf"] is not None:
-        png = png_from_pdf(files["pdf"], pixel_size(width, height, PNG_DPI), PNG_DPI)
+    if pdf is not None:
+        png = png_from_pdf(pdf, pixel_size(width, height, PNG_DPI), PNG_DPI)
     return RenderedFigure(
         figure.fig_id,
         figure.number,
         figure.title,
         figure.caption,
-        **files,
-        png=png,
+        svg,
+        pdf,
+        png,
         width_in=float(width),
         height_in=float(height),
     )
