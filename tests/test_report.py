@@ -305,10 +305,12 @@ def test_tables_qc_and_provenance_rendered(html):
     # sync offset 0.0125 s shown in ms, calibration residual of sub-03 = 1.5 + 2
     assert "<td>12.50</td>" in html
     assert "<td>3.50</td>" in html
-    # inputs: one compact table of (file, short hash, size); the full hash is in manifest.json
+    # sync.csv (every trial) is linked beside its summary
+    assert '<a href="tables/sync.csv">tables/sync.csv</a>' in html
+    # inputs: one row per folder (files, size); every file with its hash is in manifest.json
     inputs = html[html.find('<table id="table-inputs"') :]
-    assert "<td>/study/sub-01/sub-01_task-cor.mcap</td><td>aaaaaaaaaaaa</td><td>–</td>" in inputs
-    assert "a" * 13 not in inputs and '<a href="manifest.json">' in html
+    assert "<td>/study/sub-01</td><td>1</td><td>–</td>" in inputs
+    assert "aaaa" not in inputs and '<a href="manifest.json">' in html
     assert "<td>synthetic_seed</td>" in html
     assert "replication" not in html.lower().split('<section id="tables"')[1].split("</section>")[0]
 
@@ -740,7 +742,7 @@ def test_the_report_key_from_the_runs_table_hashes_is_the_key_from_the_tables(pa
     assert write_report(result, tmp_path, table_sha256=None) is False  # up to date: not redrawn
 
 
-def test_sync_view_summarises_each_subject_and_link():
+def test_sync_view_summarises_each_link_over_the_subjects():
     from pipeline.report.qc import sync_view
 
     rng = np.random.default_rng(3)
@@ -767,25 +769,26 @@ def test_sync_view_summarises_each_subject_and_link():
     ]
     sync = pd.DataFrame(rows)
     view = sync_view(sync, TASKS, CONDITIONS)
-    assert len(view.rows) == 2 * 3  # subjects x links, not the 30 trials
-    expected = sync.groupby(["subject", "reference", "target", "method"])
-    for row, ((s, ref, tgt, method), g) in zip(view.rows, expected, strict=True):
+    assert len(view.rows) == 3  # links, not the 2 subjects x links or the 30 trials
+    expected = sync.groupby(["reference", "target", "method"])
+    for row, ((ref, tgt, method), g) in zip(view.rows, expected, strict=True):
         worst = g.loc[g["quality"].idxmin()]
         offsets = g["offset_s"] * 1000.0
-        assert row[:4] == (s, f"{ref} ← {tgt}", method, str(len(g)))
+        assert row[:4] == (f"{ref} ← {tgt}", method, "2", str(len(g)))
         assert row[4] == f"{offsets.min():.2f} – {offsets.max():.2f}"
         assert row[6] == f"{g['quality'].min():.3g}"
-        assert row[7] == f"{worst['task']} {worst['condition']}"
+        assert row[7] == f"{worst['subject']} {worst['task']} {worst['condition']}"
         assert row[5] == (
             "0.0"
             if method != "trigger"
             else f"{g['drift_ppm'].min():.1f} – {g['drift_ppm'].max():.1f}"
         )
     assert sync_view(sync.iloc[:0], TASKS, CONDITIONS).rows == ()
-    # a tie (trigger quality 1 in every trial) names the protocol's first trial, also when
-    # sync.csv lists the trials alphabetically (locked before unlocked, flex-h before flex-s)
-    tied = sync.assign(quality=1.0).sort_values(["subject", "task", "condition"])
-    by_link = {(r[0], r[1]): r[7] for r in sync_view(tied, TASKS, CONDITIONS).rows}
-    assert by_link["sub-01", "robot ← emg"] == "abd-frontal unlocked"
-    assert by_link["sub-01", "robot ← aurora"] == "abd-frontal unlocked"
-    assert by_link["sub-01", "emg ← aurora"] == "abd-frontal baseline"
+    # a tie (trigger quality 1 in every trial) names the first subject's first trial in protocol
+    # order, also when sync.csv lists the trials alphabetically (locked before unlocked,
+    # flex-h before flex-s)
+    tied = sync.assign(quality=1.0).sort_values(["subject", "task", "condition"], ascending=False)
+    by_link = {r[0]: r[7] for r in sync_view(tied, TASKS, CONDITIONS).rows}
+    assert by_link["robot ← emg"] == "sub-01 abd-frontal unlocked"
+    assert by_link["robot ← aurora"] == "sub-01 abd-frontal unlocked"
+    assert by_link["emg ← aurora"] == "sub-01 abd-frontal baseline"

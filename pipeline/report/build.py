@@ -152,6 +152,7 @@ def _quality(t, protocol: Protocol, subjects: list[str]) -> Section:
         (
             Heading("Synchronisation"),
             Table(qc.sync_view(t["sync.csv"], protocol.tasks, protocol.conditions)),
+            Note("Every subject's and trial's offset, drift and quality:", qc.SYNC_CSV, "."),
             Heading("Calibration and GH-centre fit"),
             Table(qc.calibration_view(t["calibration.csv"], subjects)),
             Heading("Warnings and errors"),

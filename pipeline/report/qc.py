@@ -1,8 +1,9 @@
-"""Quality-control views of the report: exclusions, sync and calibration per subject, qc rows.
+"""Quality-control views of the report: exclusions, sync per link, calibration per subject, qc.
 
 ``exclusions`` lists every qc.csv ``error`` row (what was excluded and why): the report shows it
-first. The other views summarise the sync offsets and quality per subject and link, give the
-tracker calibration and GH-fit residuals of every subject, and every warning and error row.
+first. The other views summarise the sync offsets and quality per link (every trial is in
+sync.csv, which the report links), give the tracker calibration and GH-fit residuals of every
+subject, and every warning and error row.
 """
 
 from __future__ import annotations
@@ -82,13 +83,19 @@ def qc_view(qc: pd.DataFrame) -> TableView:
     )
 
 
-def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str]) -> TableView:
-    """One row per subject and link (reference ← target, method): how many trials, the range of
-    their offsets (ms) and drifts (ppm), and the lowest alignment quality with its trial.
+#: Where the report links sync.csv (every trial's offset, drift and quality), relative to
+#: report.html in a run's output folder.
+SYNC_CSV = "tables/sync.csv"
 
-    A summary, not a row per trial, so the table grows with the subjects, not their trials
-    (every trial's values are in sync.csv); trials are ordered by the protocol's ``tasks`` and
-    ``conditions`` to name the lowest-quality one.
+
+def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str]) -> TableView:
+    """One row per link (reference ← target, method) over every subject: how many subjects and
+    trials, the range of their offsets (ms) and drifts (ppm), and the lowest alignment quality
+    with its subject and trial.
+
+    A summary, not a row per subject or trial, so the table keeps its size as a study grows
+    (every trial's values are in sync.csv, which the report links); trials are ordered by
+    subject, then the protocol's ``tasks`` and ``conditions`` to name the lowest-quality one.
     """
     rows = []
     if not sync.empty:
@@ -98,41 +105,41 @@ def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str
             drift_ppm=pd.to_numeric(s["drift_ppm"], errors="coerce"),
             quality=pd.to_numeric(s["quality"], errors="coerce"),
             _order=[
-                _trial_rank(t, c, tasks, conditions)
-                for t, c in zip(s["task"], s["condition"], strict=True)
+                (str(subject), *_trial_rank(t, c, tasks, conditions))
+                for subject, t, c in zip(s["subject"], s["task"], s["condition"], strict=True)
             ],
         )
         # sync.csv is sorted by label; in protocol order, a tie (trigger quality is often 1)
         # names the first trial recorded, not the alphabetically first condition
         s = s.sort_values("_order", kind="mergesort")
-        for (subject, ref, tgt, method), g in s.groupby(
-            ["subject", "reference", "target", "method"], dropna=False
-        ):
+        for (ref, tgt, method), g in s.groupby(["reference", "target", "method"], dropna=False):
             worst = g.loc[g["quality"].idxmin()] if g["quality"].notna().any() else None
             rows.append(
                 [
-                    fmt_text(subject),
                     f"{fmt_text(ref)} ← {fmt_text(tgt)}",
                     fmt_text(method),
+                    str(g["subject"].nunique()),
                     str(len(g)),
                     _range(g["offset_ms"], 2),
                     _range(g["drift_ppm"], 1),
                     fmt_sig(g["quality"].min(), 3),
-                    MISSING if worst is None else _trial_label(worst["task"], worst["condition"]),
+                    MISSING
+                    if worst is None
+                    else f"{worst['subject']} {_trial_label(worst['task'], worst['condition'])}",
                 ]
             )
     return make_view(
-        "Clock alignment per subject and link (t_reference = t_target + offset; every trial in "
-        "sync.csv)",
+        f"Clock alignment per link over every subject (t_reference = t_target + offset; every "
+        f"trial in {SYNC_CSV})",
         [
-            "subject",
             "reference ← target",
             "method",
+            "subjects",
             "trials",
             "offset (ms)",
             "drift (ppm)",
             "lowest quality",
-            "in trial",
+            "in",
         ],
         rows,
         table_id="table-sync",
