@@ -8,8 +8,8 @@ put first on the child's PYTHONPATH) are interleaved with this code's and printe
 In a run the figures are drawn in worker processes while the statistics run, and the PDF is
 laid out while the last figures are drawn (docs/report.md), so the report costs the run less
 than its parts add up to. Then, on that run's tables, the report alone (``build_report``, 2
-processes) and its parts: figures (drawn once, saved as SVG + PDF, the PDF rasterised as the
-300-dpi PNG) with 1 and 2 worker processes and their CPU time per step, the HTML, and the PDF
+processes) and its parts: figures (each drawn once into its SVG and PDF, the PDF rasterised as
+the 300-dpi PNG) with 1 and 2 worker processes and their CPU time per step, the HTML, and the PDF
 (WeasyPrint layout, then writing with the vector figures stamped in). Last, the least time the
 report can add to a run on this machine's cores, given what waits for what (the figures for the
 statistics, the SPM figures and the PDF for the SPM), and the share of the run that leaves it.
@@ -40,7 +40,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import REPO, WORK, cohort  # noqa: E402  (same generated cohort as bench/run.py)
 
 #: Figure steps timed for comparison only (not what the report does).
-_COMPARED = ("png Agg (before)", "pdf Type 42 again", "pdf Type 3 (not used)")
+_COMPARED = (
+    "svg alone (before)",
+    "pdf alone (before)",
+    "png Agg (before)",
+    "pdf Type 42 again",
+    "pdf Type 3 (not used)",
+)
 
 
 def _median(fn, runs: int) -> tuple[float, object]:
@@ -63,18 +69,18 @@ def _cpu_s() -> float:
 
 def _figure_cpu(figures) -> tuple[dict[str, float], dict[str, float]]:
     """CPU seconds of each step of drawing the figures, summed over them, and of each figure
-    (fig_id -> seconds of the steps the report does). The steps: creating the
-    ``Figure``, saving it as SVG and PDF (each save draws it again), and its 300-dpi PNG two
-    ways: rasterised from that PDF by PDFium (what the report does) and, for comparison, saved
-    by matplotlib's Agg backend (what it did before). Also for comparison, not used: the PDF
-    saved again with TrueType (Type 42) fonts and with Type 3 fonts, which submission systems
-    refuse (the difference is the cost of subsetting TrueType); not in the per-figure seconds."""
+    (fig_id -> seconds of the steps the report does). The steps: creating the ``Figure``,
+    drawing it once into both its SVG and its PDF, and its 300-dpi PNG rasterised from that PDF
+    by PDFium. For comparison (not in the per-figure seconds): the SVG and the PDF each saved
+    alone (a draw each, what the report did before), the PNG saved by matplotlib's Agg backend,
+    and the PDF saved again with TrueType (Type 42) fonts and with Type 3 fonts, which
+    submission systems refuse (the difference is the cost of subsetting TrueType)."""
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, PNG_DPI, _save, draw
+    from pipeline.report.figure_output import _RC, PNG_DPI, _save, draw, save_svg_and_pdf
     from pipeline.report.raster import pixel_size, png_from_pdf
 
-    out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", *_COMPARED), 0.0)
+    out = dict.fromkeys(("draw", "svg + pdf (one draw)", "png PDFium", *_COMPARED), 0.0)
     per_figure = {}
     for f in figures:
         with matplotlib.rc_context(_RC):
@@ -84,15 +90,17 @@ def _figure_cpu(figures) -> tuple[dict[str, float], dict[str, float]]:
             if fig is None:
                 per_figure[f.fig_id] = time.process_time() - t0
                 continue
-            saved = {}
-            for fmt in ("svg", "pdf"):
-                t1 = time.process_time()
-                saved[fmt] = _save(fig, fmt)
-                out[fmt] += time.process_time() - t1
             t1 = time.process_time()
-            png_from_pdf(saved["pdf"], pixel_size(*fig.get_size_inches(), PNG_DPI), PNG_DPI)
+            _, pdf = save_svg_and_pdf(fig)
+            out["svg + pdf (one draw)"] += time.process_time() - t1
+            t1 = time.process_time()
+            png_from_pdf(pdf, pixel_size(*fig.get_size_inches(), PNG_DPI), PNG_DPI)
             out["png PDFium"] += time.process_time() - t1
             per_figure[f.fig_id] = time.process_time() - t0
+            for fmt in ("svg", "pdf"):
+                t1 = time.process_time()
+                _save(fig, fmt)
+                out[f"{fmt} alone (before)"] += time.process_time() - t1
             t0 = time.process_time()
             fig.savefig(io.BytesIO(), format="png", dpi=PNG_DPI)
             out["png Agg (before)"] += time.process_time() - t0
@@ -228,11 +236,14 @@ def _parts(args, result, without_s: float) -> None:
         f"({len(pdf) / 1e6:.2f} MB, {pages} pages)"
     )
     cpu, per_figure = _figure_cpu(report.figures)
+    alone = cpu["svg alone (before)"] + cpu["pdf alone (before)"]
+    one_draw = alone / cpu["svg + pdf (one draw)"]
     print(
         "figure CPU by step (s, all figures): "
         + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items())
         + f"; total {sum(v for k, v in cpu.items() if k not in _COMPARED):.2f} "
-        f"(PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF; "
+        f"(one draw for SVG + PDF x{one_draw:.2f} faster than a save each; PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} "
+        "faster from the PDF; "
         f"TrueType subsetting {cpu['pdf Type 42 again'] - cpu['pdf Type 3 (not used)']:.2f} s)"
     )
     _least_report_time(result, per_figure, layout_s, print_s - layout_s, without_s)

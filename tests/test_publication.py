@@ -178,6 +178,21 @@ def test_pdf_has_every_column_header_of_every_table(run, extract):
 def test_pdf_provenance_is_compact_and_links_the_manifest(run):
     html = (run / "report.html").read_text("utf-8")
     inputs = re.search(r'<table id="table-inputs".*?</table>', html, re.S).group(0)
-    assert inputs.count("<tr") == 1 + -(-len(list((run.parent / "study").rglob("*.mcap"))) // 3)
-    assert not re.search(r"[0-9a-f]{13}", inputs)  # short hashes only
+    folders = {p.parent for p in (run.parent / "study").rglob("*.mcap")}
+    assert inputs.count("<tr") == 1 + len(folders)  # one row per subject's folder
+    assert not re.search(r"[0-9a-f]{12}", inputs)  # no hashes: they are in the manifest
     assert '<a href="manifest.json">manifest.json</a>' in html
+
+
+def test_every_linked_file_exists_and_sync_csv_has_every_trial(run):
+    html = (run / "report.html").read_text("utf-8")
+    links = re.findall(r'<a href="([^"#][^"]*)"', html)
+    assert "tables/sync.csv" in links and "manifest.json" in links
+    assert all((run / link).is_file() for link in links), links
+    sync = pd.read_csv(run / "tables" / "sync.csv")
+    summary = re.search(r'<table id="table-sync".*?</table>', html, re.S).group(0)
+    trials = [
+        int(n)
+        for n in re.findall(r"<tr><td>[^<]*</td><td>[^<]*</td><td>\d+</td><td>(\d+)</td>", summary)
+    ]
+    assert sum(trials) == len(sync) > 0  # the summary counts every trial of the linked CSV
