@@ -281,7 +281,8 @@ def test_fixed_title_position_draws_what_automatic_placement_draws():
 
 def _busy_figure() -> Figure:
     """A report-style grid with every kind of artist the report figures use: lines, bands,
-    boxes, dots, brackets with marks, rotated and multi-line text, annotations and a legend."""
+    boxes, dots, brackets with marks, rotated and multi-line text, annotations and a legend;
+    and an image and a rasterised line, which no report figure has yet."""
     import numpy as np
 
     from pipeline.report.figures import _grid
@@ -306,6 +307,8 @@ def _busy_figure() -> Figure:
         ha="right",
         va="center",
     )
+    axes[1, 1].pcolormesh(np.arange(16.0).reshape(4, 4) * 10.0, alpha=0.3)  # an image
+    axes[1, 1].plot(x, np.cos(x / 9), rasterized=True)  # a raster inside the vectors
     fig.suptitle("Representative subject sub-01", fontsize=8, y=0.995, va="top")
     fig.legend(["a", "b"], loc="lower center", ncols=2, fontsize=7, frameon=False)
     return fig  # fmt: skip

@@ -5,6 +5,7 @@ Bounds are issue 4's and issue 5's accuracy targets.
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import sys
@@ -249,8 +250,9 @@ def test_report_end_to_end(paper):
     assert html.count("data:image/svg+xml;base64,") >= 4
     text = " ".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
     assert "Butterworth" in text and "Wilcoxon" in text
-    for digest in list(_hashes(study))[:3]:
-        assert digest[:12] in html  # provenance: sha256 prefix of the inputs (full: manifest)
+    # provenance: every input's sha256 in manifest.json, which the report links
+    inputs = json.loads((out / "manifest.json").read_text())["inputs"]
+    assert set(_hashes(study)) <= set(inputs.values()) and '<a href="manifest.json">' in html
 
 
 def _hashes(study: Path):
