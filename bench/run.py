@@ -18,9 +18,12 @@ cohort: the whole ``exocompat run --jobs 2 --force`` of each, with the report an
 ``git archive`` into a temporary folder (no worktree left in the repository), this tree's
 package, protocols and cohort specs copied beside them at the start (edits made during the
 benchmark do not reach it), and each run with the same virtual environment, its build's folder
-first on PYTHONPATH; the benchmark refuses when REV's
-``pyproject.toml`` or ``constraints.txt`` differ from this tree's, and checks in each build's
-interpreter that ``pipeline`` is imported from that build's folder. It prints each run's wall
+first on PYTHONPATH; the benchmark refuses, naming it, when a requirement of REV's
+``pyproject.toml`` (its Python version and ``[project]`` dependencies: ``exocompat run`` as
+benchmarked needs no extra) is not met by this virtual environment, says which of REV's
+``constraints.txt`` pins differ from the installed versions (the tables' comparison shows
+whether that matters), and checks in each build's interpreter that ``pipeline`` is imported
+from that build's folder. It prints each run's wall
 and CPU time (the run's process and every process it waited for: its workers), the medians,
 the ratio this / REV of each pair and their median, the report's share of each build's run,
 the load average beside each figure, and whether the tables of the last pair are
@@ -41,10 +44,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.recording.reader import load_recording
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
-
 REPO = Path(__file__).resolve().parents[1]
 COHORT = REPO / "data/synthetic/paper-cohort.toml"
 WORK = Path(os.environ.get("EXOCOMPAT_BENCH_DIR", "/tmp/exocompat-bench"))
@@ -52,6 +51,8 @@ REPEATS = 3
 
 
 def cohort(n: int) -> Path:
+    from pipeline.synth.cohort import generate_study
+
     study = WORK / f"paper-{n}"
     if not (study / "study.toml").is_file():
         generate_study(COHORT, n, 1, study, force=True, jobs=2)
@@ -68,6 +69,8 @@ def median_time(fn, repeats: int = REPEATS) -> float:
 
 
 def recorded_duration_s(study: Path) -> tuple[float, list[Path]]:
+    from pipeline.recording.reader import load_recording
+
     files = sorted(study.glob("sub-*/*.mcap"))
     total = 0.0
     for f in files:
@@ -102,6 +105,9 @@ def cli_run(study: Path, out: Path, *extra: str) -> tuple[float, float]:
 
 def figures() -> None:
     """The issue-4/7 figures of this tree alone."""
+    from pipeline.recording.reader import load_recording
+    from pipeline.study import run_study
+
     WORK.mkdir(parents=True, exist_ok=True)
     s8 = cohort(8)
     duration, files = recorded_duration_s(s8)
@@ -139,8 +145,9 @@ def figures() -> None:
     )
 
 
-#: Files that must be equal for REV's code to run in this tree's virtual environment.
-DEPENDENCY_FILES = ("pyproject.toml", "constraints.txt")
+#: Extras of REV's pyproject.toml that ``exocompat run`` as benchmarked uses (no --format
+#: parquet, no --executor dask): none.
+RUN_EXTRAS: tuple[str, ...] = ()
 
 
 def git(*args: str) -> bytes:
@@ -168,13 +175,71 @@ def snapshot(dest: Path) -> Path:
     return dest
 
 
-def same_dependencies(rev_tree: Path) -> list[str]:
-    """The dependency files that differ between REV's tree and this one (empty: none)."""
-    return [
-        name
-        for name in DEPENDENCY_FILES
-        if (rev_tree / name).read_bytes() != (REPO / name).read_bytes()
-    ]
+def unmet_requirements(pyproject: Path, extras: tuple[str, ...] = RUN_EXTRAS) -> list[str]:
+    """REV's requirements that this interpreter's installed packages do not satisfy.
+
+    pyproject: REV's ``pyproject.toml``. Checks ``requires-python`` and every ``[project]``
+    dependency (and those of ``extras``) whose marker applies here against the installed
+    version (``importlib.metadata``), prereleases allowed. Returns one line per unmet one,
+    e.g. ``scipy>=1.18 (installed: 1.17.1)``; empty when REV can run in this environment.
+    """
+    import tomllib
+    from importlib import metadata
+
+    from packaging.requirements import Requirement
+    from packaging.specifiers import SpecifierSet
+
+    project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
+    here = ".".join(map(str, sys.version_info[:3]))
+    unmet = []
+    python = SpecifierSet(project.get("requires-python", ""))
+    if not python.contains(here, prereleases=True):
+        unmet.append(f"requires-python {python} (this interpreter: {here})")
+    optional = project.get("optional-dependencies", {})
+    wanted = list(project.get("dependencies", []))
+    for extra in extras:
+        if extra not in optional:
+            unmet.append(f"extra {extra!r} (not defined by REV's pyproject.toml)")
+        wanted += optional.get(extra, [])
+    for text in wanted:
+        req = Requirement(text)
+        if req.marker is not None and not any(
+            req.marker.evaluate({"extra": e}) for e in (*extras, "")
+        ):
+            continue
+        try:
+            version = metadata.version(req.name)
+        except metadata.PackageNotFoundError:
+            unmet.append(f"{text} (not installed)")
+            continue
+        if not req.specifier.contains(version, prereleases=True):
+            unmet.append(f"{text} (installed: {version})")
+    return unmet
+
+
+def other_pins(constraints: Path) -> list[str]:
+    """REV's ``name==version`` pins that differ from the installed versions (not installed
+    packages are left out: REV's run imports only what its requirements name)."""
+    from importlib import metadata
+
+    from packaging.requirements import InvalidRequirement, Requirement
+
+    differ = []
+    for line in constraints.read_text(encoding="utf-8").splitlines():
+        text = line.split("#", 1)[0].strip()
+        try:
+            req = Requirement(text) if text else None
+        except InvalidRequirement:
+            continue
+        if req is None or not any(s.operator == "==" for s in req.specifier):
+            continue
+        try:
+            version = metadata.version(req.name)
+        except metadata.PackageNotFoundError:
+            continue
+        if not req.specifier.contains(version, prereleases=True):
+            differ.append(f"{text} (installed: {version})")
+    return differ
 
 
 def build_env(tree: Path) -> dict:
@@ -222,10 +287,13 @@ def compare_builds(
     with tempfile.TemporaryDirectory(prefix="exocompat-before-", dir=WORK) as tmp:
         sha = extract(rev, Path(tmp))
         rev_tree = Path(tmp) / "tree"
-        differ = same_dependencies(rev_tree)
-        if differ:
-            print(f"{rev}: {', '.join(differ)} differ from this tree's: REV needs its own venv")
+        unmet = unmet_requirements(rev_tree / "pyproject.toml")
+        if unmet:
+            print(f"{rev}: this virtual environment does not meet REV's {'; '.join(unmet)}")
             return 2
+        pins = rev_tree / "constraints.txt"
+        for line in other_pins(pins) if pins.is_file() else ():
+            print(f"note: {rev} pins {line}")
         this_tree = snapshot(Path(tmp) / "this")
         builds = {"before": build_env(rev_tree), "this": build_env(this_tree)}
         for name, tree in (("before", rev_tree), ("this", this_tree)):
