@@ -3,10 +3,11 @@
 Blocks written by one writer share a layout: the same fields at the same offsets, for every
 block with the same number of samples. So messages are grouped by length, the first message of
 a group is parsed field by field, and the others are checked to have identical structural bytes
-(tags, lengths, channel names) at the same places. Their numeric payloads are then gathered for
-the whole group at once and viewed as float64/float32 arrays: no Python work per sample and
-little per message. Messages that do not fit a template (other writers, unusual encodings) are
-decoded one by one with the compiled protobuf class, with the same result.
+(tags, lengths, channel names) at the same places. A group's messages are gathered into one
+(m, length) byte matrix by a single indexing operation, and their numeric payloads are copied
+from views of that matrix into the stream's output arrays, block by block in sequence order: no
+Python work per sample or per message. Messages that do not fit a template (other writers, unusual encodings) are decoded one
+by one with the compiled protobuf class, with the same result.
 """
 
 from __future__ import annotations
@@ -31,9 +32,6 @@ from pipeline.recording.schema import (
 )
 from pipeline.recording.types import Gap
 
-# Fields larger than this are gathered by joining memory views, smaller ones by fancy indexing.
-_JOIN_BYTES = 64
-
 
 class _Slow(Exception):
     """A message (or group) the vectorised path leaves to the compiled protobuf class."""
@@ -53,6 +51,125 @@ class Group:
     def k(self) -> int:
         return self.time.shape[1]
 
+    def fill(self, out: _Blocks, rows=None) -> None:
+        """Copy the blocks ``rows`` (all: None) to ``out``."""
+        sel = slice(None) if rows is None else rows
+        out.put("time", self.time[sel])
+        out.put("valid", self.valid[sel])
+        out.put("data", self.data[sel])
+
+
+@dataclass
+class _Templated:
+    """m blocks sharing one layout, still as bytes: they start at ``at`` (m,) in ``u8``.
+
+    ``fill`` copies each field of every block straight from the buffer into the output arrays
+    (a gather of that field's bytes, then one copy); nothing is decoded twice.
+    """
+
+    u8: np.ndarray
+    at: np.ndarray
+    lay: _Layout
+    layout: str  # the KindSpec's
+    seq: np.ndarray
+
+    @property
+    def k(self) -> int:
+        return self.lay.k
+
+    @property
+    def names(self) -> tuple[str, ...] | None:
+        return self.lay.names
+
+    def fill(self, out: _Blocks, rows=None) -> None:
+        """As ``Group.fill``: the fields of the blocks ``rows`` (all: None) to ``out``."""
+        at = self.at if rows is None else self.at[rows]
+        fields, k, r = self.lay.fields, self.lay.k, at.size
+        if "time" in fields:
+            out.put("time", _field(self.u8, at, fields["time"], "<f8"))
+        else:
+            # The writer's exact arithmetic: t0 + (i * period), i counted from 0.
+            t0, period = (_scalar(self.u8, at, fields.get(key)) for key in ("t0", "period"))
+            time = out.view("time")
+            in_place = time is not None
+            time = time if in_place else np.empty((r, k))
+            np.multiply(np.arange(k, dtype=np.float64)[None, :], period[:, None], out=time)
+            np.add(t0[:, None], time, out=time)
+            if not in_place:
+                out.put("time", time)
+        if "missing" in fields:
+            out.put("valid", _field(self.u8, at, fields["missing"], "u1") == 0)
+        else:
+            out.put("valid", True)
+        c = out.data.shape[1]
+        if self.layout == "columns":
+            offs = [fields[("col", j)][0] for j in range(c)]
+            step = offs[1] - offs[0] if c > 1 else 0
+            if c > 1 and offs == list(range(offs[0], offs[0] + c * step, step)):
+                # Evenly spaced columns (tag and length between them): one gather of their
+                # span, viewed (r, c, k) (the constructor checks the view stays inside it).
+                span = _gather(self.u8, at + offs[0], (c - 1) * step + 8 * k)
+                cols = np.ndarray((r, c, k), "<f8", span, 0, (span.strides[0], step, 8))
+                out.put("data", cols.transpose(0, 2, 1))
+            else:
+                cols = [_field(self.u8, at, fields[("col", j)], "<f8") for j in range(c)]
+                out.put("data", np.stack(cols, -1))
+        else:
+            dtype = {"float32": "<f4", "float64": "<f8"}.get(self.layout, "u1")
+            out.put("data", _field(self.u8, at, fields["values"], dtype).reshape(r, k, c))
+
+
+class _Blocks:
+    """Where a group's r blocks of k samples go in a stream's output arrays.
+
+    time (n,), valid (n,), data (n, c): the output; at (r,): each block's first sample.
+    """
+
+    def __init__(self, time, valid, data, at: np.ndarray, k: int) -> None:
+        self.arrays = {"time": time, "valid": valid, "data": data}
+        self.data = data
+        self.at, self.k = at, k
+        self.consecutive = at.size == 1 or bool(np.all(np.diff(at) == k))
+
+    def view(self, name: str) -> np.ndarray | None:
+        """The (r, k, ...) output view when the blocks are consecutive, else None."""
+        if not self.consecutive:
+            return None
+        a = self.arrays[name]
+        start = int(self.at[0])
+        return a[start : start + self.at.size * self.k].reshape(self.at.size, self.k, *a.shape[1:])
+
+    def put(self, name: str, values) -> None:
+        """Copy values ((r, k, ...) or a scalar) into the blocks."""
+        target = self.view(name)
+        if target is None:
+            # Rows of a window view at disjoint block starts: one copy per block, not per sample.
+            _block_windows(self.arrays[name], self.k)[self.at] = values
+        else:
+            target[...] = values
+
+
+def _gather(u8: np.ndarray, at: np.ndarray, n: int) -> np.ndarray:
+    """(m, n) uint8: a copy of the n bytes at each offset ``at`` (m,) of ``u8``.
+
+    One gather in C: rows of a zero-copy view holding every n-byte window of the buffer
+    (read-only like the buffer; its bounds are checked by the ndarray constructor).
+    """
+    return np.ndarray((u8.size - n + 1, n), np.uint8, u8, 0, (1, 1))[at]
+
+
+def _field(u8: np.ndarray, at: np.ndarray, where: tuple[int, int], dtype: str) -> np.ndarray:
+    """(m, n / itemsize): the n bytes at ``where = (offset, n)`` of each message at ``at``."""
+    off, n = where
+    return _gather(u8, at + off, n).view(dtype)
+
+
+def _scalar(u8: np.ndarray, at: np.ndarray, where: tuple[int, int] | None) -> np.ndarray:
+    """(m,) float64 of an 8-byte field of each message; zeros when absent (the default)."""
+    if where is None:
+        return np.zeros(at.size)
+    return _field(u8, at, where, "<f8")[:, 0]
+
 
 @dataclass(frozen=True)
 class Assembled:
@@ -68,17 +185,21 @@ class Assembled:
 
 
 def decode_blocks(buf: bytes, starts, stops, spec: KindSpec, c: int) -> Assembled:
-    """Decode the messages ``buf[starts[i]:stops[i]]`` of a block stream with c channels."""
+    """Decode the messages ``buf[starts[i]:stops[i]]`` of a block stream with c channels.
+
+    starts, stops: (m,) payload offsets in file order (increasing, not overlapping).
+    """
     starts = np.asarray(starts, dtype=np.int64)
     lens = np.asarray(stops, dtype=np.int64) - starts
     u8 = np.frombuffer(buf, dtype=np.uint8)
     mv = memoryview(buf)
-    groups: list[Group] = []
+    groups: list[Group | _Templated] = []
     problems: list[str] = []
     periods: list[float] = []
     skipped = 0
-    for length in np.unique(lens).tolist():
-        members = starts[lens == length]
+    lengths = np.unique(lens).tolist()
+    for length in lengths:
+        members = starts if len(lengths) == 1 else starts[lens == length]
         while members.size:
             try:
                 lay = _layout(buf, int(members[0]), length, spec, c)
@@ -89,9 +210,12 @@ def decode_blocks(buf: bytes, starts, stops, spec: KindSpec, c: int) -> Assemble
                 ok[0] = True  # decode the first one slowly, retry a template on the rest
                 slow = members[:1]
             else:
-                ok = _same_structure(u8, members, lay, length)
+                ok = _same_structure(u8, members, lay)
+                fits = members if ok is None else members[ok]
+                if ok is None:  # the usual case: every message fits
+                    ok = np.ones(members.size, dtype=bool)
                 try:
-                    groups.append(_extract(u8, mv, members[ok], lay, spec, c))
+                    groups.append(_templated(u8, fits, lay, spec))
                     periods.append(lay.period_s)
                     slow = members[:0]
                 except _Slow:
@@ -174,60 +298,30 @@ def _layout(buf: bytes, start: int, length: int, spec: KindSpec, c: int) -> _Lay
     return _Layout(fields, pos, template, k, tuple(names) if names else None, period)
 
 
-def _same_structure(u8: np.ndarray, members: np.ndarray, lay: _Layout, length: int) -> np.ndarray:
-    """(m,) bool: message has the template's bytes at every structural offset."""
+def _same_structure(u8: np.ndarray, at: np.ndarray, lay: _Layout) -> np.ndarray | None:
+    """(m,) bool: the message at ``at`` has the template's bytes at every structural offset;
+    None when all do."""
     if lay.structural.size == 0:
-        return np.ones(members.size, dtype=bool)
-    got = u8[members[:, None] + lay.structural[None, :]]
-    return np.all(got == lay.template[None, :], axis=1)
+        return None
+    same = u8[at[:, None] + lay.structural[None, :]] == lay.template[None, :]
+    return None if same.all() else np.all(same, axis=1)
 
 
-def _gather(u8: np.ndarray, mv: memoryview, offsets: np.ndarray, n: int) -> np.ndarray:
-    """(m, n) uint8: n bytes at each offset."""
-    if n >= _JOIN_BYTES:
-        joined = b"".join([mv[o : o + n] for o in offsets.tolist()])
-        return np.frombuffer(joined, dtype=np.uint8).reshape(offsets.size, n)
-    return u8[offsets[:, None] + np.arange(n)[None, :]]
-
-
-def _extract(u8, mv, members: np.ndarray, lay: _Layout, spec: KindSpec, c: int) -> Group:
-    m, k = members.size, lay.k
-
-    def field(key: str, dtype: str) -> np.ndarray | None:
-        if key not in lay.fields:
-            return None
-        off, n = lay.fields[key]
-        return _gather(u8, mv, members + off, n).view(dtype)
-
-    seq = field("seq", "<u8")
-    seq = np.zeros(m, dtype=np.int64) if seq is None else seq[:, 0].astype(np.int64)
-    t0 = field("t0", "<f8")
-    t0 = np.zeros(m) if t0 is None else t0[:, 0]
-    period = field("period", "<f8")
-    period = np.zeros(m) if period is None else period[:, 0]
-    time = field("time", "<f8")
-    if time is None:
-        # The writer's exact arithmetic: t0 + (i * period), i counted from 0.
-        time = t0[:, None] + np.arange(k, dtype=np.float64)[None, :] * period[:, None]
-    missing = field("missing", "u1")
-    if missing is None:
-        valid = np.ones((m, k), dtype=bool)
-    else:
-        if missing.size and missing.max() >= 0x80:
+def _templated(u8: np.ndarray, at: np.ndarray, lay: _Layout, spec: KindSpec) -> _Templated:
+    """The group, after the checks that send it to the compiled class: a missing flag or a
+    digital level that is not one byte 0 / 1 (a longer varint, a level above 1)."""
+    if "missing" in lay.fields and at.size:
+        if _field(u8, at, lay.fields["missing"], "u1").max() >= 0x80:
             raise _Slow
-        valid = missing == 0
-    if spec.layout == "columns":
-        data = np.stack([field(("col", j), "<f8") for j in range(c)], axis=-1)
-    elif spec.layout == "float32":
-        data = field("values", "<f4").reshape(m, k, c)
-    elif spec.layout == "float64":
-        data = field("values", "<f8").reshape(m, k, c)
-    else:
-        raw = field("values", "u1")
-        if raw.size and raw.max() > 1:
+    if spec.layout == "levels" and at.size:
+        if _field(u8, at, lay.fields["values"], "u1").max() > 1:
             raise _Slow
-        data = raw.astype(np.float64).reshape(m, k, c)
-    return Group(seq, time, valid, data, lay.names)
+    seq = lay.fields.get("seq")
+    if seq is None:
+        seq = np.zeros(at.size, dtype=np.int64)
+    else:
+        seq = _field(u8, at, seq, "<u8")[:, 0].astype(np.int64)
+    return _Templated(u8, at, lay, spec.layout, seq)
 
 
 def _decode_one(payload: bytes, spec: KindSpec, c: int) -> Group | None:
@@ -286,9 +380,10 @@ def _assemble(groups: list[Group], spec: KindSpec, c: int, problems: list[str], 
             np.empty(0), np.empty((0, c), dtype), np.empty(0, bool), (), None, None, tuple(problems)
         )
     seq = np.concatenate([g.seq for g in groups])
-    ks = np.concatenate([np.full(g.seq.size, g.k, dtype=np.int64) for g in groups])
-    gid = np.concatenate([np.full(g.seq.size, i, dtype=np.int64) for i, g in enumerate(groups)])
-    row = np.concatenate([np.arange(g.seq.size) for g in groups])
+    sizes = np.array([g.seq.size for g in groups], dtype=np.int64)
+    ks = np.repeat(np.array([g.k for g in groups], dtype=np.int64), sizes)
+    first = np.concatenate(([0], np.cumsum(sizes)[:-1])).tolist()  # each group's first block
+    row = np.arange(seq.size) - np.repeat(np.array(first, dtype=np.int64), sizes)
     order = np.argsort(seq, kind="stable")
     keep = np.ones(order.size, dtype=bool)
     keep[1:] = seq[order][1:] != seq[order][:-1]
@@ -307,23 +402,13 @@ def _assemble(groups: list[Group], spec: KindSpec, c: int, problems: list[str], 
     kept = np.zeros(seq.size, dtype=bool)
     kept[order] = True
     for i, g in enumerate(groups):
-        mine = gid == i
+        mine = slice(first[i], first[i] + g.seq.size)
         sel = kept[mine]
         rows = row[mine][sel]
         if rows.size == 0:
             continue
-        if rows.size == g.seq.size and np.all(np.diff(out_start[mine]) == g.k):
-            # The usual case: the group's blocks are consecutive in the output.
-            a = int(out_start[mine][0])
-            b = a + rows.size * g.k
-            time_s[a:b] = g.time.reshape(-1)
-            valid[a:b] = g.valid.reshape(-1)
-            data[a:b] = g.data.reshape(-1, c)
-        else:
-            pos = (out_start[mine][sel][:, None] + np.arange(g.k)[None, :]).reshape(-1)
-            time_s[pos] = g.time[rows].reshape(-1)
-            valid[pos] = g.valid[rows].reshape(-1)
-            data[pos] = g.data[rows].reshape(-1, c)
+        at = out_start[mine][sel]  # first output sample of each of its kept blocks
+        g.fill(_Blocks(time_s, valid, data, at, g.k), None if rows.size == g.seq.size else rows)
     s = seq[order]
     gaps = []
     if s[0] > 0:
@@ -345,6 +430,16 @@ def _assemble(groups: list[Group], spec: KindSpec, c: int, problems: list[str], 
     names = next((g.names for g in groups if g.names), None)
     period = next((p for p in periods if p > 0), None)
     return Assembled(time_s, data, valid, tuple(gaps), names, period, tuple(problems))
+
+
+def _block_windows(a: np.ndarray, k: int) -> np.ndarray:
+    """Writable (n - k + 1, k, ...) view of a (n, ...) C-contiguous array: row i is a[i : i + k].
+
+    Assigning rows at disjoint block starts copies whole blocks (one memcpy each) instead of
+    scattering sample by sample.
+    """
+    n = a.shape[0]
+    return np.ndarray((n - k + 1, k, *a.shape[1:]), a.dtype, a, 0, (a.strides[0], *a.strides))
 
 
 class ImplausibleSequence(ValueError):
@@ -374,11 +469,9 @@ def _check_jumps(seq: np.ndarray, time_s: np.ndarray, samples_per_block: float, 
 
 def time_problems(time_s: np.ndarray) -> list[str]:
     """A finding when device time does not strictly increase (NaN counts as a step back)."""
-    if time_s.size < 2:
+    if time_s.size < 2 or (time_s[1:] > time_s[:-1]).all():
         return []
     bad = ~(np.diff(time_s) > 0)
-    if not bad.any():
-        return []
     i = int(np.flatnonzero(bad)[0])
     return [
         f"device time is not increasing at {int(bad.sum())} step(s), first after sample {i} "

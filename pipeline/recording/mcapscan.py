@@ -14,12 +14,12 @@ from __future__ import annotations
 import os
 import stat
 import struct
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import zstandard
+from isal.isal_zlib import crc32  # zlib's CRC-32, computed ~4x faster (ISA-L)
 
 from pipeline.errors import RecordingError
 
@@ -61,15 +61,18 @@ class Scan:
 
     data: every message-bearing region (decompressed chunk records, top-level messages)
         concatenated; message payloads are addressed by offsets into it.
-    messages: channel id -> ([payload start, ...], [payload end, ...]) in file order.
+    messages: channel id -> (payload starts (m,), payload ends (m,)), int64, in file order.
     finished: a footer (followed by the closing magic) was found.
+    parts: the messages as found, (channel ids, starts, ends) arrays per stretch of records;
+        ``messages`` is built from them at the end of the scan.
     """
 
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     data: bytes = b""
-    messages: dict[int, tuple[list[int], list[int]]] = field(default_factory=dict)
+    messages: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     n_messages: int = 0
     n_chunks: int = 0
     finished: bool = False
@@ -183,7 +186,21 @@ def scan_file(path: Path, buf: bytes) -> Scan:
     if not header_seen:
         raise RecordingError(path, "cut short before the end of its header: nothing to read")
     scan.data = segments[0] if len(segments) == 1 else b"".join(segments)
+    scan.messages = _by_channel(scan.parts)
     return scan
+
+
+def _by_channel(parts) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """channel id -> (starts, ends) in file order, from (channel ids, starts, ends) parts."""
+    if not parts:
+        return {}
+    cids, starts, ends = (np.concatenate(x) for x in zip(*parts, strict=True))
+    order = np.lexsort((starts, cids))
+    cids, starts, ends = cids[order], starts[order], ends[order]
+    cuts = np.flatnonzero(np.diff(cids)) + 1
+    firsts = [0, *cuts.tolist()]
+    lasts = [*cuts.tolist(), cids.size]
+    return {int(cids[a]): (starts[a:b], ends[a:b]) for a, b in zip(firsts, lasts, strict=True)}
 
 
 def _summary_record(scan: Scan, record: bytes, pos: int) -> None:
@@ -226,7 +243,10 @@ def _chunk_messages(scan: Scan, records: bytes, base: int, indexed: list[np.ndar
     offs = np.sort(np.concatenate(indexed)) if indexed else np.empty(0, np.int64)
     u8 = np.frombuffer(records, dtype=np.uint8)
     if offs.size and offs[0] >= 0 and offs[-1] + 9 + MESSAGE_HEADER <= size:
-        lens = u8[(offs + 1)[:, None] + np.arange(8)].copy().view("<u8")[:, 0].astype(np.int64)
+        # Record length (u64) and channel id (u16) of each message, read from 8- and 2-byte
+        # windows of the chunk (a view; the gather copies only those bytes).
+        lens = np.ndarray((size - 7, 8), np.uint8, u8, 0, (1, 1))[offs + 1]
+        lens = lens.view("<u8")[:, 0].astype(np.int64)
         stops = offs + 9 + lens
         ok = (
             np.all(u8[offs] == OP_MESSAGE)
@@ -243,23 +263,16 @@ def _chunk_messages(scan: Scan, records: bytes, base: int, indexed: list[np.ndar
         # Walk only the stretches not covered by indexed messages.
         holes_from = np.concatenate(([0], stops))
         holes_to = np.concatenate((offs, [size]))
-        for a, b in zip(holes_from.tolist(), holes_to.tolist(), strict=True):
-            if b > a:
-                _walk(found, records, a, b, base)
-        cids = u8[offs + 9].astype(np.int64) | (u8[offs + 10].astype(np.int64) << 8)
-        order = np.argsort(cids, kind="stable")
-        cuts = np.flatnonzero(np.diff(cids[order])) + 1
-        for part in np.split(order, cuts):
-            spans = found.messages.setdefault(int(cids[part[0]]), ([], []))
-            spans[0].extend((offs[part] + 9 + MESSAGE_HEADER + base).tolist())
-            spans[1].extend((stops[part] + base).tolist())
+        holes = np.flatnonzero(holes_to > holes_from)
+        for a, b in zip(holes_from[holes].tolist(), holes_to[holes].tolist(), strict=True):
+            _walk(found, records, a, b, base)
+        cids = np.ndarray((size - 1, 2), np.uint8, u8, 0, (1, 1))[offs + 9]
+        cids = cids.view("<u2")[:, 0].astype(np.int64)
+        found.parts.append((cids, offs + 9 + MESSAGE_HEADER + base, stops + base))
         found.n_messages += int(offs.size)
     scan.schemas.update(found.schemas)
     scan.channels.update(found.channels)
-    for cid, (starts, ends) in found.messages.items():
-        spans = scan.messages.setdefault(cid, ([], []))
-        spans[0].extend(starts)
-        spans[1].extend(ends)
+    scan.parts.extend(found.parts)
     scan.n_messages += found.n_messages
 
 
@@ -286,17 +299,18 @@ def _chunk_records(buf: bytes, pos: int, end: int) -> bytes:
             raise Malformed(f"unknown compression {compression!r}")
     except zstandard.ZstdError as exc:
         raise Malformed(f"chunk does not decompress ({exc})") from None
-    if len(records) != size or (crc and zlib.crc32(records) != crc):
+    if len(records) != size or (crc and crc32(records) != crc):
         raise Malformed("chunk fails its size or CRC check")
     return records
 
 
 def _walk(scan: Scan, buf: bytes, pos: int, end: int, base: int) -> None:
     """Schemas, channels and messages in ``buf[pos:end]``; message offsets are shifted by base."""
-    messages: dict[int, tuple[list[int], list[int]]] = {}  # merged only if all records parse
+    cids: list[int] = []  # the messages' channels, starts and ends; kept only if all parse
+    starts: list[int] = []
+    ends: list[int] = []
     unpack_rec = _REC.unpack_from
     unpack_u16 = _U16.unpack_from
-    count = 0
     while pos + 9 <= end:
         op, length = unpack_rec(buf, pos)
         body = pos + 9
@@ -306,12 +320,9 @@ def _walk(scan: Scan, buf: bytes, pos: int, end: int, base: int) -> None:
         if op == OP_MESSAGE:
             if length < MESSAGE_HEADER:
                 raise Malformed("message record too short")
-            lists = messages.get(unpack_u16(buf, body)[0])
-            if lists is None:
-                lists = messages[unpack_u16(buf, body)[0]] = ([], [])
-            lists[0].append(base + body + MESSAGE_HEADER)
-            lists[1].append(base + stop)
-            count += 1
+            cids.append(unpack_u16(buf, body)[0])
+            starts.append(base + body + MESSAGE_HEADER)
+            ends.append(base + stop)
         elif op == OP_CHANNEL:
             cid, sid = struct.unpack_from("<HH", buf, body)
             topic, p = _string(buf, body + 4)
@@ -326,11 +337,9 @@ def _walk(scan: Scan, buf: bytes, pos: int, end: int, base: int) -> None:
         pos = stop
     if pos != end:
         raise Malformed("a partial record at the end of the chunk")
-    for cid, (starts, stops) in messages.items():
-        lists = scan.messages.setdefault(cid, ([], []))
-        lists[0].extend(starts)
-        lists[1].extend(stops)
-    scan.n_messages += count
+    if cids:
+        scan.parts.append(tuple(np.array(x, dtype=np.int64) for x in (cids, starts, ends)))
+    scan.n_messages += len(cids)
 
 
 def _string(buf, pos: int) -> tuple[str, int]:

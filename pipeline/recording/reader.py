@@ -114,7 +114,7 @@ def _decode_channel(
         spec = EMG_FLOAT64
     elif sample_format != "float32":
         raise _Unsupported(f"sample_format {sample_format!r} is not one this reader knows")
-    starts, stops = scan.messages.get(ch.id, ([], []))
+    starts, stops = scan.messages.get(ch.id, (np.empty(0, np.int64), np.empty(0, np.int64)))
     channels = _json_tuple(ch.metadata.get("channels")) or spec.channels
     units = _json_tuple(ch.metadata.get("units"))
     rate = _float_or_none(ch.metadata.get("nominal_rate_hz"))
@@ -136,8 +136,9 @@ def _decode_channel(
             problems.append(f"blocks name channels {out.names}, metadata says {channels}")
         if rate is None and out.period_s:
             rate = 1.0 / out.period_s
-        unusable = valid & ~_usable_samples(kind, data)
-        if unusable.any():
+        usable = _usable_samples(kind, data)
+        unusable = None if usable is None else valid & ~usable
+        if unusable is not None and unusable.any():
             valid = valid & ~unusable
             problems.append(
                 f"{int(unusable.sum())} non-finite sample(s){' or zero quaternions' if kind == 'pose' else ''} "
@@ -165,7 +166,7 @@ def _decode_events(buf: bytes, starts, stops, spec: KindSpec):
     cls = MESSAGE_CLASSES[spec.message]
     problems: list[str] = []
     seq, times, levels = [], [], []
-    for a, b in zip(starts, stops, strict=True):
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
         s, t, level = 0, 0.0, 0
         try:
             for f, wt, x, _ in wire.scan(buf, a, b):
@@ -196,7 +197,7 @@ def _decode_markers(buf: bytes, starts, stops, spec: KindSpec):
     cls = MESSAGE_CLASSES[spec.message]
     problems: list[str] = []
     seq, times, texts = [], [], []
-    for a, b in zip(starts, stops, strict=True):
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
         try:
             msg = cls.FromString(buf[a:b])
         except Exception:  # protobuf's DecodeError
@@ -225,18 +226,37 @@ def _event_stream(seq, times, values, problems):
     return time_s, data, gaps, problems
 
 
-def _usable_samples(kind: str, data: np.ndarray) -> np.ndarray:
-    """(n,) bool: rows whose values are all finite, and for a pose a non-zero quaternion.
+def _usable_samples(kind: str, data: np.ndarray) -> np.ndarray | None:
+    """(n,) bool: rows whose values are all finite, and for a pose a non-zero quaternion;
+    None when every row is (the usual case, found by whole-array checks first).
 
     Such samples are kept as recorded but flagged missing (``valid`` False), so the gap policy
     of the analysis applies to them as to a dropout the device itself flagged.
     """
-    with np.errstate(invalid="ignore", over="ignore"):
-        ok = np.all(np.isfinite(data), axis=1)
-        if kind == "pose":
-            q = data[:, 3:7]
-            ok &= np.linalg.norm(np.where(np.isfinite(q), q, 0.0), axis=1) > 1e-9
+    finite = np.isfinite(data)
+    all_finite = bool(finite.all())
+    if all_finite and kind != "pose":
+        return None
+    ok = np.ones(data.shape[0], dtype=bool)
+    if not all_finite:
+        # Per row from the few non-finite cells (a reduction along a short axis is slow).
+        ok[np.flatnonzero(~finite.reshape(-1)) // max(data.shape[1], 1)] = False
+    if kind == "pose":
+        # The norm is at least the largest |component|: only rows where that is tiny (or NaN:
+        # such rows are already unusable) need the norm itself.
+        q = data[:, 3:7]
+        unsure = np.flatnonzero(ok & ~(_largest_abs(q) > 2e-9))
+        if all_finite and unsure.size == 0:
+            return None
+        with np.errstate(invalid="ignore", over="ignore"):
+            ok[unsure] = np.linalg.norm(q[unsure], axis=1) > 1e-9
     return ok
+
+
+def _largest_abs(q: np.ndarray) -> np.ndarray:
+    """(n,) the largest |component| of each row of q (n, 4), NaN-free input."""
+    a = np.abs(q)
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), np.maximum(a[:, 2], a[:, 3]))
 
 
 def _json_tuple(text: str | None) -> tuple[str, ...] | None:
