@@ -152,10 +152,12 @@ class _Blocks:
 def _gather(u8: np.ndarray, at: np.ndarray, n: int) -> np.ndarray:
     """(m, n) uint8: a copy of the n bytes at each offset ``at`` (m,) of ``u8``.
 
-    One gather in C: rows of a zero-copy view holding every n-byte window of the buffer
-    (read-only like the buffer; its bounds are checked by the ndarray constructor).
+    One gather in C: items of a zero-copy view holding every n-byte window of the buffer as
+    one n-byte item (copied whole, not byte by byte; read-only like the buffer, its bounds
+    checked by the ndarray constructor).
     """
-    return np.ndarray((u8.size - n + 1, n), np.uint8, u8, 0, (1, 1))[at]
+    windows = np.ndarray((u8.size - n + 1,), np.dtype((np.void, n)), u8, 0, (1,))
+    return windows[at].view(np.uint8).reshape(at.size, n)
 
 
 def _field(u8: np.ndarray, at: np.ndarray, where: tuple[int, int], dtype: str) -> np.ndarray:
@@ -164,11 +166,12 @@ def _field(u8: np.ndarray, at: np.ndarray, where: tuple[int, int], dtype: str) -
     return _gather(u8, at + off, n).view(dtype)
 
 
-def _scalar(u8: np.ndarray, at: np.ndarray, where: tuple[int, int] | None) -> np.ndarray:
-    """(m,) float64 of an 8-byte field of each message; zeros when absent (the default)."""
+def _scalar(u8: np.ndarray, at: np.ndarray, where: tuple[int, int] | None, dtype="<f8"):
+    """(m,) of an 8-byte field of each message (float64 or ``dtype``); zeros when absent (the
+    protobuf default). Read through a view of the buffer as one 8-byte item per offset."""
     if where is None:
-        return np.zeros(at.size)
-    return _field(u8, at, where, "<f8")[:, 0]
+        return np.zeros(at.size, dtype)
+    return np.ndarray((u8.size - 7,), dtype, u8, 0, (1,))[at + where[0]]
 
 
 @dataclass(frozen=True)
@@ -316,11 +319,7 @@ def _templated(u8: np.ndarray, at: np.ndarray, lay: _Layout, spec: KindSpec) -> 
     if spec.layout == "levels" and at.size:
         if _field(u8, at, lay.fields["values"], "u1").max() > 1:
             raise _Slow
-    seq = lay.fields.get("seq")
-    if seq is None:
-        seq = np.zeros(at.size, dtype=np.int64)
-    else:
-        seq = _field(u8, at, seq, "<u8")[:, 0].astype(np.int64)
+    seq = _scalar(u8, at, lay.fields.get("seq"), "<u8").astype(np.int64)
     return _Templated(u8, at, lay, spec.layout, seq)
 
 
