@@ -3,11 +3,12 @@
 Blocks written by one writer share a layout: the same fields at the same offsets, for every
 block with the same number of samples. So messages are grouped by length, the first message of
 a group is parsed field by field, and the others are checked to have identical structural bytes
-(tags, lengths, channel names) at the same places. A group's messages are gathered into one
-(m, length) byte matrix by a single indexing operation, and their numeric payloads are copied
-from views of that matrix into the stream's output arrays, block by block in sequence order: no
-Python work per sample or per message. Messages that do not fit a template (other writers, unusual encodings) are decoded one
-by one with the compiled protobuf class, with the same result.
+(tags, lengths, channel names) at the same places. Each numeric field of a group is then
+gathered from the buffer in one indexing operation (a view holding every n-byte window of the
+buffer as one item) and copied into the stream's output arrays block by block, in sequence
+order: no Python work per sample or per message. Messages that do not fit a template (other
+writers, unusual encodings) are decoded one by one with the compiled protobuf class, with the
+same result.
 """
 
 from __future__ import annotations
