@@ -87,8 +87,8 @@ def main(study: Path, out: Path) -> None:
 
 
 def seeds_1_to_3() -> None:
-    from pipeline.study import run_study
-    from pipeline.synth.cohort import generate_study
+    from pipeline.kinds.shoulder.synth.cohort import generate_study
+    from pipeline.runner.study import run_study
 
     work = Path("/tmp/exocompat-bench")
     cohort = Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"

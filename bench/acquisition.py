@@ -16,9 +16,9 @@ import tempfile
 from pathlib import Path
 
 from pipeline.acquisition.recorder import Recorder
-from pipeline.acquisition.sim import sim_devices
-from pipeline.layout import TrialId
-from pipeline.protocol import load_protocol
+from pipeline.config.layout import TrialId
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.sim import sim_devices
 
 TRIAL = TrialId("sub-01", "abd-frontal", "unlocked")
 

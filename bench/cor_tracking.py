@@ -51,9 +51,9 @@ def report(study: Path, out: Path) -> pd.DataFrame:
 
 
 def seeds_1_to_3() -> None:
-    from pipeline.cache import code_fingerprint
-    from pipeline.study import run_study
-    from pipeline.synth.cohort import generate_study
+    from pipeline.kinds.shoulder.synth.cohort import generate_study
+    from pipeline.runner.cache import code_fingerprint
+    from pipeline.runner.study import run_study
 
     work = Path("/tmp/exocompat-bench") / f"cor-tracking-{code_fingerprint()[:12]}"
     cohort = Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"

@@ -15,9 +15,9 @@ import sys
 import time
 from pathlib import Path
 
-from pipeline import analysis
-from pipeline.layout import TrialId, discover_trials
-from pipeline.protocol import load_protocol, load_study
+from pipeline.config.layout import TrialId, discover_trials
+from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.protocol import load_protocol, load_study
 from pipeline.recording.reader import load_recording
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.kinematics.fk import fk_and_jacobian
-from pipeline.kinematics.manipulability import select, yoshikawa
-from pipeline.kinematics.model import load_device_model
-from pipeline.kinematics.workspace import sample_configurations
+from pipeline.robot.fk import fk_and_jacobian
+from pipeline.robot.manipulability import select, yoshikawa
+from pipeline.robot.model import load_device_model
+from pipeline.robot.workspace import sample_configurations
 
 MODEL = Path(__file__).resolve().parents[1] / "protocols" / "devices" / "nesm-gamma.toml"
 ACTIVE = ["theta1", "theta2", "theta3", "theta4", "p7"]

@@ -34,7 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.study import run_study
+from pipeline.runner.study import run_study
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from run import REPO, WORK, cohort  # noqa: E402  (same generated cohort as bench/run.py)
@@ -71,8 +71,8 @@ def _figure_cpu(figures) -> tuple[dict[str, float], dict[str, float]]:
     refuse (the difference is the cost of subsetting TrueType); not in the per-figure seconds."""
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, PNG_DPI, _save, draw
-    from pipeline.report.raster import pixel_size, png_from_pdf
+    from pipeline.reporting.figure_output import _RC, PNG_DPI, _save, draw
+    from pipeline.reporting.raster import pixel_size, png_from_pdf
 
     out = dict.fromkeys(("draw", "svg", "pdf", "png PDFium", *_COMPARED), 0.0)
     per_figure = {}
@@ -185,11 +185,16 @@ def main() -> None:
 
 def _parts(args, result, without_s: float) -> None:
     """The report alone and its parts, on ``result``'s tables."""
-    from pipeline.atomic import write_bytes, write_text
-    from pipeline.provenance import run_provenance
-    from pipeline.report.build import build_report, draw_figures, render_html, study_report
-    from pipeline.report.builder import render_html as builder_html
-    from pipeline.report.pdf_figures import finish_pdf, layout_pdf, print_pdf
+    from pipeline.core.atomic import write_bytes, write_text
+    from pipeline.kinds.shoulder.report.build import (
+        build_report,
+        draw_figures,
+        render_html,
+        study_report,
+    )
+    from pipeline.reporting.builder import render_html as builder_html
+    from pipeline.reporting.pdf_figures import finish_pdf, layout_pdf, print_pdf
+    from pipeline.runner.provenance import run_provenance
 
     subjects = list(result.study.subjects)
     provenance = run_provenance(result, ["bench/report.py"])
@@ -253,9 +258,9 @@ def _least_report_time(
     and the main process) it adds at least the largest of: all that work and the SPM over the
     cores, less the SPM; the SPM figures and the PDF over the cores; the PDF alone.
     """
-    from pipeline import analysis
-    from pipeline.report.build import _figures
-    from pipeline.report.figure_output import _waits_for_tables, figure_key
+    from pipeline.kinds.shoulder import trial as analysis
+    from pipeline.kinds.shoulder.report.build import _figures
+    from pipeline.reporting.figure_output import _waits_for_tables, figure_key
 
     t0 = time.process_time()
     spm_tables, _ = analysis.cohort_spm(result.tables, result.protocol)

@@ -8,7 +8,7 @@ one reference orientation (angles, calibrate), neighbour pairs (sync), a gap of 
 best of several repeats, in microseconds per call.
 
 With a STUDY folder (a generated paper cohort), also the kinematic pass of ``bench/kinematics.py``
-over it: its wall time and the part spent inside ``pipeline.rotations`` (outermost calls only),
+over it: its wall time and the part spent inside ``pipeline.core.rotations`` (outermost calls only),
 with the number of calls per function: what the per-call figures cost a real run.
 """
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import rotations as rot
+from pipeline.core import rotations as rot
 
 N = 2400  # samples of a 60 s tracker trial at 40 Hz
 GAP = 4  # samples of a typical filled tracker gap

@@ -41,9 +41,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from pipeline.kinds.shoulder.synth.cohort import generate_study
 from pipeline.recording.reader import load_recording
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
 COHORT = REPO / "data/synthetic/paper-cohort.toml"

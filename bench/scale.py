@@ -45,7 +45,7 @@ EXECUTORS = ("local", "dask")
 
 def cohort(n: int) -> Path:
     """The n-subject paper cohort (seed 1), generated once."""
-    from pipeline.synth.cohort import generate_study
+    from pipeline.kinds.shoulder.synth.cohort import generate_study
 
     study = WORK / f"paper-{n}"
     if not (study / "study.toml").is_file():
@@ -56,7 +56,7 @@ def cohort(n: int) -> Path:
 def child(study: Path, out: Path, executor: str) -> None:
     """One run in this (fresh) process; prints its wall time and peak RSS as JSON."""
     from pipeline.runner.execute import Executor
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
 
     ex = Executor(executor, jobs=2, workers=2 if executor == "dask" else None)
     t0 = time.perf_counter()
@@ -92,7 +92,7 @@ def one_run(study: Path, executor: str) -> dict:
 
 def plan_of(study_root: Path, out: Path | None):
     """The study's plan as run_study builds it (``out``: its store; None, no cache)."""
-    from pipeline.layout import discover_trials
+    from pipeline.config.layout import discover_trials
     from pipeline.runner.study import _trial_sha256, open_study, plan_study
 
     scratch = WORK / "scratch-out"

@@ -2,7 +2,7 @@
 cost.
 
 1. Window recovery: over 20 seeds of data/synthetic/spm-cohort.toml (8 subjects), the SPM step on
-   the generator's noise-free per-subject mean cycles (pipeline.synth.curves) of the curves that
+   the generator's noise-free per-subject mean cycles (pipeline.kinds.shoulder.synth.curves) of the curves that
    carry a window; intersection over union of the recovered clusters with the true windows
    (ground_truth/spm_windows.csv's definition) and the errors of their edges (% of the cycle).
 2. Measurement path: seed 1 of the SPM cohort generated and run through `exocompat run`; the
@@ -16,7 +16,7 @@ cost.
    combination, their sum) and pooled.
    - Through `exocompat run` (measurement chain included), every family, over
      --null-pipeline-seeds seeds (about a minute and a half each here).
-   - Over --null-seeds seeds, the noise-free curves (pipeline.synth.curves) of NULL_FAMILIES.
+   - Over --null-seeds seeds, the noise-free curves (pipeline.kinds.shoulder.synth.curves) of NULL_FAMILIES.
      Calibration of each test alone at uncorrected alpha on the same curves: the parametric
      (RFT) test, its permutation counterpart, and how often |t| exceeds the one-point (0-D)
      critical t anywhere; the RFT smoothness (FWHM) and the share of the paired differences'
@@ -41,8 +41,12 @@ from scipy.stats import binomtest
 from scipy.stats import t as t_dist
 from spm1d import rft1d, stats
 
-from pipeline import analysis
-from pipeline.protocol import load_protocol
+from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.curves import truth_curves
+from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows
+from pipeline.runner.study import run_study
 from pipeline.stats.spm import (
     CONDITIONS,
     OMNIBUS,
@@ -54,11 +58,7 @@ from pipeline.stats.spm import (
     paired_t,
     spm_tables,
 )
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
-from pipeline.synth.curves import truth_curves
 from pipeline.synth.spec import load_cohort_spec
-from pipeline.synth.windows import load_windows, truth_rows
 
 REPO = Path(__file__).resolve().parents[1]
 SPM_COHORT = REPO / "data/synthetic/spm-cohort.toml"

@@ -8,7 +8,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,11 +21,11 @@ logging.getLogger("exocompat").addHandler(logging.NullHandler())
 # public name -> module defining it, imported on first use
 _LAZY = {
     "load_recording": "pipeline.recording.reader",
-    "analyse_trial": "pipeline.api",
-    "TrialResult": "pipeline.api",
-    "run_study": "pipeline.study",
-    "Cycles": "pipeline.cycles",
-    "load_protocol": "pipeline.protocol",
+    "analyse_trial": "pipeline.kinds.shoulder.one_trial",
+    "TrialResult": "pipeline.kinds.shoulder.one_trial",
+    "run_study": "pipeline.runner.study",
+    "Cycles": "pipeline.stages.cycles",
+    "load_protocol": "pipeline.kinds.shoulder.protocol",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -15,7 +15,7 @@ import importlib
 import sys
 
 from pipeline import __version__
-from pipeline.errors import ExocompatError
+from pipeline.core.errors import ExocompatError
 
 # name -> module; the order is the order shown by --help.
 COMMANDS = {

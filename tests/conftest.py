@@ -27,7 +27,7 @@ PAPER_COHORT = REPO / "data/synthetic/paper-cohort.toml"
 @pytest.fixture(scope="session")
 def paper_study(tmp_path_factory) -> Path:
     """The paper cohort's model with 3 subjects (seed 7), generated once per test session."""
-    from pipeline.synth.cohort import generate_study
+    from pipeline.kinds.shoulder.synth.cohort import generate_study
 
     study = tmp_path_factory.mktemp("paper") / "study"
     generate_study(PAPER_COHORT, 3, 7, study, jobs=2)
@@ -39,7 +39,7 @@ def paper_run(paper_study):
     """``(out_dir, RunResult)`` of ``run_study`` on ``paper_study`` with its report (HTML and
     PDF) and ``formats=("csv", "parquet")``, run once per test session; tests that need only
     tables reuse it. Read it, never write to it."""
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
 
     out = paper_study.parent / "out"  # beside the study: tests find one from the other
     return out, run_study(paper_study, out, jobs=2, formats=("csv", "parquet"))

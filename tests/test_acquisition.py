@@ -1,6 +1,6 @@
 """Acquisition core: block cutting, the recorder, sim and replay devices, crash and Ctrl-C.
 
-The reference for simulated trials is the generator itself (``pipeline.synth.trials``): a trial
+The reference for simulated trials is the generator itself (``pipeline.kinds.shoulder.synth.trials``): a trial
 recorded from ``--devices sim`` must hold exactly its arrays. The reference for replay is the
 original file as ``load_recording`` reads it.
 """
@@ -27,10 +27,10 @@ from pipeline.acquisition.device import (
     StreamInfo,
 )
 from pipeline.acquisition.recorder import Recorder
-from pipeline.acquisition.sim import expected_streams
 from pipeline.cli import main
-from pipeline.layout import TrialId
-from pipeline.protocol import load_protocol
+from pipeline.config.layout import TrialId
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.sim import expected_streams
 from pipeline.recording import load_recording
 from pipeline.recording import sample as rec_sample
 

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.layout import expected_trials
-from pipeline.protocol import load_protocol
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.config.layout import expected_trials
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
 COHORT = REPO / "data/synthetic/paper-cohort.toml"

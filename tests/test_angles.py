@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
 from pipeline.stages import angles
 
 XIO = Path(__file__).resolve().parents[2] / "shared" / "real-data" / "orientation"

@@ -15,13 +15,13 @@ import pandas as pd
 import pytest
 
 import pipeline
-from pipeline.errors import StageError, UsageError
-from pipeline.protocol import Study, load_protocol
+from pipeline.core.errors import StageError, UsageError
+from pipeline.kinds.shoulder.protocol import Study, load_protocol
 from pipeline.recording.types import Gap, Recording, Stream
+from pipeline.results.tables import make_table, qc_row
+from pipeline.runner.study import RunResult
 from pipeline.stages import segment
 from pipeline.stages.sync import SyncResult, to_reference_time
-from pipeline.study import RunResult
-from pipeline.tables import make_table, qc_row
 
 SCRIPT = "<script>alert(1)</script>"
 
@@ -38,14 +38,14 @@ def _stream(topic: str = "/aurora/UA", channels=("x", "y")) -> Stream:
 def test_import_is_lazy_and_exports_resolve():
     code = (
         "import sys, pipeline; "
-        "print(sorted(m for m in ('pandas', 'pipeline.study', 'pipeline.api') if m in sys.modules))"
+        "print(sorted(m for m in ('pandas', 'pipeline.runner.study', 'pipeline.kinds.shoulder.one_trial') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]" and out.stderr == ""
-    from pipeline.api import analyse_trial
-    from pipeline.cycles import Cycles
+    from pipeline.kinds.shoulder.one_trial import analyse_trial
     from pipeline.recording.reader import load_recording
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
+    from pipeline.stages.cycles import Cycles
 
     assert pipeline.run_study is run_study and pipeline.analyse_trial is analyse_trial
     assert pipeline.load_recording is load_recording and pipeline.Cycles is Cycles

@@ -11,13 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.armswing.analysis import SWING_TRACES_COLUMNS, TRACE_CYCLES, analyse_trial
-from pipeline.armswing.protocol import parse_filename, task_frequency, task_label
-from pipeline.armswing.report import armswing_report
 from pipeline.cli import main
-from pipeline.errors import ProtocolError
-from pipeline.protocol import load_protocol
-from pipeline.report.builder import draw_figures, render_html
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.armswing.analysis import SWING_TRACES_COLUMNS, TRACE_CYCLES, analyse_trial
+from pipeline.kinds.armswing.protocol import parse_filename, task_frequency, task_label
+from pipeline.kinds.armswing.report import armswing_report
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.reporting.builder import draw_figures, render_html
 
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOL = REPO / "protocols" / "armswing-induction.toml"
@@ -42,8 +42,8 @@ def run_out(bench, tmp_path_factory) -> Path:
 @pytest.fixture
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables: skip rendering the PDF (run_out checks it)."""
-    monkeypatch.setattr("pipeline.report.builder.print_pdf", lambda html: None)
-    monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
+    monkeypatch.setattr("pipeline.reporting.builder.print_pdf", lambda html: None)
+    monkeypatch.setattr("pipeline.reporting.builder.finish_pdf", lambda layout, figures: b"%PDF-")
 
 
 def _joined(run_out: Path, bench: Path, name: str) -> pd.DataFrame:
@@ -218,7 +218,7 @@ def test_same_seed_same_bytes(bench, run_out, tmp_path, no_pdf):
 
 def test_swing_means_are_the_means_over_subjects():
     """swing_means.csv against a direct mean per condition x frequency (NaN skipped)."""
-    from pipeline.armswing.means import swing_means
+    from pipeline.kinds.armswing.means import swing_means
 
     xcorr = pd.DataFrame(
         {

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline.armswing.angles import rest_orientation, swing_angle
-from pipeline.armswing.cycles import steady_cycles, upward_crossings
-from pipeline.armswing.dynamics import ArmPlant, MotorProfile, simulate
-from pipeline.armswing.pendulum import derivatives, pendulum_torque
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
+from pipeline.kinds.armswing.angles import rest_orientation, swing_angle
+from pipeline.kinds.armswing.cycles import steady_cycles, upward_crossings
+from pipeline.kinds.armswing.dynamics import ArmPlant, MotorProfile, simulate
+from pipeline.kinds.armswing.pendulum import derivatives, pendulum_torque
 from pipeline.stages.xcorr import cross_correlation, parabolic_vertex
 
 RATE = 60.0

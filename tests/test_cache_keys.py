@@ -1,5 +1,5 @@
 """Each trial task's cache key holds the protocol settings its stage functions read, and only
-those (``pipeline.cache.settings_sha256``).
+those (``pipeline.runner.cache.settings_sha256``).
 
 The settings a kind declares per stage (``TRIAL_SETTINGS``) are checked against the code the
 way tests/test_protocol_keys.py finds readers: with ``ast``, from the task function through
@@ -23,10 +23,10 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.armswing.protocol import ArmswingProtocol
-from pipeline.kinds import armswing as armswing_kind
-from pipeline.kinds import shoulder
-from pipeline.protocol import Protocol
+from pipeline.kinds.armswing import kind as armswing_kind
+from pipeline.kinds.armswing.protocol import ArmswingProtocol
+from pipeline.kinds.shoulder import kind as shoulder
+from pipeline.kinds.shoulder.protocol import Protocol
 
 
 class Escape(AssertionError):
@@ -160,7 +160,7 @@ def test_walk_follows_partial_and_methods_and_refuses_escapes():
 
 def _edited_study(study: Path, tmp: Path, name: str, edits: list[tuple[str, str]]):
     """(a copy of ``study``, its protocol file): nesm-gamma with ``edits`` (old, new) applied."""
-    from pipeline.protocol import PROTOCOLS_DIR
+    from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
     protocols = tmp / f"protocols-{name}"
     shutil.copytree(PROTOCOLS_DIR, protocols)
@@ -181,8 +181,8 @@ def _edited_study(study: Path, tmp: Path, name: str, edits: list[tuple[str, str]
 def test_trial_results_are_reused_unless_a_setting_they_read_changes(
     paper_study, paper_run, tmp_path
 ):
-    from pipeline.protocol import load_protocol
-    from pipeline.study import run_study
+    from pipeline.kinds.shoulder.protocol import load_protocol
+    from pipeline.runner.study import run_study
 
     out = tmp_path / "out"
     shutil.copytree(paper_run[0] / "cache", out / "cache")  # the session run's trial results

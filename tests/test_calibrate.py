@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
-from pipeline.protocol import load_protocol
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.stages import calibrate as cal
 
 MIN_INLIERS = load_protocol("nesm-gamma").calibration.min_inlier_fraction

@@ -12,18 +12,22 @@ import pandas as pd
 import pytest
 from scipy.stats import ttest_rel
 
-from pipeline.errors import ProtocolError, StageError
-from pipeline.protocol import load_protocol
-from pipeline.report.cor_tracking import cor_tracking_figure, cor_tracking_view, methods_paragraph
-from pipeline.report.results import described
+from pipeline.core.errors import ProtocolError, StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.report.cor_tracking import (
+    cor_tracking_figure,
+    cor_tracking_view,
+    methods_paragraph,
+)
+from pipeline.kinds.shoulder.report.results import described
+from pipeline.kinds.shoulder.statistics.cor_tracking import compare_cor_tracking
+from pipeline.kinds.shoulder.synth import trials
+from pipeline.kinds.shoulder.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
+from pipeline.kinds.shoulder.synth.subject import draw_subject
 from pipeline.stages.cor_tracking import cor_on_samples, encoder_long_gaps, noise_variance, track
 from pipeline.stages.xcorr import cross_correlation
-from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.descriptives import group_descriptives
-from pipeline.synth import trials
-from pipeline.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
-from pipeline.synth.subject import draw_subject
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "data/synthetic/paper-cohort.toml"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 from pipeline.stages.emg_cycles import (
     cycle_profiles,
     normalise_to_mvc,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.signal import butter, sosfiltfilt
 
-from pipeline.errors import StageError
-from pipeline.protocol import load_protocol
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import detect_contractions, mvc_from_trial
 

@@ -17,15 +17,15 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
-from pipeline.errors import RecordingError, UsageError
+from pipeline.config.layout import TrialId
+from pipeline.core.errors import RecordingError, UsageError
 from pipeline.export.bids import bids_label, export_bids
-from pipeline.export.series import GH_MARKER, frame_grid, resample, study_series
 from pipeline.export.source import open_study
 from pipeline.importers.bids import import_bids_dataset, import_trial
-from pipeline.layout import TrialId
+from pipeline.kinds.shoulder.export.series import GH_MARKER, frame_grid, resample, study_series
+from pipeline.kinds.shoulder.synth.cohort import generate_study
 from pipeline.recording.reader import load_recording
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
 FAULTS = REPO / "data/synthetic/test-cohort.toml"

@@ -11,10 +11,10 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-from pipeline.protocol import load_protocol
-from pipeline.report import builder, figure_registry
-from pipeline.report.build import _figures, build_report
-from pipeline.report.figure_output import (
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.report.build import _figures, build_report
+from pipeline.reporting import builder, figure_registry
+from pipeline.reporting.figure_output import (
     NO_LIGATURES,
     FigurePool,
     RenderedFigure,
@@ -24,8 +24,8 @@ from pipeline.report.figure_output import (
     render_all,
     write_figure_files,
 )
-from pipeline.report.figure_registry import FigureContext, ReportFigure
-from pipeline.report.table_layout import PAGE_WIDTH_PT, column_widths, split_table
+from pipeline.reporting.figure_registry import FigureContext, ReportFigure
+from pipeline.reporting.table_layout import PAGE_WIDTH_PT, column_widths, split_table
 
 LABEL = "zqxcustomlabel"
 
@@ -188,7 +188,7 @@ class _RecordingPool:
 def test_representative_figures_wait_for_the_subject_scores(paper_run):
     """Before the cohort step has scored the subjects, the representative subject is
     provisional: its figures (Figs. 8 and 10a) are not started, the others are."""
-    from pipeline.report.build import start_figures
+    from pipeline.kinds.shoulder.report.build import start_figures
 
     _, result = paper_run
     protocol, subjects = result.protocol, list(result.study.subjects)
@@ -251,7 +251,7 @@ def test_figure_text_has_no_ligatures_and_one_font_subset_per_font():
 def test_figure_workers_run_at_lower_priority():
     import os
 
-    from pipeline.report.figure_output import FIGURE_NICE, _figure_workers
+    from pipeline.reporting.figure_output import FIGURE_NICE, _figure_workers
 
     with _figure_workers(1) as pool:
         assert pool.submit(os.nice, 0).result() == min(19, os.nice(0) + FIGURE_NICE)
@@ -263,8 +263,8 @@ def test_fixed_title_position_draws_what_automatic_placement_draws():
     bytes as with matplotlib's automatic placement."""
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, _save
-    from pipeline.report.figures import _grid
+    from pipeline.kinds.shoulder.report.figures import _grid
+    from pipeline.reporting.figure_output import _RC, _save
 
     def svg(rc):
         with matplotlib.rc_context(rc):

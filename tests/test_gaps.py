@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
 from pipeline.stages import gaps
 
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.config.layout import TrialId, required_topics
 from pipeline.importers.common import SourceError, maps_by_format
 from pipeline.importers.xdf import read_xdf
-from pipeline.layout import TrialId, required_topics
-from pipeline.protocol import load_protocol
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.writer import RecordingWriter
 from tests.conftest import REPO

@@ -22,8 +22,8 @@ from pipeline.cli import main
 from pipeline.importers.common import detect_format, maps_by_format
 from pipeline.importers.xdf import offset_residual_s, read_xdf
 from pipeline.recording.reader import load_recording
+from pipeline.runner.study import run_study
 from pipeline.stages.sync import sync_common_clock
-from pipeline.study import run_study
 from tests.conftest import REPO
 
 pyxdf = pytest.importorskip("pyxdf", reason="pyxdf not installed (extra 'import')")

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import dictionary, kinds
+from pipeline import kinds
 from pipeline.cli import main
-from pipeline.errors import ProtocolError
-from pipeline.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.results import dictionary
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.kinematics.fk import forward_kinematics, jacobian
-from pipeline.kinematics.manipulability import (
+from pipeline.core.errors import ProtocolError
+from pipeline.robot.fk import forward_kinematics, jacobian
+from pipeline.robot.manipulability import (
     find_singularities,
     gimbal_lock,
     normalise_to_max,
@@ -19,10 +19,10 @@ from pipeline.kinematics.manipulability import (
     singular_value_product,
     yoshikawa,
 )
-from pipeline.kinematics.model import load_device_model, parse_device_model
-from pipeline.kinematics.passive import gh_point, passive_inverse, sa_axis_azimuth
-from pipeline.kinematics.rom import coverage_pct
-from pipeline.kinematics.workspace import (
+from pipeline.robot.model import load_device_model, parse_device_model
+from pipeline.robot.passive import gh_point, passive_inverse, sa_axis_azimuth
+from pipeline.robot.rom import coverage_pct
+from pipeline.robot.workspace import (
     area_from_cells,
     area_from_rectangles,
     rectangle_area,

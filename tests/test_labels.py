@@ -1,11 +1,11 @@
-"""The one label rule (pipeline.labels, layout.trial_problems) for both study kinds."""
+"""The one label rule (pipeline.core.labels, layout.trial_problems) for both study kinds."""
 
 from __future__ import annotations
 
 import pytest
 
-from pipeline.layout import TrialId, expected_trials, parse_trial_filename, trial_problems
-from pipeline.protocol import load_protocol
+from pipeline.config.layout import TrialId, expected_trials, parse_trial_filename, trial_problems
+from pipeline.kinds.shoulder.protocol import load_protocol
 
 
 @pytest.fixture(scope="module", params=["nesm-gamma", "armswing-induction"])

@@ -31,79 +31,79 @@ PACKAGE = "pipeline"
 LAYERS: dict[str, int] = {
     # 1 core: no knowledge of protocols, recordings or kinds
     "pipeline._version": 1,
-    "pipeline.errors": 1,
-    "pipeline.atomic": 1,
-    "pipeline.progress": 1,
-    "pipeline.rotations": 1,
-    "pipeline.clock": 1,  # the clock-mapping formula of sync.csv
-    "pipeline.html_table": 1,  # escaped HTML tables of the Jupyter reprs
-    "pipeline.labels": 1,  # the trial-name characters
-    "pipeline.toml_write": 1,
-    "pipeline.units": 1,  # unit names and their scale to SI, no imports
+    "pipeline.core.errors": 1,
+    "pipeline.core.atomic": 1,
+    "pipeline.core.progress": 1,
+    "pipeline.core.rotations": 1,
+    "pipeline.core.clock": 1,  # the clock-mapping formula of sync.csv
+    "pipeline.core.html_table": 1,  # escaped HTML tables of the Jupyter reprs
+    "pipeline.core.labels": 1,  # the trial-name characters
+    "pipeline.core.toml_write": 1,
+    "pipeline.core.units": 1,  # unit names and their scale to SI, no imports
     # 2 config: the protocol-schema machinery (field metadata)
-    "pipeline.protocol_keys": 2,
+    "pipeline.config.keys": 2,
     # 3 recordings and the robot model (today's kinematics/: the device models)
     "pipeline.recording": 3,
-    "pipeline.kinematics": 3,
+    "pipeline.robot": 3,
     # 4 stages, statistics, the table contract, reporting, synth, acquisition
     "pipeline.stages": 4,
-    "pipeline.cycles": 4,  # a public view of the segmentation stage's output
+    "pipeline.stages.cycles": 4,  # a public view of the segmentation stage's output
     "pipeline.stats": 4,
-    "pipeline.tables": 4,
-    "pipeline.dictionary": 4,  # the units and meanings of the table contract's columns
-    "pipeline.parquet": 4,  # the tables' Parquet form, with the dictionary's units
-    "pipeline.wide": 4,  # the tables' wide form
-    "pipeline.report": 4,
-    "pipeline.kinematics.report": 4,  # the device report, built on the reporting toolkit
-    "pipeline.notebook": 4,  # HTML views of study runs
+    "pipeline.results.tables": 4,
+    "pipeline.results.dictionary": 4,  # the units and meanings of the table contract's columns
+    "pipeline.results.parquet": 4,  # the tables' Parquet form, with the dictionary's units
+    "pipeline.results.wide": 4,  # the tables' wide form
+    "pipeline.reporting": 4,
+    "pipeline.robot.report": 4,  # the device report, built on the reporting toolkit
+    "pipeline.runner.notebook": 4,  # HTML views of study runs
     "pipeline.synth": 4,
     "pipeline.acquisition": 4,
     # Today's Protocol is the shoulder schema, made of the stages' own settings dataclasses
     # (emg_settings, emg_qc, emg_mvc, stats.spm), so it cannot sit below the stages; its
     # generic machinery is protocol_keys (2). Its load_protocol goes to the registry (8).
-    "pipeline.protocol": 4,
+    "pipeline.kinds.shoulder.protocol": 4,
     # Trial file names; today it takes the protocol's trials from the kind registry, and moves
     # to core once discover_trials takes the expected trials as an argument.
-    "pipeline.layout": 4,
+    "pipeline.config.layout": 4,
     # 5 runner framework: plan, trial guard, executors, parts, store (+codec), manifest
     "pipeline.runner": 5,
-    "pipeline.cache": 5,  # the runner's result store
-    "pipeline.codec": 5,  # the store's encoding
-    "pipeline.manifest": 5,
-    "pipeline.provenance": 5,
+    "pipeline.runner.cache": 5,  # the runner's result store
+    "pipeline.runner.codec": 5,  # the store's encoding
+    "pipeline.runner.manifest": 5,
+    "pipeline.runner.provenance": 5,
     # 6 what a kind author imports
     "pipeline.kinds.base": 6,
     # 7 the kinds (today's top-level shoulder glue with them)
     "pipeline.kinds.shoulder": 7,
-    "pipeline.analysis": 7,  # the shoulder's trial analyses
-    "pipeline.preflight": 7,  # the shoulder's reference-result files
+    "pipeline.kinds.shoulder.trial": 7,  # the shoulder's trial analyses
+    "pipeline.kinds.shoulder.preflight": 7,  # the shoulder's reference-result files
     "pipeline.kinds.armswing": 7,
-    "pipeline.armswing": 7,
+    "pipeline.kinds.armswing": 7,
     # 8 the registry (+ load_protocol later), importers, exporters (they read trial analyses)
     "pipeline.kinds": 8,
     "pipeline.importers": 8,
-    "pipeline.view": 8,  # the Foxglove view: reads trial analyses, like export
+    "pipeline.kinds.shoulder.view": 8,  # the Foxglove view: reads trial analyses, like export
     "pipeline.export": 8,
     # 9 run_study: any kind through the registry
     "pipeline.runner.study": 9,
     # 10 facade, CLI, commands, tools
     "pipeline": 10,
-    "pipeline.api": 10,
-    "pipeline.study": 10,
+    "pipeline.kinds.shoulder.one_trial": 10,
+    "pipeline.runner.study": 10,
     "pipeline.cli": 10,
     "pipeline.commands": 10,
-    "pipeline.protocol_doc": 10,  # python -m pipeline.protocol_doc writes docs/protocol.md
+    "pipeline.kinds.protocol_doc": 10,  # python -m pipeline.kinds.protocol_doc writes docs/protocol.md
 }
 
 #: Today's violations: (importer, imported, why it is still there). Only ever remove entries.
 ALLOWED: list[tuple[str, str, str]] = [
     (
-        "pipeline.protocol",
+        "pipeline.kinds.shoulder.protocol",
         "pipeline.kinds",
         "load_protocol asks the registry for the kind's schema; moves to the registry",
     ),
     (
-        "pipeline.layout",
+        "pipeline.config.layout",
         "pipeline.kinds",
         "expected_trials/required_topics ask the registry; callers should pass the kind's trials",
     ),

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.errors import ProtocolError, StudyError
-from pipeline.protocol import PROTOCOLS_DIR, load_protocol, load_study
+from pipeline.core.errors import ProtocolError, StudyError
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol, load_study
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()
 

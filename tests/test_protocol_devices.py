@@ -17,9 +17,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol import PROTOCOLS_DIR, load_protocol
-from pipeline.study import run_study
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.runner.study import run_study
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from test_protocol_keys import schema_classes
 
-from pipeline import protocol_doc
-from pipeline.armswing.protocol import ArmswingProtocol
-from pipeline.protocol import PROTOCOLS_DIR, Protocol
+from pipeline.kinds import protocol_doc
+from pipeline.kinds.armswing.protocol import ArmswingProtocol
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, Protocol
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
 
@@ -20,7 +20,7 @@ SUFFIX_UNITS = {"_s": "s", "_hz": "Hz", "_deg": "deg", "_m": "m", "_mm": "mm", "
 
 def test_committed_page_is_the_generated_one():
     assert PAGE.read_text() == protocol_doc.page(), (
-        "docs/protocol.md is stale: run .venv/bin/python -m pipeline.protocol_doc"
+        "docs/protocol.md is stale: run .venv/bin/python -m pipeline.kinds.protocol_doc"
     )
 
 

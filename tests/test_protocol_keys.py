@@ -17,8 +17,8 @@ import typing
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 
-from pipeline.armswing.protocol import ArmswingProtocol
-from pipeline.protocol import Protocol
+from pipeline.kinds.armswing.protocol import ArmswingProtocol
+from pipeline.kinds.shoulder.protocol import Protocol
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pipeline"
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()
 SPM_TABLE = BASE[BASE.index("[statistics.spm]") :]

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
-from pipeline.dictionary import units
+from pipeline.results.dictionary import units
 
 REPO = Path(__file__).resolve().parents[1]
 pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow (the parquet extra) is not installed")
@@ -57,7 +57,7 @@ def test_parquet_schema_has_the_dictionarys_units(run):
     schema = pq.read_schema(run / "tables" / "sync.parquet")
     assert schema.field("offset_s").metadata[b"unit"] == b"s"
     assert schema.field("drift_ppm").metadata[b"unit"] == b"ppm"
-    from pipeline.parquet import read_units
+    from pipeline.results.parquet import read_units
 
     assert read_units(run / "tables" / "emg_peaks.parquet") == units("emg_peaks.csv")
     wide = read_units(run / "tables" / "wide_kinematics.parquet")
@@ -96,7 +96,7 @@ def test_every_figure_is_written_as_svg_pdf_png_and_caption(run):
     from PIL import Image
     from pypdf import PdfReader
 
-    from pipeline.report.figures import JOURNAL_WIDTH_IN
+    from pipeline.kinds.shoulder.report.figures import JOURNAL_WIDTH_IN
 
     folder = run / "figures"
     assert sorted(p.name for p in folder.iterdir()) == sorted(

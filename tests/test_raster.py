@@ -1,4 +1,4 @@
-"""The figure PNG rasterised from the figure's PDF by PDFium (pipeline.report.raster): 300 dpi,
+"""The figure PNG rasterised from the figure's PDF by PDFium (pipeline.reporting.raster): 300 dpi,
 matplotlib's pixel size, and the same picture as matplotlib's own Agg PNG (the independent
 reference it replaces)."""
 
@@ -13,9 +13,9 @@ import pytest
 from matplotlib.figure import Figure
 from PIL import Image
 
-from pipeline.report.figure_output import _RC, PNG_DPI, render
-from pipeline.report.figure_registry import ReportFigure
-from pipeline.report.raster import pixel_size, png_from_pdf
+from pipeline.reporting.figure_output import _RC, PNG_DPI, render
+from pipeline.reporting.figure_registry import ReportFigure
+from pipeline.reporting.raster import pixel_size, png_from_pdf
 
 
 def _panel_figure() -> Figure:

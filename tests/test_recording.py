@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from pipeline.cli import main
-from pipeline.errors import RecordingError
+from pipeline.core.errors import RecordingError
 from pipeline.recording import sample, wire
 from pipeline.recording.proto import exocompat_recording_pb2 as pb
 from pipeline.recording.reader import load_recording

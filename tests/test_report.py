@@ -1,4 +1,4 @@
-"""The study report (pipeline.report): sections, figures, escaping, PDF text, methods, robustness.
+"""The study report (pipeline.reporting): sections, figures, escaping, PDF text, methods, robustness.
 
 Tables are a small hand-made fixture (3 subjects, 21-point cycles); the pipeline is not run.
 """
@@ -18,19 +18,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.protocol import load_protocol
-from pipeline.report import figures
-from pipeline.report.build import ReportPaths, build_report, render_html, render_pdf
-from pipeline.report.figure_output import render
-from pipeline.report.figure_registry import ReportFigure
-from pipeline.report.methods import bandpass_orders, methods_paragraphs
-from pipeline.report.representative import choose_representative
-from pipeline.report.results import described, emg_view, kinematics_view
-from pipeline.report.views import fmt_p, median_iqr
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.report import figures
+from pipeline.kinds.shoulder.report.build import ReportPaths, build_report, render_html, render_pdf
+from pipeline.kinds.shoulder.report.methods import bandpass_orders, methods_paragraphs
+from pipeline.kinds.shoulder.report.representative import choose_representative
+from pipeline.kinds.shoulder.report.results import described, emg_view, kinematics_view
+from pipeline.kinds.shoulder.statistics.emg import emg_changes
+from pipeline.reporting.figure_output import render
+from pipeline.reporting.figure_registry import ReportFigure
+from pipeline.reporting.views import fmt_p, median_iqr
+from pipeline.results.tables import make_table
 from pipeline.stats.descriptives import group_descriptives, summary
-from pipeline.stats.emg import emg_changes
 from pipeline.stats.representative import median_distance_scores
-from pipeline.tables import make_table
 
 TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 CONDITIONS = ("baseline", "unlocked", "locked")
@@ -731,7 +731,7 @@ def test_the_report_key_from_the_runs_table_hashes_is_the_key_from_the_tables(pa
     writing every table to CSV again for the report's up-to-date key; the per-cycle tables were
     streamed to disk): the key it stamped is the one the tables themselves give, so the report
     of the same tables counts as up to date."""
-    from pipeline.kinds.shoulder import write_report
+    from pipeline.kinds.shoulder.kind import write_report
 
     out, result = paper_run
     for name in ("report.html", "report.pdf", "cache/report.sha256"):
@@ -741,7 +741,7 @@ def test_the_report_key_from_the_runs_table_hashes_is_the_key_from_the_tables(pa
 
 
 def test_sync_view_summarises_each_subject_and_link():
-    from pipeline.report.qc import sync_view
+    from pipeline.reporting.qc import sync_view
 
     rng = np.random.default_rng(3)
     rows = [

@@ -1,4 +1,4 @@
-"""The report's SPM pieces (pipeline.report.spm): figure, summary table, Methods paragraph."""
+"""The report's SPM pieces (pipeline.kinds.shoulder.report.spm): figure, summary table, Methods paragraph."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ pytest.importorskip("spm1d")
 
 import numpy as np  # noqa: E402
 
-from pipeline.protocol import load_protocol  # noqa: E402
-from pipeline.report.spm import spm_figure, spm_paragraph, spm_view  # noqa: E402
+from pipeline.kinds.shoulder.protocol import load_protocol  # noqa: E402
+from pipeline.kinds.shoulder.report.spm import spm_figure, spm_paragraph, spm_view  # noqa: E402
+from pipeline.kinds.shoulder.synth.curves import truth_curves  # noqa: E402
 from pipeline.stats.group_curves import group_curves  # noqa: E402
 from pipeline.stats.spm import SpmSettings, spm_tables  # noqa: E402
-from pipeline.synth.curves import truth_curves  # noqa: E402
 
 SPM = Path(__file__).resolve().parents[1] / "data/synthetic/spm-cohort.toml"
 PROTOCOL = load_protocol("nesm-gamma")

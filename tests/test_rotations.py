@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline import rotations as rot
+from pipeline.core import rotations as rot
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 XIO = SHARED / "real-data" / "orientation"

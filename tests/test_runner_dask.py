@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 from pipeline.runner import dask_executor
 from pipeline.runner.dask_executor import DaskStats, iter_dask, run_dask
 from pipeline.runner.plan import Task, TaskResult, run_serial

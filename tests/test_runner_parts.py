@@ -2,7 +2,7 @@
 
 import pytest
 
-from pipeline.cache import Cache
+from pipeline.runner.cache import Cache
 from pipeline.runner.parts import SubjectPart, find_parts, part_of, save_part
 from pipeline.runner.plan import TaskResult
 
@@ -44,7 +44,7 @@ def test_a_damaged_part_counts_as_absent_and_is_reported(tmp_path):
 def test_stored_parts_are_read_at_their_turn_and_not_kept(tmp_path, monkeypatch):
     """Selecting the stored parts only checks their hashes; composing reads each one when its
     turn comes, so the run holds one stored part at a time (docs/scale.md)."""
-    from pipeline import codec
+    from pipeline.runner import codec
     from pipeline.runner.parts import in_subject_order, select
 
     cache = Cache(tmp_path, protocol_sha256="p")
@@ -70,7 +70,7 @@ def test_stored_parts_are_read_at_their_turn_and_not_kept(tmp_path, monkeypatch)
 
 
 def test_a_stored_part_gone_after_the_run_began_is_a_clear_error(tmp_path):
-    from pipeline.errors import StudyError
+    from pipeline.core.errors import StudyError
     from pipeline.runner.parts import select
 
     cache = Cache(tmp_path, protocol_sha256="p")

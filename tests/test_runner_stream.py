@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import dictionary, tables
-from pipeline.atomic import csv_text
+from pipeline.core.atomic import csv_text
+from pipeline.results import dictionary, tables
 from pipeline.runner.parts import SubjectPart, in_subject_order
 from pipeline.runner.stream import TableStream, read_table, typed
 

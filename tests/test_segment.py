@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.errors import StageError
-from pipeline.protocol import load_protocol
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.stages import segment as seg
 
 MOVEMENT = load_protocol("nesm-gamma").movement  # the reference protocol's [movement] table

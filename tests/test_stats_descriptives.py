@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.results.tables import make_table
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.representative import median_distance_scores
-from pipeline.tables import make_table
 
 SUBJECTS = [f"sub-{i:02d}" for i in range(1, 8)]
 CONDITIONS = ("baseline", "unlocked", "locked")

@@ -15,8 +15,9 @@ from scipy import stats
 from statsmodels.stats.anova import AnovaRM
 from statsmodels.stats.multitest import multipletests
 
-from pipeline.errors import StageError
-from pipeline.stats import _pingouin, emg
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.statistics import emg
+from pipeline.stats import _pingouin
 
 TOL = dict(rel=1e-8, abs=1e-12)
 CONDS = ("baseline", "unlocked", "locked")

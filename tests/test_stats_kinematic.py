@@ -13,8 +13,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from pipeline.errors import StageError
-from pipeline.stats import kinematic
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.statistics import kinematic
 from pipeline.stats._pingouin import wilcoxon_method
 
 TOL = dict(rel=1e-8, abs=1e-12)

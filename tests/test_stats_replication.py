@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.stats import emg, kinematic, replication
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.statistics import emg, kinematic, replication
 
 REFERENCE = Path(__file__).resolve().parents[1] / "protocols/reference/nesm-gamma-2023.toml"
 

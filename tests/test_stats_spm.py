@@ -262,7 +262,7 @@ def test_families_on_the_run_workers_assemble_to_the_same_tables(curves):
     permutations are seeded, and the rows are assembled in the families' order."""
     from functools import partial
 
-    from pipeline.atomic import csv_text
+    from pipeline.core.atomic import csv_text
     from pipeline.runner.execute import Executor, map_on
 
     traj, emg = _tables(curves)

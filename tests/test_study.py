@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
@@ -40,8 +40,8 @@ def paper(paper_study, paper_run):
 def no_pdf(monkeypatch):
     """CLI runs whose test reads only the tables and the HTML: skip rendering the PDF (the
     report test checks it on the shared run)."""
-    monkeypatch.setattr("pipeline.report.builder.print_pdf", lambda html: None)
-    monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
+    monkeypatch.setattr("pipeline.reporting.builder.print_pdf", lambda html: None)
+    monkeypatch.setattr("pipeline.reporting.builder.finish_pdf", lambda layout, figures: b"%PDF-")
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +291,7 @@ def test_cycles_and_limb_angle_against_truth(paper):
 def test_a_defect_on_one_trial_is_contained(paper, tmp_path, monkeypatch):
     """An unexpected exception (a bug) on one trial: an internal-error qc row and errors.log,
     not a crashed study."""
-    from pipeline import analysis
+    from pipeline.kinds.shoulder import trial as analysis
 
     study, _, _ = paper
     real = analysis.analyse_task
@@ -357,7 +357,7 @@ def test_spm_tables_equal_direct_spm1d_calls_on_the_runs_curves(paper):
 def test_spm_disabled_writes_no_spm_tables_and_the_same_other_tables(paper, tmp_path):
     """``statistics.spm.enabled = false``: no SPM step (spm_*.csv and its group_curves.csv);
     every other table byte-identical."""
-    from pipeline.protocol import PROTOCOLS_DIR
+    from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
     study, out, _ = paper
     protocols = tmp_path / "protocols"

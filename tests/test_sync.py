@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.errors import StageError
-from pipeline.protocol import load_protocol
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.stages import sync
 
 SYNC = load_protocol("nesm-gamma").sync  # the reference protocol's [sync] table

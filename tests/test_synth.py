@@ -13,17 +13,22 @@ from scipy.signal import welch
 from scipy.stats import ttest_rel
 from statsmodels.stats.anova import AnovaRM
 
-from pipeline.errors import UsageError
-from pipeline.kinematics.fk import forward_kinematics
-from pipeline.kinematics.model import cached_device_model as device_model
-from pipeline.protocol import load_protocol
+from pipeline.core.errors import UsageError
+from pipeline.core.rotations import quat_to_matrix
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.synth import trials
+from pipeline.kinds.shoulder.synth.cohort import (
+    emg_median_changes,
+    generate_study,
+    group_medians,
+    truth_tables,
+)
+from pipeline.kinds.shoulder.synth.cor_tracking import chain_cor, draw_tracking
+from pipeline.kinds.shoulder.synth.subject import draw_subject
 from pipeline.recording.reader import load_recording
-from pipeline.rotations import quat_to_matrix
-from pipeline.synth import trials
-from pipeline.synth.cohort import emg_median_changes, generate_study, group_medians, truth_tables
-from pipeline.synth.cor_tracking import chain_cor, draw_tracking
+from pipeline.robot.fk import forward_kinematics
+from pipeline.robot.model import cached_device_model as device_model
 from pipeline.synth.spec import load_cohort_spec
-from pipeline.synth.subject import draw_subject
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "data/synthetic/paper-cohort.toml"
@@ -320,7 +325,7 @@ def test_study_toml_keeps_a_cohort_name_with_quotes_and_backslashes(tmp_path):
     as written, whatever characters the name holds (an f-string broke on '"')."""
     import tomllib
 
-    from pipeline.synth.cohort import write_study_toml
+    from pipeline.kinds.shoulder.synth.cohort import write_study_toml
     from tests.conftest import PAPER_COHORT
 
     name = 'Pan "NESM" \\ cohort\tß'

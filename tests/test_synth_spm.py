@@ -1,4 +1,4 @@
-"""The generator's SPM ground truth (pipeline.synth.windows, pipeline.synth.curves) and the SPM
+"""The generator's SPM ground truth (pipeline.kinds.shoulder.synth.windows, pipeline.kinds.shoulder.synth.curves) and the SPM
 step's recovery of it."""
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol import load_protocol
-from pipeline.synth.cohort import _write_windows
-from pipeline.synth.curves import truth_curves
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.synth.cohort import _write_windows
+from pipeline.kinds.shoulder.synth.curves import truth_curves
+from pipeline.kinds.shoulder.synth.windows import Window, cycle_phase_pct, load_windows
 from pipeline.synth.spec import load_cohort_spec
-from pipeline.synth.windows import Window, cycle_phase_pct, load_windows
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))

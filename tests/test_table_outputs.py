@@ -15,13 +15,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import dictionary
-from pipeline.atomic import csv_text
 from pipeline.commands.run import table_formats
-from pipeline.errors import UsageError
-from pipeline.stats.replication import COLUMNS as REPLICATION_COLUMNS
-from pipeline.tables import COLUMNS
-from pipeline.wide import variable_name, wide_table
+from pipeline.core.atomic import csv_text
+from pipeline.core.errors import UsageError
+from pipeline.kinds.shoulder.statistics.replication import COLUMNS as REPLICATION_COLUMNS
+from pipeline.results import dictionary
+from pipeline.results.tables import COLUMNS
+from pipeline.results.wide import variable_name, wide_table
 
 REPO = Path(__file__).resolve().parents[1]
 pa = pytest.importorskip("pyarrow", reason="pyarrow (the parquet extra) is not installed")
@@ -69,7 +69,7 @@ def test_format_option():
 
 
 def test_parquet_keeps_values_and_units(tmp_path):
-    from pipeline.parquet import read_units, write_parquet
+    from pipeline.results.parquet import read_units, write_parquet
 
     frame = pd.DataFrame(
         {
@@ -155,7 +155,7 @@ def test_dictionary_covers_every_column_of_every_table():
 
 def test_schema_json_in_docs_is_generated_from_the_dictionary():
     stored = (REPO / "docs" / "results-tables.schema.json").read_text("utf-8")
-    assert stored == dictionary.data_package_text(), "run: python -m pipeline.dictionary"
+    assert stored == dictionary.data_package_text(), "run: python -m pipeline.results.dictionary"
     package = json.loads(stored)
     assert package["profile"] == "tabular-data-package"
     for resource in package["resources"]:

@@ -1,4 +1,4 @@
-"""pipeline.toml_write against tomllib, the stdlib's reader, as the independent reference."""
+"""pipeline.core.toml_write against tomllib, the stdlib's reader, as the independent reference."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.toml_write import dumps
+from pipeline.core.toml_write import dumps
 
 REPO = Path(__file__).resolve().parents[1]
 

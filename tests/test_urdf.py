@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.kinematics.fk import frame_poses
-from pipeline.kinematics.model import load_device_model, parse_device_model
-from pipeline.kinematics.urdf import (
+from pipeline.robot.fk import frame_poses
+from pipeline.robot.model import load_device_model, parse_device_model
+from pipeline.robot.urdf import (
     input_joints,
     link_transforms,
     matrix_from_rpy,

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -57,7 +57,7 @@ def test_unusable_study_is_exit_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_armswing_study_validates(tmp_path, capsys):
-    from pipeline.armswing.synth import generate_bench
+    from pipeline.kinds.armswing.synth import generate_bench
 
     study = tmp_path / "bench"
     generate_bench(REPO / "data/synthetic/armswing-bench.toml", 1, 2, study, force=False)

@@ -11,16 +11,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import analysis
 from pipeline.cli import main
-from pipeline.kinematics.fk import forward_kinematics
-from pipeline.kinematics.model import cached_device_model
-from pipeline.kinematics.passive import gh_point
-from pipeline.layout import TrialId
-from pipeline.protocol import load_protocol
+from pipeline.config.layout import TrialId
+from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.view import channels as ch
+from pipeline.kinds.shoulder.view.chain import pose_in, read_transforms
+from pipeline.robot.fk import forward_kinematics
+from pipeline.robot.model import cached_device_model
+from pipeline.robot.passive import gh_point
 from pipeline.stages import cor_tracking
-from pipeline.view import channels as ch
-from pipeline.view.chain import pose_in, read_transforms
 
 pytest.importorskip("foxglove")
 fsp = pytest.importorskip("foxglove_schemas_protobuf")
@@ -36,11 +36,11 @@ def generate_subject(
     """One subject's calib, cor and mvc trials and its task trials in ``conditions`` (the paper
     cohort's model, seed 7), written as the generator writes a study; with ``crop_s`` the task
     trials end after that many seconds of host time. Returns the study folder."""
-    from pipeline.synth import io as synth_io
-    from pipeline.synth import trials
-    from pipeline.synth.cohort import GENERATOR, write_study_toml
+    from pipeline.kinds.shoulder.synth import io as synth_io
+    from pipeline.kinds.shoulder.synth import trials
+    from pipeline.kinds.shoulder.synth.cohort import GENERATOR, write_study_toml
+    from pipeline.kinds.shoulder.synth.subject import draw_subject
     from pipeline.synth.spec import load_cohort_spec
-    from pipeline.synth.subject import draw_subject
 
     spec = load_cohort_spec(
         Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
@@ -226,7 +226,7 @@ def test_plot_channels_carry_the_analysis_values(view_file, reference):
 
 def _results(study: Path, out: Path, gh_dx_mm: float = 0.0, calib_dx_mm: float = 0.0) -> Path:
     """A results folder whose tables are the analysis' rows of the subject's trials."""
-    from pipeline.api import analyse_trial
+    from pipeline.kinds.shoulder.one_trial import analyse_trial
 
     sub = study / "sub-01"
     protocol = load_protocol("nesm-gamma")
@@ -286,7 +286,7 @@ def test_layout_follows_o_and_plots_view_topics(view_file, tmp_path):
 def test_picture_is_drawn_from_the_file(view_file, tmp_path):
     from PIL import Image
 
-    from pipeline.view.picture import draw
+    from pipeline.kinds.shoulder.view.picture import draw
 
     out = draw(view_file, tmp_path / "scene.png", time_s=30.0)
     image = np.asarray(Image.open(out).convert("L"))

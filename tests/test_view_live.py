@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.view import channels as ch
+from pipeline.kinds.shoulder.view import channels as ch
 from tests.test_view import TRIAL, generate_subject
 
 pytest.importorskip("foxglove")
@@ -154,8 +154,8 @@ def test_live_sync_estimates_equal_the_analysis(short_study):
 
     from pipeline.acquisition.device import Block
     from pipeline.acquisition.replay import read_file_blocks
-    from pipeline.api import analyse_trial
-    from pipeline.view.live import live_view
+    from pipeline.kinds.shoulder.one_trial import analyse_trial
+    from pipeline.kinds.shoulder.view.live import live_view
 
     full = generate_subject(short_study.parent / "full", ("unlocked",))
     path = TRIAL.path(full)

@@ -23,7 +23,7 @@ from types import ModuleType
 
 import numpy as np
 
-from pipeline.errors import ExocompatError
+from pipeline.core.errors import ExocompatError
 
 
 class DeviceError(ExocompatError):

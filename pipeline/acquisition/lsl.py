@@ -17,7 +17,7 @@ The stream's LSL type decides where it goes in the recording:
 
 Each channel's ``<unit>`` is read from the stream's description, as the XDF importer reads it:
 EMG stated in V, mV or µV is scaled to V, and EMG in another unit or none is refused with one
-line (``pipeline.units``); a /lsl/ topic keeps the units the stream states, and a joints, pose
+line (``pipeline.core.units``); a /lsl/ topic keeps the units the stream states, and a joints, pose
 or trigger stream must state the recording's units or none.
 
 Only regular-rate numeric streams can be recorded live. ``pipeline.importers.xdf`` routes the
@@ -43,6 +43,7 @@ from pipeline.acquisition.device import (
     import_driver,
     monotonic,
 )
+from pipeline.core.units import not_volts, volt_factors
 from pipeline.recording.schema import (
     JOINT_CHANNELS,
     JOINT_UNITS,
@@ -51,7 +52,6 @@ from pipeline.recording.schema import (
     TRIGGER_CHANNELS,
     TRIGGER_UNITS,
 )
-from pipeline.units import not_volts, volt_factors
 
 CHECK_FIND = ("the sending program is running", "stream name", "same network", "firewall")
 

@@ -37,7 +37,7 @@ from pipeline.acquisition.device import (
     monotonic,
 )
 from pipeline.acquisition.status import DeviceLine, LiveStatus
-from pipeline.errors import ExocompatError, UsageError
+from pipeline.core.errors import ExocompatError, UsageError
 from pipeline.recording.writer import RecordingWriter
 
 #: Trial seconds between two chunk flushes: what a killed recorder loses at most (about).

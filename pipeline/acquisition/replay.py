@@ -18,8 +18,8 @@ import numpy as np
 
 from pipeline.acquisition.device import DeviceInfo, StreamInfo
 from pipeline.acquisition.playback import DEFAULT_BUFFER_S, PlaybackDevice, SourceBlock
-from pipeline.acquisition.sim import device_of, playback_devices
-from pipeline.errors import RecordingError
+from pipeline.core.errors import RecordingError
+from pipeline.kinds.shoulder.sim import device_of, playback_devices
 from pipeline.recording.mcapscan import MESSAGE_HEADER, read_bytes, scan_file
 from pipeline.recording.schema import KIND_SPECS, MESSAGE_CLASSES, SPEC_BY_MESSAGE
 

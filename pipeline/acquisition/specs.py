@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.acquisition.device import Device
-from pipeline.errors import UsageError
-from pipeline.layout import TrialId
-from pipeline.protocol import Protocol
+from pipeline.config.layout import TrialId
+from pipeline.core.errors import UsageError
+from pipeline.kinds.shoulder.protocol import Protocol
 
 WORDS = "sim | replay:FILE | ndi[:PORT] | bts | lsl:NAME | udp:[HOST:]PORT"
 
@@ -41,7 +41,7 @@ def build_devices(words: list[str], protocol: Protocol, trial: TrialId, opt: Opt
     for word in words:
         head, _, rest = word.partition(":")
         if head == "sim" and not rest:
-            from pipeline.acquisition.sim import DEFAULT_COHORT, sim_devices
+            from pipeline.kinds.shoulder.sim import DEFAULT_COHORT, sim_devices
 
             devs, tags = sim_devices(
                 protocol, trial, cohort=opt.cohort or DEFAULT_COHORT, seed=opt.seed,

@@ -26,7 +26,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "export a study as a BIDS dataset, OpenSim .trc/.mot or C3D files"
 TARGETS = ("bids", "opensim", "c3d")
@@ -63,11 +63,11 @@ def run(args) -> int:
 
         result = export_bids(args.study, args.outdir, args.results, force=args.force)
     elif args.to == "opensim":
-        from pipeline.export.opensim import export_opensim
+        from pipeline.kinds.shoulder.export.opensim import export_opensim
 
         result = export_opensim(args.study, args.outdir, force=args.force)
     else:
-        from pipeline.export.c3d import export_c3d
+        from pipeline.kinds.shoulder.export.c3d import export_c3d
 
         result = export_c3d(args.study, args.outdir, force=args.force)
     for line in result.skipped:

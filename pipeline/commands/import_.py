@@ -28,12 +28,12 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from pipeline.errors import ExocompatError, UsageError
+from pipeline.config.layout import TrialId
+from pipeline.core.errors import ExocompatError, UsageError
 from pipeline.importers.batch import load_batch
 from pipeline.importers.bids import import_bids_dataset
 from pipeline.importers.common import DEFAULT_MAPS, load_map, maps_by_format
 from pipeline.importers.trial import import_trial, study_protocol
-from pipeline.layout import TrialId
 
 HELP = "import XDF, NDI Track CSV, C3D, CSV or exocompat BIDS recordings into a study folder"
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 
-from pipeline.atomic import write_text
-from pipeline.errors import UsageError
+from pipeline.core.atomic import write_text
+from pipeline.core.errors import UsageError
 from pipeline.importers.common import SourceError, detect_format
 from pipeline.importers.listing import SourceStream, format_listing
 from pipeline.importers.map_writer import starting_map
@@ -36,7 +36,7 @@ def _describe(path: Path, fmt: str | None) -> tuple[str, list[SourceStream]]:
 def _protocol(args):
     """The protocol whose muscles and sensors the map names: the study's, else --protocol."""
     from pipeline.importers.trial import study_protocol
-    from pipeline.protocol import load_protocol
+    from pipeline.kinds.shoulder.protocol import load_protocol
 
     if args.out is not None:
         return study_protocol(args.out, args.protocol)[0]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "show the topics, counts, rates, gaps and metadata of one MCAP recording"
 

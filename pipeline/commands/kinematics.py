@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "analyse a device kinematic model: workspace, ROM coverage, manipulability, or one pose"
 
@@ -45,7 +45,7 @@ def add_arguments(parser) -> None:
 
 
 def _pose(model, values, degrees: bool) -> dict:
-    from pipeline.kinematics.fk import forward_kinematics
+    from pipeline.robot.fk import forward_kinematics
 
     if len(values) != model.n_joints:
         raise UsageError(
@@ -62,12 +62,12 @@ def _pose(model, values, degrees: bool) -> dict:
 
 
 def run(args) -> int:
-    from pipeline.kinematics.model import load_device_model
+    from pipeline.robot.model import load_device_model
 
     model = load_device_model(args.model)
     if args.urdf is not None:
-        from pipeline.atomic import write_text
-        from pipeline.kinematics.urdf import urdf_xml
+        from pipeline.core.atomic import write_text
+        from pipeline.robot.urdf import urdf_xml
 
         write_text(args.urdf, urdf_xml(model))
         print(f"exocompat kinematics: {model.name}: URDF -> {args.urdf}")
@@ -84,9 +84,9 @@ def run(args) -> int:
     if samples < 10:
         raise UsageError(f"--samples must be at least 10, got {samples}")
 
-    from pipeline.atomic import write_csv
-    from pipeline.kinematics.analysis import analyse
-    from pipeline.kinematics.report import build_device_report
+    from pipeline.core.atomic import write_csv
+    from pipeline.robot.analysis import analyse
+    from pipeline.robot.report import build_device_report
 
     result = analyse(model, samples=samples, seed=args.seed)
     out = Path(args.out)

@@ -18,8 +18,8 @@ import sys
 import tomllib
 from pathlib import Path
 
-from pipeline import toml_write
-from pipeline.errors import UsageError
+from pipeline.core import toml_write
+from pipeline.core.errors import UsageError
 
 HELP = "record one trial from devices (sim, replay:FILE, ndi, bts, lsl:NAME, udp:PORT)"
 RECORDER = "exocompat-record/1"
@@ -72,9 +72,9 @@ def run(args) -> int:
     from pipeline.acquisition.recorder import Recorder
     from pipeline.acquisition.specs import Options, build_devices
     from pipeline.acquisition.status import LiveStatus
-    from pipeline.labels import parse_run, subject_problem
-    from pipeline.layout import TrialId, check_inside, check_trial
-    from pipeline.protocol import load_protocol
+    from pipeline.config.layout import TrialId, check_inside, check_trial
+    from pipeline.core.labels import parse_run, subject_problem
+    from pipeline.kinds.shoulder.protocol import load_protocol
 
     if (why := subject_problem(args.subject)) is not None:  # before the protocol is read
         raise UsageError(f"--subject: {why}")
@@ -123,7 +123,7 @@ def run(args) -> int:
     server = observer = None
     if args.foxglove:
         from pipeline.acquisition.device import import_driver
-        from pipeline.view.live import LiveObserver
+        from pipeline.kinds.shoulder.view.live import LiveObserver
 
         fox = import_driver("foxglove", "foxglove", "viewer", "foxglove-sdk")
         server = fox.start_server(host=args.host, port=args.port, name="exocompat record")
@@ -159,7 +159,7 @@ def run(args) -> int:
 
 def _study_file(out: Path, protocol: str, subject: str) -> str:
     """Create STUDY/study.toml if absent, add the subject to one the recorder wrote; else a note."""
-    from pipeline.atomic import write_text
+    from pipeline.core.atomic import write_text
 
     path = out / "study.toml"
     if not path.exists():

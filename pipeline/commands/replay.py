@@ -17,7 +17,7 @@ import os
 import sys
 import time
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "play a recorded trial back in real time or --speed N, printing per-stream progress"
 
@@ -63,7 +63,7 @@ def run(args) -> int:
             for b, raw in zip(ft.blocks[topic], ft.payloads[topic], strict=True)
         }
 
-        from pipeline.view.live import live_view
+        from pipeline.kinds.shoulder.view.live import live_view
 
         derived = live_view(
             ft,

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from pipeline.progress import Progress
+from pipeline.core.progress import Progress
 from pipeline.runner.arguments import FORMATS
 from pipeline.runner.execute import CONNECT_TIMEOUT_S, Executor
 
@@ -99,10 +99,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
 
     if args.jobs is not None and args.jobs < 1:
-        from pipeline.errors import UsageError
+        from pipeline.core.errors import UsageError
 
         raise UsageError("--jobs must be at least 1")
     formats = table_formats(args.format)
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
 def subject_list(text: str) -> tuple[str, ...]:
     """The ``--subjects`` list (``sub-01,sub-07``) as a tuple; UsageError for an empty list or
     an empty item (``--subjects ''`` must not mean every subject)."""
-    from pipeline.errors import UsageError
+    from pipeline.core.errors import UsageError
 
     subjects = tuple(s.strip() for s in text.split(","))
     if not all(subjects):
@@ -161,7 +161,7 @@ def subject_list(text: str) -> tuple[str, ...]:
 
 def table_formats(text: str) -> tuple[str, ...]:
     """The ``--format`` list (``csv,parquet``) as a tuple; UsageError for an unknown format."""
-    from pipeline.errors import UsageError
+    from pipeline.core.errors import UsageError
 
     formats = tuple(f.strip() for f in text.split(",") if f.strip())
     unknown = sorted(set(formats) - set(FORMATS))
@@ -169,7 +169,7 @@ def table_formats(text: str) -> tuple[str, ...]:
         choices = ", ".join(FORMATS)
         raise UsageError(f"--format {text!r}: choose from {choices} (e.g. csv,parquet)")
     if "parquet" in formats:
-        from pipeline.parquet import require_pyarrow
+        from pipeline.results.parquet import require_pyarrow
 
         require_pyarrow()  # before the run, not after it
     return formats

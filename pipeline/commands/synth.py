@@ -11,7 +11,7 @@ import sys
 import time
 
 from pipeline import kinds
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "generate a synthetic study (recordings + ground truth) from a cohort spec"
 

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline import kinds
-from pipeline.errors import RecordingError, StageError
-from pipeline.layout import TrialId, discover_trials, required_topics
-from pipeline.preflight import reference_claims
-from pipeline.protocol import Protocol, load_protocol, load_study
+from pipeline.config.layout import TrialId, discover_trials, required_topics
+from pipeline.core.errors import RecordingError, StageError
+from pipeline.kinds.shoulder.preflight import reference_claims
+from pipeline.kinds.shoulder.protocol import Protocol, load_protocol, load_study
 from pipeline.recording.reader import load_recording
 
 HELP = "check a study folder against its protocol (missing, unexpected, unreadable trials)"

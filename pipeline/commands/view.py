@@ -18,7 +18,7 @@ import json
 import sys
 from pathlib import Path
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "write a Foxglove view (MCAP) of one task trial, or the Foxglove layout"
 
@@ -38,10 +38,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pipeline.atomic import write_text
+    from pipeline.core.atomic import write_text
 
     if args.layout is not None:
-        from pipeline.view.layout import layout
+        from pipeline.kinds.shoulder.view.layout import layout
 
         write_text(args.layout, json.dumps(layout(args.urdf), indent=2, ensure_ascii=False))
         print(f"exocompat view: layout -> {args.layout}")
@@ -53,10 +53,10 @@ def run(args) -> int:
         raise UsageError(f"{args.trial}: no such file")
     if args.results is not None and not (args.results / "tables").is_dir():
         raise UsageError(f"{args.results}: no tables/ folder (give the --out of exocompat run)")
+    from pipeline.kinds.shoulder.view.file import write_view
+    from pipeline.kinds.shoulder.view.inputs import find_protocol, trial_of, view_inputs
+    from pipeline.kinds.shoulder.view.series import view_series
     from pipeline.recording.reader import load_recording
-    from pipeline.view.file import write_view
-    from pipeline.view.inputs import find_protocol, trial_of, view_inputs
-    from pipeline.view.series import view_series
 
     rec = load_recording(args.trial)
     protocol = find_protocol(rec, args.protocol)

@@ -33,14 +33,14 @@ import numpy as np
 import pandas as pd
 
 from pipeline._version import __version__
-from pipeline.atomic import atomic_path, write_bytes, write_text
-from pipeline.cache import file_sha256
-from pipeline.errors import ExocompatError, UsageError
+from pipeline.config.layout import TrialId
+from pipeline.core.atomic import atomic_path, write_bytes, write_text
+from pipeline.core.errors import ExocompatError, UsageError
 from pipeline.export.edf import edf_bytes, record_layout
 from pipeline.export.source import ExportResult, StudySource, open_study, staged_outdir
-from pipeline.layout import TrialId
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
+from pipeline.runner.cache import file_sha256
 
 BIDS_VERSION = "1.11.0"  # the first version with the EMG datatype
 #: BIDS motion channel type and component of each pose / joint channel.

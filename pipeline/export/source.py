@@ -10,9 +10,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.errors import StudyError, UsageError
-from pipeline.layout import TrialId, discover_trials
-from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.config.layout import TrialId, discover_trials
+from pipeline.core.errors import StudyError, UsageError
+from pipeline.kinds.shoulder.protocol import Protocol, Study, load_protocol, load_study
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.config.layout import TrialId, trial_problems
 from pipeline.importers.common import DEFAULT_MAPS, MapError, load_map
 from pipeline.importers.schema import Bool, Int, ListOf, Report, Str, Table
-from pipeline.layout import TrialId, trial_problems
 
 _PATHS = ListOf(Str())
 TRIAL = Table(

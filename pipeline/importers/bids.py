@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import write_bytes
-from pipeline.errors import RecordingError, StudyError, UsageError
-from pipeline.labels import parse_run
-from pipeline.layout import TrialId, check_inside, check_trial
-from pipeline.protocol import load_protocol, load_study
+from pipeline.config.layout import TrialId, check_inside, check_trial
+from pipeline.core.atomic import write_bytes
+from pipeline.core.errors import RecordingError, StudyError, UsageError
+from pipeline.core.labels import parse_run
+from pipeline.kinds.shoulder.protocol import load_protocol, load_study
 from pipeline.recording.writer import DEFAULT_BLOCK_S, RecordingWriter
 
 MISSING = "n/a"

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.core.units import LENGTH_TO_M, volt_factor
 from pipeline.importers.c3d_file import C3DContent, as_float32, load_c3d
 from pipeline.importers.common import Part, SourceError, Topic, setting, source_error
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.synth.clocks import regular_times
-from pipeline.units import LENGTH_TO_M, volt_factor
 
 _SHOWN_LABELS = 12  # labels an error line lists before "... (N in all)"
 

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import atomic_path
-from pipeline.cache import file_sha256
-from pipeline.errors import ExocompatError, RecordingError
-from pipeline.layout import check_inside
+from pipeline.config.layout import check_inside
+from pipeline.core.atomic import atomic_path
+from pipeline.core.errors import ExocompatError, RecordingError
+from pipeline.runner.cache import file_sha256
 
 #: The ready map files (protocols/import/*.toml), one per format.
 MAPS_DIR = Path(__file__).resolve().parents[2] / "protocols" / "import"

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.core.units import VOLT_SCALE
 from pipeline.importers.common import (
     Part,
     Topic,
@@ -36,7 +37,6 @@ from pipeline.importers.common import (
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import KIND_SPECS
 from pipeline.synth.clocks import regular_times
-from pipeline.units import VOLT_SCALE
 
 _DEFAULT_UNITS = {"digital": "1"}
 

@@ -21,10 +21,10 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
+from pipeline.core.toml_write import string as _q
+from pipeline.core.units import VOLT_SCALE
 from pipeline.importers.common import DEFAULT_MAPS, MAPS_DIR
 from pipeline.importers.listing import SourceChannel, SourceStream, format_listing
-from pipeline.toml_write import string as _q
-from pipeline.units import VOLT_SCALE
 
 
 def _clean(text: str) -> str:

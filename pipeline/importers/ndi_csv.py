@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.core.units import LENGTH_TO_M
 from pipeline.importers.common import (
     Part,
     Topic,
@@ -37,7 +38,6 @@ from pipeline.importers.common import (
 )
 from pipeline.importers.listing import SourceChannel, SourceStream
 from pipeline.recording.schema import POSE_CHANNELS, POSE_UNITS
-from pipeline.units import LENGTH_TO_M
 
 #: NDI's missing-value sentinel in numeric cells; a cell within this relative distance is it.
 SENTINEL = -3.697314e28

@@ -2,7 +2,7 @@
 
 A schema is a tree of small checkers (``Table``, ``MapOf``, ``ListOf``, ``Str``, ``Num``,
 ``Int``, ``Bool``); called on a parsed file with a ``Report``, it records every broken rule as
-``file:key: rule, got value`` (the form ``pipeline.protocol`` reports), all at once, so that no
+``file:key: rule, got value`` (the form ``pipeline.kinds.shoulder.protocol`` reports), all at once, so that no
 wrong type or value reaches an importer as a traceback or, worse, as a silent wrong number (an
 unknown key such as ``scales`` for ``scale`` is an error, not ignored).
 """

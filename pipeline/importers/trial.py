@@ -11,11 +11,11 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline import toml_write
-from pipeline.atomic import write_bytes
+from pipeline.config.layout import TrialId, check_inside, check_trial, required_topics
+from pipeline.core import toml_write
+from pipeline.core.atomic import write_bytes
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
-from pipeline.layout import TrialId, check_inside, check_trial, required_topics
-from pipeline.protocol import Protocol, load_protocol, load_study
+from pipeline.kinds.shoulder.protocol import Protocol, load_protocol, load_study
 
 
 @dataclass(frozen=True)
@@ -70,7 +70,7 @@ def add_subject(study_dir: Path, subject: str, protocol_ref: str) -> None:
     """List ``subject`` in STUDY/study.toml, creating the file if absent.
 
     The file is parsed (``tomllib``) and written back whole and atomically with every key it
-    had (``pipeline.toml_write``; comments are not kept), never edited as text: a ``]`` in a
+    had (``pipeline.core.toml_write``; comments are not kept), never edited as text: a ``]`` in a
     comment or ``study`` written as an inline table cannot misplace the subject.
     """
     path = study_dir / "study.toml"
@@ -116,7 +116,7 @@ def import_trial(
     maps: format -> map (``common.maps_by_format``). allow_missing: write the recording even
     when a topic the trial's analysis needs is absent (e.g. to inspect foreign data).
     where: label key -> how the caller gave it, for the message of a label the protocol or
-    ``pipeline.labels`` refuses (``UsageError``, before any source is read).
+    ``pipeline.core.labels`` refuses (``UsageError``, before any source is read).
     """
     proto, ref = study_protocol(study_dir, protocol)
     check_trial(proto, trial, run, where)

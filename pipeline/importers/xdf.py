@@ -34,9 +34,9 @@ import numpy as np
 
 from pipeline.acquisition.device import import_driver
 from pipeline.acquisition.lsl import route
+from pipeline.core.units import not_volts, volt_factors
 from pipeline.importers.common import Part, Topic, setting, source_error
 from pipeline.importers.listing import SourceChannel, SourceStream
-from pipeline.units import not_volts, volt_factors
 
 
 def _first(info: dict, key: str, default: str = "") -> str:

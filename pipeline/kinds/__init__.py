@@ -17,8 +17,8 @@ DEFAULT = "shoulder-compatibility"
 
 # The kinds shipped: name -> module defining ``KIND`` (imported when first asked for).
 _REGISTRY: dict[str, str | StudyKind] = {
-    "shoulder-compatibility": "pipeline.kinds.shoulder",
-    "armswing-induction": "pipeline.kinds.armswing",
+    "shoulder-compatibility": "pipeline.kinds.shoulder.kind",
+    "armswing-induction": "pipeline.kinds.armswing.kind",
 }
 
 

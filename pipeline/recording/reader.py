@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import RecordingError
+from pipeline.core.errors import RecordingError
 from pipeline.recording import wire
 from pipeline.recording.blocks import ImplausibleSequence, decode_blocks, time_problems
 from pipeline.recording.mcapscan import Channel, Scan, Schema, read_bytes, scan_file

@@ -10,9 +10,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.clock import to_reference_time_s
-from pipeline.errors import RecordingError
-from pipeline.html_table import table_html
+from pipeline.core.clock import to_reference_time_s
+from pipeline.core.errors import RecordingError
+from pipeline.core.html_table import table_html
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -99,7 +99,7 @@ class Stream:
     ) -> Stream:
         """This stream with its times (and gap times) mapped onto a reference clock.
 
-        Uses the sync.csv convention (``pipeline.clock``): ``t_reference = t_target +
+        Uses the sync.csv convention (``pipeline.core.clock``): ``t_reference = t_target +
         offset_s + drift_ppm * 1e-6 * (t_target - target_start_s)``, where ``target_start_s``
         (s, this stream's clock) defaults to its first sample, as in sync.csv.
         """

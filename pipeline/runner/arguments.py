@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-from pipeline.progress import Progress
+from pipeline.core.progress import Progress
 from pipeline.runner.execute import Executor
 
 FORMATS = ("csv", "parquet")

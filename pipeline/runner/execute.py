@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 from pipeline.runner.dask_executor import CONNECT_TIMEOUT_S
 from pipeline.runner.plan import Task, TaskResult, collect
 from pipeline.runner.pool import iter_local

@@ -14,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from pipeline.cache import Cache, CorruptEntry, Store, UnwritableEntry
-from pipeline.errors import StudyError, UsageError
-from pipeline.layout import Discovery
+from pipeline.config.layout import Discovery
+from pipeline.core.errors import StudyError, UsageError
+from pipeline.runner.cache import Cache, CorruptEntry, Store, UnwritableEntry
 from pipeline.runner.plan import TaskResult
 
 

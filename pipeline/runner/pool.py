@@ -17,6 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from concurrent.futures.thread import ThreadPoolExecutor
 
+from pipeline.results.tables import qc_row
 from pipeline.runner.plan import (
     Task,
     TaskResult,
@@ -28,7 +29,6 @@ from pipeline.runner.plan import (
     run_serial,
 )
 from pipeline.runner.trial import TrialInput, error_row
-from pipeline.tables import qc_row
 
 RETRIES = 2  # reruns of a task whose process died, before it becomes a qc row
 # Subjects submitted per worker: one running and one queued, so a worker that finishes starts

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 from pandas.api.types import CategoricalDtype
 
-from pipeline.atomic import atomic_path, csv_text
+from pipeline.core.atomic import atomic_path, csv_text
 
 #: Label columns whose empty cells are empty strings, not missing values, when read back.
 LABEL_COLUMNS = ("subject", "task", "condition", "axis", "muscle")

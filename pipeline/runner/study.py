@@ -19,15 +19,18 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import kinds, manifest
-from pipeline.atomic import csv_text, write_text
-from pipeline.cache import Cache, code_fingerprint, file_sha256
-from pipeline.errors import StudyError, UsageError
+from pipeline import kinds
+from pipeline.config.layout import Discovery, check_out_dir, discover_trials
+from pipeline.core.atomic import csv_text, write_text
+from pipeline.core.errors import StudyError, UsageError
+from pipeline.core.progress import Progress
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
-from pipeline.layout import Discovery, check_out_dir, discover_trials
-from pipeline.progress import Progress
-from pipeline.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.kinds.shoulder.protocol import Protocol, Study, load_protocol, load_study
+from pipeline.results.tables import qc_row
+from pipeline.results.wide import wide_tables
+from pipeline.runner import manifest
 from pipeline.runner.arguments import check_run_arguments
+from pipeline.runner.cache import Cache, code_fingerprint, file_sha256
 from pipeline.runner.execute import Executor, iter_plan, map_on, prepare
 from pipeline.runner.lock import out_lock
 from pipeline.runner.parts import (
@@ -41,8 +44,6 @@ from pipeline.runner.parts import (
 from pipeline.runner.plan import Task, by_subject
 from pipeline.runner.stream import TableStream, read_table
 from pipeline.runner.trial import corrupt_rows
-from pipeline.tables import qc_row
-from pipeline.wide import wide_tables
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ class RunResult:
         return int((qc["severity"] == "error").sum())
 
     def _repr_html_(self) -> str:
-        from pipeline.notebook import run_html
+        from pipeline.runner.notebook import run_html
 
         return run_html(self)
 
@@ -397,7 +398,7 @@ def write_tables(
             texts[name] = csv_text(table)
         write_text(out_dir / "tables" / name, texts[name])
     if "parquet" in formats:
-        from pipeline.parquet import write_parquet_tables
+        from pipeline.results.parquet import write_parquet_tables
 
         write_parquet_tables(out_dir / "tables", tables, units)
     else:  # no stale Parquet from an earlier run beside these CSVs

@@ -1,6 +1,6 @@
 """One trial as a task: the cache lookup and the error guard every kind's trial tasks share.
 
-``run_trial(trial_input, compute)`` answers from the result store (``pipeline.cache``) or runs
+``run_trial(trial_input, compute)`` answers from the result store (``pipeline.runner.cache``) or runs
 ``compute()``, and turns a fault into qc rows instead of a crash: an ``ExocompatError`` (a bad
 recording) becomes an ``error`` row with its code, any other exception (a defect of exocompat)
 an ``internal-error`` row and a traceback for ``errors.log``. A damaged store entry is recomputed
@@ -14,11 +14,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.cache import Cache
-from pipeline.errors import ExocompatError
-from pipeline.layout import TrialId
+from pipeline.config.layout import TrialId
+from pipeline.core.errors import ExocompatError
+from pipeline.results.tables import qc_row
+from pipeline.runner.cache import Cache
 from pipeline.runner.plan import TaskResult
-from pipeline.tables import qc_row
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class TrialInput:
     ``stage`` names the qc stage and the cache kind (``calibrate``, ``task``); ``keys`` are the
     file name, the file's sha256 and the sha256 of each trial it depends on; ``cache_root`` is
     ``OUT/cache`` (``None``: no cache); ``settings_sha256`` is part of the key: the sha256 of the
-    protocol settings the task's stage functions read (``pipeline.cache.settings_sha256``), so
+    protocol settings the task's stage functions read (``pipeline.runner.cache.settings_sha256``), so
     editing any other setting reuses the result.
     """
 

@@ -4,5 +4,5 @@ Kinematic: ``sync`` (clock alignment), ``calibrate`` (tracker frame S -> robot f
 ``ghfit`` (GH centre sphere fit), ``angles`` (limb angle, eq. 10-12), ``gaps`` (tracker
 dropouts), ``segment`` (cycles), ``metrics`` (RMSE vs baseline, ROM). EMG: ``emg_settings``,
 ``emg_segments``, ``emg_filters``, ``emg_mvc``, ``emg_cycles``, ``emg_qc``. The study runner
-(``pipeline.study`` via ``pipeline.analysis``) composes them per trial.
+(``pipeline.runner.study`` via ``pipeline.kinds.shoulder.trial``) composes them per trial.
 """

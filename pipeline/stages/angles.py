@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
 
 TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 from pipeline.stages.gaps import find_runs
 from pipeline.stages.xcorr import cross_correlation
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 from pipeline.stages.emg_qc import qc_record
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 from pipeline.stages.emg_qc import qc_record
 from pipeline.stages.emg_segments import true_runs
 

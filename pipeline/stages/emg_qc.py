@@ -20,7 +20,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.fft import rfft, rfftfreq
 from scipy.signal import get_window
 
-from pipeline.protocol_keys import about
+from pipeline.config.keys import about
 from pipeline.stages.emg_segments import as_gap_array, true_runs
 
 SEVERITIES = ("info", "warning", "error")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 
 
 @dataclass(frozen=True)

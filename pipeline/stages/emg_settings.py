@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol_keys import about
+from pipeline.config.keys import about
+from pipeline.core.errors import ProtocolError
 
 
 class EmgSettingsError(ProtocolError, ValueError):

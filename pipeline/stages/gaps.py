@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from pipeline import rotations as rot
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.errors import StageError
 
 
 @dataclass(frozen=True)

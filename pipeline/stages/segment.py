@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 
 
 @dataclass(frozen=True)

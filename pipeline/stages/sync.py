@@ -28,9 +28,9 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
-from pipeline import rotations as rot
-from pipeline.clock import to_reference_time_s
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.clock import to_reference_time_s
+from pipeline.core.errors import StageError
 from pipeline.stages.xcorr import parabolic_vertex
 
 

@@ -2,8 +2,8 @@
 
 Public entry points (tidy DataFrames in, tidy DataFrames and qc records out):
 
-- :func:`pipeline.stats.kinematic.compare_kinematics` -> stats_kinematics.csv rows
-- :func:`pipeline.stats.emg.compare_emg` -> stats_emg.csv rows
+- :func:`pipeline.kinds.shoulder.statistics.kinematic.compare_kinematics` -> stats_kinematics.csv rows
+- :func:`pipeline.kinds.shoulder.statistics.emg.compare_emg` -> stats_emg.csv rows
 - ``kinematic.describe_kinematics``, ``kinematic.kinematic_changes``, ``emg.describe_emg``,
   ``emg.emg_changes`` -> descriptives and changes of medians for the report
 - ``replication.load_reference``, ``replication.build_replication`` -> replication.csv rows

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import StageError
+from pipeline.core.errors import StageError
 
 #: Vocabulary order used to sort output rows (values outside it sort after, alphabetically).
 TASK_ORDER = ("abd-frontal", "flex-sagittal", "flex-horizontal")

@@ -4,7 +4,7 @@ For every task x condition x metric x axis of kinematics.csv the distance of a s
 ``|value - group median| / group IQR`` (linear quartiles; IQR 0 -> the metric is skipped); a
 subject's score is the mean of its distances over the metrics it has (NaN: none usable). The
 report picks the representative subject of its single-subject figures from these scores
-(pipeline/report/representative.py).
+(pipeline/kinds/shoulder/report/representative.py).
 """
 
 from __future__ import annotations

@@ -41,8 +41,8 @@ from functools import partial
 import numpy as np
 import pandas as pd
 
+from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table
-from pipeline.tables import COLUMNS as TABLE_COLUMNS
 
 CONDITIONS = ("baseline", "unlocked", "locked")
 PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
@@ -69,7 +69,9 @@ CLUSTER_METRIC = "MaxClusterExtent"
 #: Relative band around α in which a normality decision is left to spm1d's full inference.
 K2_MARGIN = 0.05
 
-CLUSTER_COLUMNS = TABLE_COLUMNS["spm_clusters.csv"]  # the results contract, pipeline/tables.py
+CLUSTER_COLUMNS = TABLE_COLUMNS[
+    "spm_clusters.csv"
+]  # the results contract, pipeline/results/tables.py
 CURVE_COLUMNS = TABLE_COLUMNS["spm_curves.csv"]
 
 

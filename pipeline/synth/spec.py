@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import ProtocolError
+from pipeline.core.errors import ProtocolError
 
 
 def _merge(base: dict, over: dict) -> dict:

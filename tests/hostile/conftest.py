@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 from .matrix import World
 

@@ -14,8 +14,8 @@ from google.protobuf import descriptor_pb2, message_factory
 from mcap.writer import CompressionType, Writer
 
 from pipeline.commands.validate import check_recording
-from pipeline.layout import TrialId
-from pipeline.protocol import load_protocol
+from pipeline.config.layout import TrialId
+from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.recording.reader import load_recording
 
 PACKAGE = "exocompat.recording.v1"

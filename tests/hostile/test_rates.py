@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import pytest
 
-from pipeline.analysis import check_rates
-from pipeline.errors import StageError
-from pipeline.protocol import load_protocol
+from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.trial import check_rates
 from pipeline.recording.reader import load_recording
 
 from .matrix import rewrite
@@ -46,7 +46,7 @@ def test_rate_tolerance_of_the_protocol_is_applied(base, tmp_path) -> None:
 def test_validate_applies_the_kinds_rate_rule(base, tmp_path) -> None:
     """``exocompat validate`` reports the trial ``run`` would exclude, through its study kind."""
     from pipeline.commands.validate import check_recording
-    from pipeline.layout import parse_trial_filename
+    from pipeline.config.layout import parse_trial_filename
 
     study, _ = base
     path = tmp_path / TRIAL.split("/")[1]

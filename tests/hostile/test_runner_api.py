@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 from pipeline.runner.lock import LOCK_NAME, out_lock
 from pipeline.runner.plan import Task, TaskResult, run_serial
 from pipeline.runner.pool import run_local
@@ -348,7 +348,7 @@ def _sphere():
     ],
 )
 def test_analyse_trial_names_the_wrong_argument(kwargs, error, message) -> None:
-    from pipeline.api import analyse_trial
+    from pipeline.kinds.shoulder.one_trial import analyse_trial
 
     args = {"recording": TRIAL, "protocol": "nesm-gamma"}
     args.update({k: _sphere() if v == "_sphere" else v for k, v in kwargs.items()})
@@ -373,7 +373,7 @@ def test_analyse_trial_names_the_wrong_argument(kwargs, error, message) -> None:
     ],
 )
 def test_run_study_names_the_wrong_argument(kwargs, error, message, tmp_path) -> None:
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
 
     args = {"study_root": tmp_path / "study", "out_dir": tmp_path / "out", **kwargs}
     with pytest.raises(error, match=message):
@@ -395,8 +395,8 @@ def test_run_study_names_the_wrong_argument(kwargs, error, message, tmp_path) ->
 def test_cycles_from_stream_refuses_bad_boundaries(boundaries, n_points, error, message) -> None:
     import numpy as np
 
-    from pipeline.cycles import Cycles
     from pipeline.recording.types import Stream
+    from pipeline.stages.cycles import Cycles
 
     t = np.linspace(0.0, 10.0, 101)
     valid = np.ones(101, bool)
@@ -425,7 +425,11 @@ def _int_keys(cls, prefix: str = ""):
 
 
 @pytest.mark.parametrize(
-    "schema", ["pipeline.protocol:Protocol", "pipeline.armswing.protocol:ArmswingProtocol"]
+    "schema",
+    [
+        "pipeline.kinds.shoulder.protocol:Protocol",
+        "pipeline.kinds.armswing.protocol:ArmswingProtocol",
+    ],
 )
 def test_every_count_key_of_the_protocol_has_an_upper_bound(schema) -> None:
     import importlib
@@ -514,8 +518,8 @@ def test_ctrl_c_during_a_dask_run_prints_no_dask_traceback(tmp_path) -> None:
 
 
 def test_analyse_trial_refuses_another_kinds_protocol_object() -> None:
-    from pipeline.api import analyse_trial
-    from pipeline.protocol import load_protocol
+    from pipeline.kinds.shoulder.one_trial import analyse_trial
+    from pipeline.kinds.shoulder.protocol import load_protocol
 
     with pytest.raises(UsageError, match="analyse_trial runs the nesm-gamma study kind"):
         analyse_trial(TRIAL, load_protocol("armswing-induction"))

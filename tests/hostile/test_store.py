@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import codec, manifest
-from pipeline.cache import Cache, CorruptEntry, Store, file_sha256
-from pipeline.protocol import load_protocol, load_study
+from pipeline.kinds.shoulder.protocol import load_protocol, load_study
+from pipeline.runner import codec, manifest
+from pipeline.runner.cache import Cache, CorruptEntry, Store, file_sha256
 from pipeline.runner.study import _manifest_key
 
 
@@ -101,7 +101,7 @@ def test_table_rows_are_written_once_per_key_and_round_trip_with_their_types() -
     [
         '{"$dc": "os:system", "fields": {"command": "true"}}',
         '{"$dc": "subprocess:Popen", "fields": {}}',
-        '{"$dc": "pipeline.cache:file_sha256", "fields": {}}',
+        '{"$dc": "pipeline.runner.cache:file_sha256", "fields": {}}',
         '{"$dc": "pipeline.stages.ghfit:SphereFit", "fields": {"center_m": 1}}',
         '{"$nd": "|O", "shape": [1], "b64": "AA=="}',
         '{"$what": 1}',

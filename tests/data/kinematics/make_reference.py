@@ -1,6 +1,6 @@
 """Build FK / Jacobian reference vectors for every device model with roboticstoolbox-python.
 
-Independent of ``pipeline.kinematics``: it parses the TOML itself and builds an rtb ``Robot``
+Independent of ``pipeline.robot``: it parses the TOML itself and builds an rtb ``Robot``
 from elementary transforms (ETS). A joint that drives several rows (NESM-γ's θ3/2 + θ3/2)
 becomes one rtb joint per row; its Jacobian column is the scale-weighted sum of those columns.
 

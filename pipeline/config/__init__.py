@@ -1,0 +1,1 @@
+"""Configuration: the protocol-schema machinery and the study folder's layout."""

@@ -1,0 +1,1 @@
+"""The shoulder study's synthetic cohort generator: a forward model of subjects, the NESM-γ exoskeleton and the sensors (pipeline.kinds.shoulder.synth.cohort), on the synth toolkit (pipeline.synth)."""
