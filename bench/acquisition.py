@@ -17,7 +17,7 @@ from pathlib import Path
 
 from pipeline.acquisition.recorder import Recorder
 from pipeline.config.layout import TrialId
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.sim import sim_devices
 
 TRIAL = TrialId("sub-01", "abd-frontal", "unlocked")

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages.emg_filters import emg_envelope
 
 REFERENCE = load_protocol("nesm-gamma")

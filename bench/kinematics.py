@@ -15,9 +15,11 @@ import sys
 import time
 from pathlib import Path
 
-from pipeline.config.layout import TrialId, discover_trials
+from pipeline.config.layout import TrialId
+from pipeline.config.study import load_study
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
-from pipeline.kinds.shoulder.protocol import load_protocol, load_study
+from pipeline.kinds.trials import discover_trials
 from pipeline.recording.reader import load_recording
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

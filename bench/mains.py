@@ -22,7 +22,7 @@ from unittest import mock
 import numpy as np
 from scipy.signal import welch
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 

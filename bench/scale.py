@@ -92,7 +92,7 @@ def one_run(study: Path, executor: str) -> dict:
 
 def plan_of(study_root: Path, out: Path | None):
     """The study's plan as run_study builds it (``out``: its store; None, no cache)."""
-    from pipeline.config.layout import discover_trials
+    from pipeline.kinds.trials import discover_trials
     from pipeline.runner.study import _trial_sha256, open_study, plan_study
 
     scratch = WORK / "scratch-out"

@@ -41,8 +41,8 @@ from scipy.stats import binomtest
 from scipy.stats import t as t_dist
 from spm1d import rft1d, stats
 
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
-from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.kinds.shoulder.synth.cohort import generate_study
 from pipeline.kinds.shoulder.synth.curves import truth_curves
 from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows

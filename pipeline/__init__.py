@@ -25,7 +25,7 @@ _LAZY = {
     "TrialResult": "pipeline.kinds.shoulder.one_trial",
     "run_study": "pipeline.runner.study",
     "Cycles": "pipeline.stages.cycles",
-    "load_protocol": "pipeline.kinds.shoulder.protocol",
+    "load_protocol": "pipeline.kinds",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -29,7 +29,7 @@ from pipeline.acquisition.device import (
 from pipeline.acquisition.recorder import Recorder
 from pipeline.cli import main
 from pipeline.config.layout import TrialId
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.sim import expected_streams
 from pipeline.recording import load_recording
 from pipeline.recording import sample as rec_sample

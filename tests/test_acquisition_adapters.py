@@ -25,7 +25,7 @@ from pipeline.acquisition.device import (
 )
 from pipeline.acquisition.ndi import AuroraDevice, parse_tools, pose_row
 from pipeline.acquisition.recorder import Recorder
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.recording import load_recording
 
 # Rate and model of each device, from the reference protocol as the recorder passes them.

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.config.layout import expected_trials
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.kinds.trials import expected_trials
 from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]

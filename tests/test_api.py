@@ -15,8 +15,9 @@ import pandas as pd
 import pytest
 
 import pipeline
+from pipeline.config.study import Study
 from pipeline.core.errors import StageError, UsageError
-from pipeline.kinds.shoulder.protocol import Study, load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.recording.types import Gap, Recording, Stream
 from pipeline.results.tables import make_table, qc_row
 from pipeline.runner.study import RunResult

@@ -13,10 +13,10 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.core.errors import ProtocolError
+from pipeline.kinds import load_protocol
 from pipeline.kinds.armswing.analysis import SWING_TRACES_COLUMNS, TRACE_CYCLES, analyse_trial
 from pipeline.kinds.armswing.protocol import parse_filename, task_frequency, task_label
 from pipeline.kinds.armswing.report import armswing_report
-from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.reporting.builder import draw_figures, render_html
 
 REPO = Path(__file__).resolve().parents[1]

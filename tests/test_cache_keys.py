@@ -181,7 +181,7 @@ def _edited_study(study: Path, tmp: Path, name: str, edits: list[tuple[str, str]
 def test_trial_results_are_reused_unless_a_setting_they_read_changes(
     paper_study, paper_run, tmp_path
 ):
-    from pipeline.kinds.shoulder.protocol import load_protocol
+    from pipeline.kinds import load_protocol
     from pipeline.runner.study import run_study
 
     out = tmp_path / "out"

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from pipeline.core import rotations as rot
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import calibrate as cal
 
 MIN_INLIERS = load_protocol("nesm-gamma").calibration.min_inlier_fraction

@@ -13,7 +13,7 @@ import pytest
 from scipy.stats import ttest_rel
 
 from pipeline.core.errors import ProtocolError, StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.report.cor_tracking import (
     cor_tracking_figure,
     cor_tracking_view,

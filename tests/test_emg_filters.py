@@ -10,7 +10,7 @@ from scipy.ndimage import uniform_filter1d
 from scipy.signal import butter, filtfilt, freqz, iirnotch, sosfiltfilt, sosfreqz
 
 from pipeline.core.errors import ProtocolError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages.emg_filters import (
     bandpass_sos,
     emg_envelope,

@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import butter, sosfiltfilt
 
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import detect_contractions, mvc_from_trial
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.signal import butter, sosfiltfilt, welch
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_qc import (

@@ -15,7 +15,7 @@ import pytest
 from scipy.ndimage import uniform_filter1d
 from scipy.signal import butter, filtfilt, iirnotch, sosfiltfilt, welch
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import ContractionSettings, mvc_from_trial

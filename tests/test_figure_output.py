@@ -11,7 +11,8 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.report import build as report_build
 from pipeline.kinds.shoulder.report.build import _figures, build_report
 from pipeline.reporting import builder, figure_registry
 from pipeline.reporting.figure_output import (
@@ -51,7 +52,7 @@ def custom_source(context: FigureContext) -> list[ReportFigure]:
 def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch):
     from pypdf import PdfReader
 
-    monkeypatch.setattr(figure_registry, "FIGURE_SOURCES", (f"{__name__}:custom_source",))
+    monkeypatch.setattr(report_build, "FIGURE_SOURCES", (f"{__name__}:custom_source",))
     paths = build_report(
         {}, load_protocol("nesm-gamma"), study_name="s", subjects=["a", "b"], out_dir=tmp_path,
         provenance={},
@@ -70,14 +71,10 @@ def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch
     assert all(not p.images for p in reader.pages)
 
 
-def test_unique_figure_ids(monkeypatch):
-    monkeypatch.setattr(
-        figure_registry,
-        "FIGURE_SOURCES",
-        (f"{__name__}:custom_source", f"{__name__}:custom_source"),
-    )
+def test_unique_figure_ids():
+    twice = (f"{__name__}:custom_source", f"{__name__}:custom_source")
     with pytest.raises(ValueError, match="not unique"):
-        figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""))
+        figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""), twice)
 
 
 @pytest.mark.slow

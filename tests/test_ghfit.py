@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from pipeline.core import rotations as rot
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import ghfit
 
 REFINE = load_protocol("nesm-gamma").gh_fit.refine

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.config.layout import TrialId, required_topics
+from pipeline.config.layout import TrialId
 from pipeline.importers.common import SourceError, maps_by_format
 from pipeline.importers.xdf import read_xdf
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.trials import required_topics
 from pipeline.recording.reader import load_recording
 from pipeline.recording.writer import RecordingWriter
 from tests.conftest import REPO

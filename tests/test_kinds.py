@@ -10,7 +10,8 @@ import pytest
 from pipeline import kinds
 from pipeline.cli import main
 from pipeline.core.errors import ProtocolError
-from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 from pipeline.results import dictionary
 
 REPO = Path(__file__).resolve().parents[1]

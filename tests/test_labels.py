@@ -1,11 +1,12 @@
-"""The one label rule (pipeline.core.labels, layout.trial_problems) for both study kinds."""
+"""The one label rule (pipeline.core.labels, pipeline.kinds.trials.trial_problems) for both study kinds."""
 
 from __future__ import annotations
 
 import pytest
 
-from pipeline.config.layout import TrialId, expected_trials, parse_trial_filename, trial_problems
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.config.layout import TrialId, parse_trial_filename
+from pipeline.kinds import load_protocol
+from pipeline.kinds.trials import expected_trials, trial_problems
 
 
 @pytest.fixture(scope="module", params=["nesm-gamma", "armswing-induction"])

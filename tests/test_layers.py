@@ -26,88 +26,51 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "pipeline"
 
 #: module prefix -> layer, lowest first; a module may import from its own layer and below.
-#: Where today's modules will go in the package-per-kind tree is noted; a mixed module sits at
-#: the lowest layer its content and imports allow, and its upward imports are in ALLOWED.
 LAYERS: dict[str, int] = {
-    # 1 core: no knowledge of protocols, recordings or kinds
+    # 1 core: errors, atomic writes, progress, rotations, clock mapping, labels, TOML, units
     "pipeline._version": 1,
-    "pipeline.core.errors": 1,
-    "pipeline.core.atomic": 1,
-    "pipeline.core.progress": 1,
-    "pipeline.core.rotations": 1,
-    "pipeline.core.clock": 1,  # the clock-mapping formula of sync.csv
-    "pipeline.core.html_table": 1,  # escaped HTML tables of the Jupyter reprs
-    "pipeline.core.labels": 1,  # the trial-name characters
-    "pipeline.core.toml_write": 1,
-    "pipeline.core.units": 1,  # unit names and their scale to SI, no imports
-    # 2 config: the protocol-schema machinery (field metadata)
-    "pipeline.config.keys": 2,
-    # 3 recordings and the robot model (today's kinematics/: the device models)
+    "pipeline.core": 1,
+    # 2 config: the protocol-schema machinery, the study folder's layout
+    "pipeline.config": 2,
+    # 3 recordings and the robot (device) models
     "pipeline.recording": 3,
     "pipeline.robot": 3,
-    # 4 stages, statistics, the table contract, reporting, synth, acquisition
+    # 4 stages, statistics library, results-table contract, reporting toolkit, synth toolkit,
+    # acquisition
     "pipeline.stages": 4,
-    "pipeline.stages.cycles": 4,  # a public view of the segmentation stage's output
     "pipeline.stats": 4,
-    "pipeline.results.tables": 4,
-    "pipeline.results.dictionary": 4,  # the units and meanings of the table contract's columns
-    "pipeline.results.parquet": 4,  # the tables' Parquet form, with the dictionary's units
-    "pipeline.results.wide": 4,  # the tables' wide form
+    "pipeline.results": 4,
     "pipeline.reporting": 4,
     "pipeline.robot.report": 4,  # the device report, built on the reporting toolkit
-    "pipeline.runner.notebook": 4,  # HTML views of study runs
     "pipeline.synth": 4,
     "pipeline.acquisition": 4,
-    # Today's Protocol is the shoulder schema, made of the stages' own settings dataclasses
-    # (emg_settings, emg_qc, emg_mvc, stats.spm), so it cannot sit below the stages; its
-    # generic machinery is protocol_keys (2). Its load_protocol goes to the registry (8).
-    "pipeline.kinds.shoulder.protocol": 4,
-    # Trial file names; today it takes the protocol's trials from the kind registry, and moves
-    # to core once discover_trials takes the expected trials as an argument.
-    "pipeline.config.layout": 4,
     # 5 runner framework: plan, trial guard, executors, parts, store (+codec), manifest
     "pipeline.runner": 5,
-    "pipeline.runner.cache": 5,  # the runner's result store
-    "pipeline.runner.codec": 5,  # the store's encoding
-    "pipeline.runner.manifest": 5,
-    "pipeline.runner.provenance": 5,
     # 6 what a kind author imports
     "pipeline.kinds.base": 6,
-    # 7 the kinds (today's top-level shoulder glue with them)
+    "pipeline.kinds.api": 6,
+    # 7 the kinds; they never import one another (test_kinds_do_not_import_each_other)
     "pipeline.kinds.shoulder": 7,
-    "pipeline.kinds.shoulder.trial": 7,  # the shoulder's trial analyses
-    "pipeline.kinds.shoulder.preflight": 7,  # the shoulder's reference-result files
     "pipeline.kinds.armswing": 7,
-    "pipeline.kinds.armswing": 7,
-    # 8 the registry (+ load_protocol later), importers, exporters (they read trial analyses)
+    # 8 the registry with load_protocol, the importers and exporters, the protocol reference
     "pipeline.kinds": 8,
     "pipeline.importers": 8,
-    "pipeline.kinds.shoulder.view": 8,  # the Foxglove view: reads trial analyses, like export
     "pipeline.export": 8,
+    "pipeline.export.staging": 4,  # the export folder and result types, for the kinds' exports
     # 9 run_study: any kind through the registry
     "pipeline.runner.study": 9,
-    # 10 facade, CLI, commands, tools
+    # 10 facade, CLI, commands
     "pipeline": 10,
-    "pipeline.kinds.shoulder.one_trial": 10,
-    "pipeline.runner.study": 10,
     "pipeline.cli": 10,
     "pipeline.commands": 10,
-    "pipeline.kinds.protocol_doc": 10,  # python -m pipeline.kinds.protocol_doc writes docs/protocol.md
 }
 
-#: Today's violations: (importer, imported, why it is still there). Only ever remove entries.
-ALLOWED: list[tuple[str, str, str]] = [
-    (
-        "pipeline.kinds.shoulder.protocol",
-        "pipeline.kinds",
-        "load_protocol asks the registry for the kind's schema; moves to the registry",
-    ),
-    (
-        "pipeline.config.layout",
-        "pipeline.kinds",
-        "expected_trials/required_topics ask the registry; callers should pass the kind's trials",
-    ),
-]
+#: Upward imports and imports that close a cycle, each with the reason it is still there. Empty
+#: since the package-per-kind layout (issue #29); test_allow_list_is_empty keeps it so.
+ALLOWED: list[tuple[str, str, str]] = []
+
+#: The kinds' packages: none imports another (a kind is one package, docs/developing.md).
+KIND_PACKAGES = ("pipeline.kinds.shoulder", "pipeline.kinds.armswing")
 
 
 # --------------------------------------------------------------------------------------------
@@ -303,6 +266,22 @@ def edges():
 def test_every_module_has_a_layer():
     missing = [m for m in module_names(ROOT, PACKAGE) if layer_of(m, LAYERS) is None]
     assert not missing, f"modules without a layer in LAYERS: {', '.join(missing)}"
+
+
+def test_allow_list_is_empty():
+    assert ALLOWED == [], "the layers hold without exceptions: fix the import, do not list it"
+
+
+def test_kinds_do_not_import_each_other(edges):
+    def kind_of(module: str) -> str | None:
+        return next((k for k in KIND_PACKAGES if module == k or module.startswith(k + ".")), None)
+
+    crossing = sorted(
+        (a, b) for a, b in edges if kind_of(a) and kind_of(b) and kind_of(a) != kind_of(b)
+    )
+    assert not crossing, "kinds importing another kind:\n" + "\n".join(
+        f"{_where(edges, a, b)}: {a} imports {b}" for a, b in crossing
+    )
 
 
 def test_allow_list_is_well_formed():

@@ -7,8 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.config.study import load_study
 from pipeline.core.errors import ProtocolError, StudyError
-from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol, load_study
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()
 

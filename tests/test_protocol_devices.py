@@ -18,7 +18,8 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from pipeline.core.errors import ProtocolError
-from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 from pipeline.runner.study import run_study
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()

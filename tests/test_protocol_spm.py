@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from pipeline.core.errors import ProtocolError
-from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
 BASE = (PROTOCOLS_DIR / "nesm-gamma.toml").read_text()
 SPM_TABLE = BASE[BASE.index("[statistics.spm]") :]

@@ -96,7 +96,7 @@ def test_every_figure_is_written_as_svg_pdf_png_and_caption(run):
     from PIL import Image
     from pypdf import PdfReader
 
-    from pipeline.kinds.shoulder.report.figures import JOURNAL_WIDTH_IN
+    from pipeline.reporting.figure_output import JOURNAL_WIDTH_IN
 
     folder = run / "figures"
     assert sorted(p.name for p in folder.iterdir()) == sorted(

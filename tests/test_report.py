@@ -18,13 +18,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.report import figures
 from pipeline.kinds.shoulder.report.build import ReportPaths, build_report, render_html, render_pdf
 from pipeline.kinds.shoulder.report.methods import bandpass_orders, methods_paragraphs
 from pipeline.kinds.shoulder.report.representative import choose_representative
 from pipeline.kinds.shoulder.report.results import described, emg_view, kinematics_view
 from pipeline.kinds.shoulder.statistics.emg import emg_changes
+from pipeline.reporting import views
 from pipeline.reporting.figure_output import render
 from pipeline.reporting.figure_registry import ReportFigure
 from pipeline.reporting.views import fmt_p, median_iqr
@@ -520,10 +521,10 @@ def test_representative_prefers_complete_trajectories(tables):
 
 def test_significance_stars_and_p_format():
     ps = (0.05, 0.0501, 0.01, 0.0011, 0.001, math.nan)
-    assert [figures.stars(p, 0.05) for p in ps] == ["*", "", "**", "**", "***", ""]
+    assert [views.stars(p, 0.05) for p in ps] == ["*", "", "**", "**", "***", ""]
     # the marks scale with the protocol's alpha: * <= alpha, ** <= alpha/5, *** <= alpha/50
-    assert [figures.stars(p, 0.01) for p in ps] == ["", "", "*", "**", "**", ""]
-    assert figures.stars_legend(0.01) == "* p ≤ 0.01, ** p ≤ 0.002, *** p ≤ 0.0002"
+    assert [views.stars(p, 0.01) for p in ps] == ["", "", "*", "**", "**", ""]
+    assert views.stars_legend(0.01) == "* p ≤ 0.01, ** p ≤ 0.002, *** p ≤ 0.0002"
     assert fmt_p(0.0282, 0.05) == "0.0282 *"
     assert fmt_p(0.0282, 0.01) == "0.0282"
     assert fmt_p(0.0004, 0.05) == "<0.001 ***"

@@ -11,7 +11,7 @@ pytest.importorskip("spm1d")
 
 import numpy as np  # noqa: E402
 
-from pipeline.kinds.shoulder.protocol import load_protocol  # noqa: E402
+from pipeline.kinds import load_protocol  # noqa: E402
 from pipeline.kinds.shoulder.report.spm import spm_figure, spm_paragraph, spm_view  # noqa: E402
 from pipeline.kinds.shoulder.synth.curves import truth_curves  # noqa: E402
 from pipeline.stats.group_curves import group_curves  # noqa: E402

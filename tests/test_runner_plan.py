@@ -61,9 +61,9 @@ def test_local_pool_refuses_cross_subject_dependencies():
 def test_shoulder_plan_has_the_real_dependencies(tmp_path):
     """Task trials need calib, cor and every MVC; metrics need the task trials; a missing
     trial has no task and its dependents go without it."""
-    from pipeline.config.layout import expected_trials
+    from pipeline.kinds import load_protocol
     from pipeline.kinds.shoulder import kind as shoulder
-    from pipeline.kinds.shoulder.protocol import load_protocol
+    from pipeline.kinds.trials import expected_trials
 
     protocol = load_protocol("nesm-gamma")
     trials = {t: tmp_path / t.filename for t in expected_trials(protocol, "sub-01")}

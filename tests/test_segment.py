@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import segment as seg
 
 MOVEMENT = load_protocol("nesm-gamma").movement  # the reference protocol's [movement] table

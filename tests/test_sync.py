@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import sync
 
 SYNC = load_protocol("nesm-gamma").sync  # the reference protocol's [sync] table

@@ -15,7 +15,7 @@ from statsmodels.stats.anova import AnovaRM
 
 from pipeline.core.errors import UsageError
 from pipeline.core.rotations import quat_to_matrix
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.synth import trials
 from pipeline.kinds.shoulder.synth.cohort import (
     emg_median_changes,
@@ -325,7 +325,7 @@ def test_study_toml_keeps_a_cohort_name_with_quotes_and_backslashes(tmp_path):
     as written, whatever characters the name holds (an f-string broke on '"')."""
     import tomllib
 
-    from pipeline.kinds.shoulder.synth.cohort import write_study_toml
+    from pipeline.synth.study import write_study_toml
     from tests.conftest import PAPER_COHORT
 
     name = 'Pan "NESM" \\ cohort\tß'

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from pipeline.core.errors import ProtocolError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.synth.cohort import _write_windows
 from pipeline.kinds.shoulder.synth.curves import truth_curves
 from pipeline.kinds.shoulder.synth.windows import Window, cycle_phase_pct, load_windows

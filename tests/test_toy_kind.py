@@ -13,15 +13,20 @@ import pytest
 
 from pipeline import kinds
 from pipeline.cli import main
-from pipeline.config.layout import TrialId
-from pipeline.kinds.base import StudyKind
-from pipeline.kinds.shoulder.protocol import ProtocolFile, build
+from pipeline.kinds.api import (
+    ProtocolFile,
+    StudyKind,
+    Task,
+    TaskResult,
+    TrialId,
+    TrialInput,
+    build,
+    run_trial,
+)
 from pipeline.recording.reader import load_recording
 from pipeline.recording.writer import RecordingWriter
 from pipeline.results.tables import make_table
-from pipeline.runner.plan import Task, TaskResult
 from pipeline.runner.study import run_study
-from pipeline.runner.trial import TrialInput, run_trial
 
 META = {"condition": "", "run": "1", "protocol": "toy", "protocol_version": "0.1"}
 LEVELS = {"sub-01": {"ref": 0.5, "a": 1.5, "b": 2.25}, "sub-02": {"ref": 1.0, "a": 1.25, "b": 4.0}}

@@ -13,8 +13,8 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.config.layout import TrialId
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
-from pipeline.kinds.shoulder.protocol import load_protocol
 from pipeline.kinds.shoulder.view import channels as ch
 from pipeline.kinds.shoulder.view.chain import pose_in, read_transforms
 from pipeline.robot.fk import forward_kinematics
@@ -38,9 +38,10 @@ def generate_subject(
     trials end after that many seconds of host time. Returns the study folder."""
     from pipeline.kinds.shoulder.synth import io as synth_io
     from pipeline.kinds.shoulder.synth import trials
-    from pipeline.kinds.shoulder.synth.cohort import GENERATOR, write_study_toml
+    from pipeline.kinds.shoulder.synth.cohort import GENERATOR
     from pipeline.kinds.shoulder.synth.subject import draw_subject
     from pipeline.synth.spec import load_cohort_spec
+    from pipeline.synth.study import write_study_toml
 
     spec = load_cohort_spec(
         Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"

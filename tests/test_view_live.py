@@ -153,8 +153,8 @@ def test_live_sync_estimates_equal_the_analysis(short_study):
     import foxglove
 
     from pipeline.acquisition.device import Block
-    from pipeline.acquisition.replay import read_file_blocks
     from pipeline.kinds.shoulder.one_trial import analyse_trial
+    from pipeline.kinds.shoulder.replay import read_file_blocks
     from pipeline.kinds.shoulder.view.live import live_view
 
     full = generate_subject(short_study.parent / "full", ("unlocked",))

@@ -63,13 +63,15 @@ def run(args) -> int:
 
         result = export_bids(args.study, args.outdir, args.results, force=args.force)
     elif args.to == "opensim":
+        from pipeline.export.source import open_study
         from pipeline.kinds.shoulder.export.opensim import export_opensim
 
-        result = export_opensim(args.study, args.outdir, force=args.force)
+        result = export_opensim(open_study(args.study), args.outdir, force=args.force)
     else:
+        from pipeline.export.source import open_study
         from pipeline.kinds.shoulder.export.c3d import export_c3d
 
-        result = export_c3d(args.study, args.outdir, force=args.force)
+        result = export_c3d(open_study(args.study), args.outdir, force=args.force)
     for line in result.skipped:
         print(f"exocompat export: {line}", file=sys.stderr)
     for line in result.notes:

@@ -36,7 +36,7 @@ def _describe(path: Path, fmt: str | None) -> tuple[str, list[SourceStream]]:
 def _protocol(args):
     """The protocol whose muscles and sensors the map names: the study's, else --protocol."""
     from pipeline.importers.trial import study_protocol
-    from pipeline.kinds.shoulder.protocol import load_protocol
+    from pipeline.kinds import load_protocol
 
     if args.out is not None:
         return study_protocol(args.out, args.protocol)[0]

@@ -70,11 +70,12 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pipeline.acquisition.playback import PlaybackDevice
     from pipeline.acquisition.recorder import Recorder
-    from pipeline.acquisition.specs import Options, build_devices
     from pipeline.acquisition.status import LiveStatus
-    from pipeline.config.layout import TrialId, check_inside, check_trial
+    from pipeline.config.layout import TrialId, check_inside
     from pipeline.core.labels import parse_run, subject_problem
-    from pipeline.kinds.shoulder.protocol import load_protocol
+    from pipeline.kinds import load_protocol
+    from pipeline.kinds.shoulder.devices import Options, build_devices
+    from pipeline.kinds.trials import check_trial
 
     if (why := subject_problem(args.subject)) is not None:  # before the protocol is read
         raise UsageError(f"--subject: {why}")

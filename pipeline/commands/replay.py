@@ -35,7 +35,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pipeline.acquisition.device import import_driver
-    from pipeline.acquisition.replay import replay_devices
+    from pipeline.kinds.shoulder.replay import replay_devices
     from pipeline.recording.schema import file_descriptor_set
 
     if not (args.speed > 0 and math.isfinite(args.speed)):

@@ -15,10 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline import kinds
-from pipeline.config.layout import TrialId, discover_trials, required_topics
+from pipeline.config.layout import TrialId
+from pipeline.config.study import load_study
 from pipeline.core.errors import RecordingError, StageError
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.preflight import reference_claims
-from pipeline.kinds.shoulder.protocol import Protocol, load_protocol, load_study
+from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.trials import discover_trials, required_topics
 from pipeline.recording.reader import load_recording
 
 HELP = "check a study folder against its protocol (missing, unexpected, unreadable trials)"

@@ -4,7 +4,7 @@ Labels become folder and file names (``STUDY/sub-01/sub-01_cond-locked_task-abd-
 and report text, so each is a BIDS-style label that cannot name a path: a subject is ``sub-``
 and letters and digits (BIDS ``sub-<label>``), a task letters and digits in words joined by
 single hyphens (the protocols' ``abd-frontal``, ``mvc-TD``, ``swing-1p00hz``), a condition lower
-case letters, a run an integer >= 1. ``pipeline.config.layout.check_trial`` adds the protocol's rules
+case letters, a run an integer >= 1. ``pipeline.kinds.trials.check_trial`` adds the protocol's rules
 (which tasks and conditions it defines); ``import``, its batch files and BIDS sidecars,
 ``record``, ``synth`` and the study runner (``study.toml`` subjects) all apply this module.
 """

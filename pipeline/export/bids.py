@@ -37,7 +37,8 @@ from pipeline.config.layout import TrialId
 from pipeline.core.atomic import atomic_path, write_bytes, write_text
 from pipeline.core.errors import ExocompatError, UsageError
 from pipeline.export.edf import edf_bytes, record_layout
-from pipeline.export.source import ExportResult, StudySource, open_study, staged_outdir
+from pipeline.export.source import open_study
+from pipeline.export.staging import ExportResult, StudySource, staged_outdir
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
 from pipeline.runner.cache import file_sha256

@@ -2,7 +2,7 @@
 
 ``load_batch`` checks the whole file before anything is imported, like a protocol: each key's
 type and value (``schema.Table``), each trial's labels against the study's protocol
-(``layout.trial_problems``), every map file it names, and no trial listed twice. Every broken
+(``pipeline.kinds.trials.trial_problems``), every map file it names, and no trial listed twice. Every broken
 rule is reported at once as ``file:key: rule`` in one ``MapError``; nothing is written then.
 """
 
@@ -12,9 +12,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.config.layout import TrialId, trial_problems
+from pipeline.config.layout import TrialId
 from pipeline.importers.common import DEFAULT_MAPS, MapError, load_map
 from pipeline.importers.schema import Bool, Int, ListOf, Report, Str, Table
+from pipeline.kinds.trials import trial_problems
 
 _PATHS = ListOf(Str())
 TRIAL = Table(

@@ -22,11 +22,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.config.layout import TrialId, check_inside, check_trial
+from pipeline.config.layout import TrialId, check_inside
+from pipeline.config.study import load_study
 from pipeline.core.atomic import write_bytes
 from pipeline.core.errors import RecordingError, StudyError, UsageError
 from pipeline.core.labels import parse_run
-from pipeline.kinds.shoulder.protocol import load_protocol, load_study
+from pipeline.kinds import load_protocol
+from pipeline.kinds.trials import check_trial
 from pipeline.recording.writer import DEFAULT_BLOCK_S, RecordingWriter
 
 MISSING = "n/a"
@@ -132,7 +134,7 @@ def import_trial(root: Path, manifest_path: Path, study_dir: Path, protocol=None
     """Write the MCAP file one ``*_recording.json`` describes into ``study_dir``; its path.
 
     RecordingError naming the file when the description or a data file it names is unusable;
-    UsageError when its trial labels break ``layout.check_trial`` (against ``protocol``, the
+    UsageError when its trial labels break ``pipeline.kinds.trials.check_trial`` (against ``protocol``, the
     study's, when given).
     """
     try:

@@ -31,11 +31,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.config.layout import TrialId, check_inside, required_topics, trial_problems
+from pipeline.config.layout import TrialId, check_inside
 from pipeline.core.errors import ExocompatError
 from pipeline.core.units import LENGTH_TO_M
 from pipeline.importers.common import Part, SourceError, Topic, source_error, write_trial
 from pipeline.importers.trial import add_subject, study_protocol, trial_path
+from pipeline.kinds.trials import required_topics, trial_problems
 
 #: Gain to V of an EDF physical dimension, as MNE applies it (other units keep gain 1).
 EDF_GAIN = {"V": 1.0, "mV": 1e-3, "uV": 1e-6, "\u00b5V": 1e-6, "\u03bcV": 1e-6}

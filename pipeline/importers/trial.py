@@ -11,11 +11,14 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.config.layout import TrialId, check_inside, check_trial, required_topics
+from pipeline.config.layout import TrialId, check_inside
+from pipeline.config.study import load_study
 from pipeline.core import toml_write
 from pipeline.core.atomic import write_bytes
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
-from pipeline.kinds.shoulder.protocol import Protocol, load_protocol, load_study
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.trials import check_trial, required_topics
 
 
 @dataclass(frozen=True)

@@ -2,16 +2,26 @@
 
 A protocol's ``[protocol] kind`` names its kind; ``get(name)`` returns the kind, importing its
 module (which defines ``KIND``) on first use. ``register`` adds a kind at run time, so a new
-kind of study is one module and one call.
+kind of study is one module and one call. ``load_protocol`` reads a protocol file with its
+kind's schema (``StudyKind.load_protocol``).
 """
 
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+from pipeline.config.schema import ProtocolFile, fail, load_file, resolve_path
 
 if TYPE_CHECKING:
     from pipeline.kinds.base import StudyKind
+
+#: The protocol files shipped with each kind: kind name -> folder.
+PROTOCOL_FOLDERS: dict[str, Path] = {
+    "shoulder-compatibility": Path(__file__).resolve().parents[2] / "protocols",
+    "armswing-induction": Path(__file__).resolve().parents[2] / "protocols",
+}
 
 DEFAULT = "shoulder-compatibility"
 
@@ -50,3 +60,40 @@ def get(name: str) -> StudyKind:
 def of(protocol) -> StudyKind:
     """The kind of a loaded protocol."""
     return get(protocol.protocol.kind)
+
+
+def protocol_folders() -> tuple[Path, ...]:
+    """The folders of the protocols shipped with the package, one per shipped kind."""
+    return tuple(PROTOCOL_FOLDERS.values())
+
+
+def resolve_protocol_path(name_or_path: str | Path, base: Path | None = None) -> Path:
+    """A protocol given by name (``nesm-gamma``: a protocol shipped with a kind) or by path.
+
+    A relative path is taken relative to ``base`` (the study folder) when given.
+    """
+    return resolve_path(name_or_path, base, protocol_folders())
+
+
+def load_protocol(name_or_path: str | Path, base: Path | None = None) -> ProtocolFile:
+    """Load and validate a protocol with its kind's schema (``[protocol] kind``); raise
+    ``ProtocolError`` naming ``file:key`` and the rule."""
+    path = resolve_protocol_path(name_or_path, base)
+    return load_file(path, _build, protocol_folders())
+
+
+def _build(path: Path, table: dict) -> ProtocolFile:
+    return _study_kind(path, table).load_protocol(path, table)
+
+
+def _study_kind(path: Path, table: dict) -> StudyKind:
+    """The study kind named by ``[protocol] kind``; without a usable name the reference kind,
+    whose schema then reports the missing or mistyped key."""
+    info = table.get("protocol")
+    kind = info.get("kind") if isinstance(info, dict) else None
+    if not isinstance(kind, str):
+        return get(DEFAULT)
+    if kind not in names():
+        known = ", ".join(repr(k) for k in names())
+        fail(path, "protocol.kind", f"must be one of {known}, got {kind!r}")
+    return get(kind)

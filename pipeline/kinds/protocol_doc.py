@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.core.atomic import write_text
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 
 #: (title, shipped protocol) of each kind documented, in page order.
 KINDS = (

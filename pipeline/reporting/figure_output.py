@@ -30,6 +30,8 @@ from pipeline.core.atomic import write_bytes, write_text
 from pipeline.reporting.figure_registry import ReportFigure
 from pipeline.reporting.raster import pixel_size, png_from_pdf
 
+JOURNAL_WIDTH_IN = 7.16  # figure width: IEEE Transactions double column (182 mm); single 3.5 in
+
 PNG_DPI = 300
 #: Added to the niceness of the figure worker processes: the figures are drawn while the run's
 #: critical path (the statistics, then the PDF layout in the main process) goes on, and on a

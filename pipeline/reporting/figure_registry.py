@@ -1,8 +1,9 @@
 """Which figures the report has: one entry per figure source, each giving ``ReportFigure``s.
 
-A figure source is a function ``source(context: FigureContext) -> list[ReportFigure]`` named in
-``FIGURE_SOURCES`` as ``"module:function"`` (imported only when the report is built). To add
-figures to the report, write a source in a module of its own and add its name here: the figures
+A figure source is a function ``source(context: FigureContext) -> list[ReportFigure]`` named as
+``"module:function"`` (imported only when the report is built) in a kind's list of sources (the
+shoulder report's ``FIGURE_SOURCES``, ``pipeline.kinds.shoulder.report.build``). To add figures
+to a report, write a source in a module of its own and add its name to that list: the figures
 then get the report's numbering order, SVG in the HTML, vectors in the PDF and SVG + PDF + PNG +
 caption files in OUT/figures/ (``pipeline.reporting.figure_output``) with no other change.
 """
@@ -10,20 +11,13 @@ caption files in OUT/figures/ (``pipeline.reporting.figure_output``) with no oth
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import pandas as pd
 from matplotlib.figure import Figure
 
-from pipeline.kinds.shoulder.protocol import Protocol
-
-#: The report's figure sources, in the order their figures appear.
-FIGURE_SOURCES: tuple[str, ...] = (
-    "pipeline.kinds.shoulder.report.paper_figures:paper_figures",
-    "pipeline.kinds.shoulder.report.cor_tracking:cor_tracking_figures",
-    "pipeline.kinds.shoulder.report.spm:spm_figures",
-)
+from pipeline.config.schema import ProtocolFile
 
 
 @dataclass(frozen=True)
@@ -49,7 +43,7 @@ class FigureContext:
     the protocol, the subjects and the representative subject (None: none) with the reason."""
 
     tables: Mapping[str, pd.DataFrame]
-    protocol: Protocol
+    protocol: ProtocolFile
     subjects: tuple[str, ...]
     representative: str | None
     representative_reason: str
@@ -60,9 +54,9 @@ def _source(name: str) -> Callable[[FigureContext], list[ReportFigure]]:
     return getattr(importlib.import_module(module), function)
 
 
-def report_figures(context: FigureContext) -> list[ReportFigure]:
-    """Every source's figures, in ``FIGURE_SOURCES`` order; ids must be unique."""
-    out = [f for name in FIGURE_SOURCES for f in _source(name)(context)]
+def report_figures(context: FigureContext, sources: Sequence[str]) -> list[ReportFigure]:
+    """Every source's figures (``"module:function"`` names), in order; ids must be unique."""
+    out = [f for name in sources for f in _source(name)(context)]
     ids = [f.fig_id for f in out]
     if len(set(ids)) != len(ids):
         raise ValueError(f"report figure ids are not unique: {ids}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+from pipeline.reporting.builder import Empty, KeyValues, Note, Section, Table
 from pipeline.reporting.views import MISSING, TableView, flatten_provenance, make_view
 
 INPUTS_KEY = "inputs_sha256"
@@ -55,3 +56,23 @@ def inputs_view(provenance: Mapping, manifest: str | None = MANIFEST) -> TableVi
         table_id="table-inputs",
         keys=0,
     )
+
+
+def provenance_section(provenance: Mapping, manifest: str | None = MANIFEST) -> Section:
+    """The run's facts and one compact table of its input files, linking ``manifest`` (the
+    file beside the report with every full hash; None: there is none)."""
+    inputs = inputs_view(provenance, manifest)
+    rows = facts(provenance)
+    if not rows and inputs.empty:
+        blocks = (Empty("No provenance was given.", "table-provenance"),)
+    else:
+        blocks = (
+            KeyValues("table-provenance", "How this report was produced", tuple(rows)),
+            Table(inputs),
+        )
+        if manifest:
+            note = Note(
+                "Every input's full sha256 and the run's outputs:", manifest, " beside this report."
+            )
+            blocks += (note,)
+    return Section("provenance", "Provenance", blocks)

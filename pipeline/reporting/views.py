@@ -15,8 +15,31 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from pipeline.kinds.shoulder.report.figures import stars
 from pipeline.reporting.table_layout import TablePart, split_table
+
+#: α divided by these gives the levels of ``*``, ``**`` and ``***`` (Pan et al. Fig. 10 at
+#: α = 0.05: 0.05, 0.01, 0.001).
+STAR_DIVISORS = (1, 5, 50)
+
+
+def star_thresholds(alpha: float) -> tuple[float, ...]:
+    """The p thresholds of ``*``, ``**`` and ``***`` at significance level ``alpha``."""
+    return tuple(alpha / d for d in STAR_DIVISORS)
+
+
+def stars(p: float, alpha: float) -> str:
+    """Significance mark of p at level ``alpha``: one ``*`` per threshold it is at or below."""
+    if p is None or not np.isfinite(p):
+        return ""
+    return "*" * sum(p <= level for level in star_thresholds(alpha))
+
+
+def stars_legend(alpha: float) -> str:
+    """``* p ≤ 0.05, ** p ≤ 0.01, *** p ≤ 0.001`` for ``alpha`` (captions and notes)."""
+    return ", ".join(
+        f"{'*' * (i + 1)} p ≤ {level:.3g}" for i, level in enumerate(star_thresholds(alpha))
+    )
+
 
 MISSING = "–"
 

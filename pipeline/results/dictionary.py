@@ -4,7 +4,7 @@ One source for three outputs: the units kept in each Parquet file's schema metad
 (``pipeline.results.parquet``), the Frictionless Table Schema data package
 ``docs/results-tables.schema.json`` (``python -m pipeline.results.dictionary`` regenerates it) and the
 prose of ``docs/results-tables.md`` (a test checks that the three agree). Column names and order
-come from ``pipeline.results.tables.COLUMNS`` and ``pipeline.kinds.shoulder.statistics.replication.COLUMNS``.
+come from ``pipeline.results.tables.COLUMNS`` and ``REPLICATION_COLUMNS``.
 
 A unit of ``""`` means the column has none (labels, counts, flags); ``"unit column"`` means the
 table is long and each row's unit is in its ``unit`` column.
@@ -18,8 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.core.atomic import write_text
-from pipeline.kinds.shoulder.statistics.replication import COLUMNS as REPLICATION_COLUMNS
-from pipeline.results.tables import COLUMNS
+from pipeline.results.tables import COLUMNS, REPLICATION_COLUMNS
 
 ROW_UNIT = "unit column"
 #: Table Schema field types used here (https://specs.frictionlessdata.io/table-schema/).

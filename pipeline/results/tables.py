@@ -238,3 +238,28 @@ def qc_row(
         "code": code,
         "message": message,
     }
+
+
+#: replication.csv (written by the shoulder kind's replication, beside the contract tables).
+REPLICATION_COLUMNS = (
+    "comparison_id",
+    "source",
+    "table",
+    "task",
+    "target",
+    "pair",
+    "quantity",
+    "unit",
+    "paper_value",
+    "paper_p",
+    "paper_p_relation",
+    "paper_direction",
+    "paper_significant",
+    "pipeline_n",
+    "pipeline_value",
+    "pipeline_p",
+    "pipeline_direction",
+    "pipeline_significant",
+    "truth_value",
+    "agree",
+)

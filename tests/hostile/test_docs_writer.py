@@ -15,7 +15,7 @@ from mcap.writer import CompressionType, Writer
 
 from pipeline.commands.validate import check_recording
 from pipeline.config.layout import TrialId
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.recording.reader import load_recording
 
 PACKAGE = "exocompat.recording.v1"

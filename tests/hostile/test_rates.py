@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 
 from pipeline.core.errors import StageError
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.trial import check_rates
 from pipeline.recording.reader import load_recording
 

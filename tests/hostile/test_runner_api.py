@@ -518,8 +518,8 @@ def test_ctrl_c_during_a_dask_run_prints_no_dask_traceback(tmp_path) -> None:
 
 
 def test_analyse_trial_refuses_another_kinds_protocol_object() -> None:
+    from pipeline.kinds import load_protocol
     from pipeline.kinds.shoulder.one_trial import analyse_trial
-    from pipeline.kinds.shoulder.protocol import load_protocol
 
     with pytest.raises(UsageError, match="analyse_trial runs the nesm-gamma study kind"):
         analyse_trial(TRIAL, load_protocol("armswing-induction"))

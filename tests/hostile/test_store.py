@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.kinds.shoulder.protocol import load_protocol, load_study
+from pipeline.config.study import load_study
+from pipeline.kinds import load_protocol
 from pipeline.runner import codec, manifest
 from pipeline.runner.cache import Cache, CorruptEntry, Store, file_sha256
 from pipeline.runner.study import _manifest_key

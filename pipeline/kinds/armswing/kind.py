@@ -13,23 +13,28 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline._version import __version__
-from pipeline.config.layout import TrialId
+from pipeline.kinds.api import (
+    CohortInputs,
+    ReportInputs,
+    StudyKind,
+    Task,
+    TaskResult,
+    TrialId,
+    TrialInput,
+    run_trial,
+    settings_sha256,
+    task_key,
+)
 from pipeline.kinds.armswing.analysis import analyse_trial, sort_trial_rows, trace_rows
 from pipeline.kinds.armswing.means import swing_means
 from pipeline.kinds.armswing.protocol import (
-    SCHEMA,
     ArmswingProtocol,
     SwingTrial,
-    check_rules,
+    build_protocol,
     task_frequency,
 )
 from pipeline.kinds.armswing.report import build_armswing_report
-from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
-from pipeline.kinds.shoulder.protocol import build
 from pipeline.results import tables
-from pipeline.runner.cache import settings_sha256
-from pipeline.runner.plan import Task, TaskResult
-from pipeline.runner.trial import TrialInput, run_trial, task_key
 
 #: The protocol settings (``ArmswingProtocol`` attributes) a trial's analysis reads, all its
 #: cache key holds of the protocol (tests/test_cache_keys.py checks them against the code).
@@ -39,13 +44,6 @@ COLUMNS = {
     "xcorr.csv": ("subject", "condition", "frequency_hz", "r", "lag_s"),
     "rom_torque.csv": ("subject", "condition", "frequency_hz", "rom_deg", "peak_torque_nm"),
 }
-
-
-def load_protocol(file: Path, table: dict) -> ArmswingProtocol:
-    """The arm-swing protocol from a parsed TOML document, rules checked."""
-    protocol = build(file, table, SCHEMA)
-    check_rules(protocol, file)
-    return protocol
 
 
 def expected_trials(protocol: ArmswingProtocol, subject: str) -> list[TrialId]:
@@ -142,7 +140,7 @@ def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, p
 
 KIND = StudyKind(
     name="armswing-induction",
-    load_protocol=load_protocol,
+    load_protocol=build_protocol,
     expected_trials=expected_trials,
     required_topics=required_topics,
     plan=plan,

@@ -1,6 +1,6 @@
 """Schema of an arm-swing induction protocol (``kind = "armswing-induction"``) and trial names.
 
-``pipeline.kinds.shoulder.protocol.load_protocol`` builds ``ArmswingProtocol`` from the TOML with the generic
+``pipeline.kinds.load_protocol`` builds ``ArmswingProtocol`` from the TOML with the generic
 builder (every field required, ``file:key: rule`` errors) and then calls ``check_rules``.
 
 Trial files: ``STUDY/sub-01/sub-01_cond-inplane_task-swing-0p67hz.mcap`` (condition, then the
@@ -16,7 +16,15 @@ from pathlib import Path
 from typing import Literal
 
 from pipeline.config.keys import about
-from pipeline.kinds.shoulder.protocol import MAX_COUNT, MAX_RATE_HZ, ProtocolFile, _fail
+from pipeline.config.schema import (
+    MAX_COUNT,
+    MAX_RATE_HZ,
+    ProtocolFile,
+    build,
+    load_file,
+    resolve_path,
+)
+from pipeline.config.schema import fail as _fail
 
 KNOWN_CONDITIONS = ("inplane", "outofplane")
 _TASK_RE = re.compile(r"^swing-(?P<int>[0-9]+)p(?P<frac>[0-9]{2})hz$")
@@ -246,3 +254,21 @@ def check_rules(p: ArmswingProtocol, file: Path) -> None:
             "analysis.max_lag_s",
             f"must be below half the shortest period ({0.5 / top:.4g} s) to keep one peak",
         )
+
+
+#: The protocol files shipped with the kind (package data).
+PROTOCOLS_DIR = Path(__file__).resolve().parents[3] / "protocols"
+
+
+def build_protocol(file: Path, table: dict) -> ArmswingProtocol:
+    """The arm-swing protocol from a parsed TOML document, rules checked."""
+    protocol = build(file, table, SCHEMA)
+    check_rules(protocol, file)
+    return protocol
+
+
+def load(name_or_path: str | Path, base: Path | None = None) -> ArmswingProtocol:
+    """An arm-swing protocol by name (shipped in ``PROTOCOLS_DIR``) or path, read with this
+    kind's schema (``pipeline.kinds.load_protocol`` reads any kind's)."""
+    path = resolve_path(name_or_path, base, (PROTOCOLS_DIR,))
+    return load_file(path, build_protocol, (PROTOCOLS_DIR,))

@@ -17,11 +17,11 @@ from matplotlib.figure import Figure
 
 from pipeline.kinds.armswing import paper
 from pipeline.kinds.armswing.analysis import SWING_TRACES_COLUMNS, TRACE_CYCLES
-from pipeline.kinds.shoulder.report.build import provenance_section
-from pipeline.kinds.shoulder.report.figures import JOURNAL_WIDTH_IN
 from pipeline.reporting import builder as rb
 from pipeline.reporting import qc as qc_views
+from pipeline.reporting.figure_output import JOURNAL_WIDTH_IN
 from pipeline.reporting.figure_registry import ReportFigure
+from pipeline.reporting.provenance_view import provenance_section
 from pipeline.reporting.views import MISSING, make_view
 
 CONDITION_TITLES = {"inplane": "In-plane", "outofplane": "Out-of-plane"}

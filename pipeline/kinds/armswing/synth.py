@@ -26,11 +26,11 @@ from pipeline.core.rotations import quat_multiply, quat_normalize
 from pipeline.kinds.armswing.dynamics import ArmPlant, MotorProfile, simulate
 from pipeline.kinds.armswing.pendulum import pendulum_torque
 from pipeline.kinds.armswing.protocol import ArmswingProtocol, SwingTrial
-from pipeline.kinds.shoulder.protocol import load_protocol
-from pipeline.kinds.shoulder.synth.cohort import prepare_out, write_study_toml
+from pipeline.kinds.armswing.protocol import load as load_protocol
 from pipeline.recording.writer import RecordingWriter
 from pipeline.synth.seeds import rng
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
+from pipeline.synth.study import prepare_out, write_study_toml
 
 GENERATOR = "exocompat-synth-armswing/1"
 KIND = "armswing-induction"

@@ -19,17 +19,26 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline.config.layout import TrialId
 from pipeline.core.atomic import csv_text, write_text
-from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
+from pipeline.kinds.api import (
+    CohortInputs,
+    ReportInputs,
+    StudyKind,
+    Task,
+    TaskResult,
+    TrialId,
+    TrialInput,
+    code_fingerprint,
+    error_row,
+    run_trial,
+    settings_sha256,
+    task_key,
+)
 from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.preflight import reference_claims
 from pipeline.kinds.shoulder.protocol import Protocol, build_reference
 from pipeline.kinds.shoulder.statistics.replication import build_replication
 from pipeline.results import dictionary, tables
-from pipeline.runner.cache import code_fingerprint, settings_sha256
-from pipeline.runner.plan import Task, TaskResult
-from pipeline.runner.trial import TrialInput, error_row, run_trial, task_key
 
 # The tables the trial tasks fill, in the order they are written.
 SUBJECT_TABLES = (

@@ -16,9 +16,11 @@ import numpy as np
 import pandas as pd
 
 from pipeline.config.layout import TrialId, parse_trial_filename
+from pipeline.config.schema import ProtocolFile
 from pipeline.core.errors import UsageError
 from pipeline.kinds.shoulder import trial as analysis
-from pipeline.kinds.shoulder.protocol import Protocol, ProtocolFile, load_protocol
+from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording
 from pipeline.results.tables import make_table
@@ -133,12 +135,11 @@ def analyse_trial(
     _check_payload(gh, SphereFit, "gh", "cor")
     if not isinstance(emg, bool):
         raise TypeError(f"emg must be True or False, not {type(emg).__name__}")
-    proto = protocol if isinstance(protocol, ProtocolFile) else load_protocol(protocol)
+    proto = (
+        protocol if isinstance(protocol, ProtocolFile) else load_protocol(protocol, refuse=_refuse)
+    )
     if not isinstance(proto, Protocol):
-        raise UsageError(
-            f"{proto.path}: analyse_trial runs the nesm-gamma study kind; protocol kind "
-            f"{proto.protocol.kind!r} runs through run_study"
-        )
+        raise _refuse(proto.path, proto.protocol.kind)
     _check_mvc(mvc, proto.devices.emg.muscles)
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     trial = _trial(rec)
@@ -160,3 +161,10 @@ def analyse_trial(
         )
     tables = {name: make_table(name, rows) for name, rows in outcome.rows.items()}
     return TrialResult(trial, tables, outcome.payload)
+
+
+def _refuse(path, kind: str) -> UsageError:
+    return UsageError(
+        f"{path}: analyse_trial runs the nesm-gamma study kind; protocol kind {kind!r} runs "
+        "through run_study"
+    )

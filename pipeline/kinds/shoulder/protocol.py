@@ -1,62 +1,42 @@
-"""Study protocol: load a protocol TOML into frozen dataclasses and validate it.
+"""The shoulder-compatibility protocol: its schema (frozen dataclasses) and cross-field rules.
 
-The dataclasses below are the schema. ``load_protocol`` walks the TOML tables against them, so an
-unknown key, a missing key, a wrong type or a value out of range raises one ``ProtocolError`` that
-names ``file:key`` and the rule broken. Cross-field rules (analysed repetitions <= repetitions, a
-band edge below Nyquist, ...) are checked after the structure.
-
-``load_study`` reads ``STUDY/study.toml``, which names the protocol and lists the subjects.
+The dataclasses below are the schema of ``protocols/nesm-gamma.toml``; ``build_reference`` builds
+it from a parsed document with the generic machinery (``pipeline.config.schema``: unknown,
+missing, mistyped or out-of-range keys name ``file:key`` and the rule), then checks the
+cross-field rules (analysed repetitions <= repetitions, a band edge below Nyquist, ...).
+``pipeline.kinds.load_protocol`` picks the kind's schema from ``[protocol] kind``.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-import tomllib
-import types
-import typing
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin
+from typing import Literal
 
 from pipeline.config.keys import about
-from pipeline.core.errors import ProtocolError, StudyError
-from pipeline.core.labels import SUBJECT_RE
+from pipeline.config.schema import (
+    MAX_COUNT,
+    MAX_CYCLE_POINTS,
+    MAX_RATE_HZ,
+    ProtocolFile,
+    build_table,
+    load_file,
+    resolve_path,
+)
+from pipeline.config.schema import fail as fail_at
+from pipeline.core.errors import ProtocolError
 from pipeline.stages.emg_mvc import ContractionSettings
 from pipeline.stages.emg_qc import EmgQcSettings
 from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_settings
 
-# Upper bounds of the size and count keys: far above any real protocol, low enough that a typo
-# (cycle_points = 1e9) is refused by validate instead of allocating gigabytes in every trial.
-MAX_COUNT = 1000  # repetitions, cycles and other counts per trial
-MAX_CYCLE_POINTS = 10_001  # 0.01 % steps
-MAX_RATE_HZ = 1e6  # device rates and resampling grids
-
+#: The kind this schema belongs to (``[protocol] kind``).
+KIND_NAME = "shoulder-compatibility"
+#: The protocol files shipped with the kind (package data).
 PROTOCOLS_DIR = Path(__file__).resolve().parents[3] / "protocols"
 
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
-
-
-@dataclass(frozen=True)
-class ProtocolInfo:
-    """The ``[protocol]`` table: what the file is."""
-
-    name: str = field(metadata=about("protocol name; recordings state it in their trial metadata"))
-    version: str = field(metadata=about("protocol version, written to the provenance"))
-    kind: str = field(
-        metadata=about(
-            "kind of study, a registered study kind (docs/developing.md), e.g. "
-            '"shoulder-compatibility": selects the schema of the rest of the file'
-        )
-    )
-    description: str = field(metadata=about("one-line description, in the report and Parquet"))
-    reference_results: str = field(
-        metadata=about(
-            "results a paper reports for this protocol (path relative to the protocol file), "
-            'compared with a study\'s in replication.csv; "" for none'
-        )
-    )
 
 
 @dataclass(frozen=True)
@@ -422,26 +402,6 @@ class Statistics:
 
 
 @dataclass(frozen=True)
-class ProtocolFile:
-    """What every kind of protocol has: its ``[protocol]`` table and the file it came from.
-
-    ``path`` and ``sha256`` are filled by ``load_protocol``, never read from the file.
-    """
-
-    protocol: ProtocolInfo = field(metadata=about("what the file is"))
-    path: Path = field(default=Path(), kw_only=True, metadata={"internal": True})
-    sha256: str = field(default="", kw_only=True, metadata={"internal": True})
-
-    @property
-    def name(self) -> str:
-        return self.protocol.name
-
-    @property
-    def version(self) -> str:
-        return self.protocol.version
-
-
-@dataclass(frozen=True)
 class Protocol(ProtocolFile):
     """A validated study protocol. ``path`` and ``sha256`` identify the file it came from."""
 
@@ -476,115 +436,6 @@ class Protocol(ProtocolFile):
     def mvc_tasks(self) -> tuple[str, ...]:
         """Task names of the MVC trials, one per muscle: ``mvc-<MUSCLE>``."""
         return tuple(f"mvc-{m}" for m in self.devices.emg.muscles)
-
-
-# ---------------------------------------------------------------------------------------------
-# Generic TOML -> dataclass conversion with file:key errors
-
-
-def _fail(file: Path, key: str, rule: str) -> typing.NoReturn:
-    raise ProtocolError(f"{file}:{key}: {rule}")
-
-
-def _type_name(tp: Any) -> str:
-    origin = get_origin(tp)
-    if origin is Literal:
-        return "one of " + ", ".join(repr(a) for a in get_args(tp))
-    if origin is tuple:
-        args = get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_type_name(args[0])}"
-        return f"a list of {len(args)} values"
-    if is_dataclass(tp):
-        return "a table"
-    return {str: "a string", int: "an integer", float: "a number", bool: "true or false"}.get(
-        tp, str(tp)
-    )
-
-
-def _check_range(file: Path, key: str, value: float, spec) -> None:
-    lo, hi, lo_open, hi_open = spec
-    if not math.isfinite(value):
-        _fail(file, key, f"must be a finite number, got {value}")
-    if lo is not None and (value < lo or (lo_open and value == lo)):
-        _fail(file, key, f"must be {'>' if lo_open else '>='} {lo}, got {value}")
-    if hi is not None and (value > hi or (hi_open and value == hi)):
-        _fail(file, key, f"must be {'<' if hi_open else '<='} {hi}, got {value}")
-
-
-def _convert(file: Path, key: str, value: Any, tp: Any, rng=None) -> Any:
-    origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        return _convert(file, key, value, [a for a in get_args(tp) if a is not type(None)][0], rng)
-    if is_dataclass(tp):
-        if not isinstance(value, dict):
-            _fail(file, key, f"must be a table, got {type(value).__name__}")
-        return _build(file, key, value, tp)
-    if origin is Literal:
-        if value not in get_args(tp):
-            _fail(file, key, f"must be {_type_name(tp)}, got {value!r}")
-        return value
-    if origin is tuple:
-        args = get_args(tp)
-        if not isinstance(value, list):
-            _fail(file, key, f"must be {_type_name(tp)}, got {type(value).__name__}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            item_types = [args[0]] * len(value)
-        else:
-            if len(value) != len(args):
-                _fail(file, key, f"must be {_type_name(tp)}, got {len(value)}")
-            item_types = list(args)
-        return tuple(
-            _convert(file, f"{key}[{i}]", v, t, rng)
-            for i, (v, t) in enumerate(zip(value, item_types, strict=True))
-        )
-    if tp is bool:
-        if not isinstance(value, bool):
-            _fail(file, key, f"must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(file, key, f"must be an integer, got {value!r}")
-    elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            _fail(file, key, f"must be a number, got {value!r}")
-        value = float(value)
-    elif tp is str:
-        if not isinstance(value, str):
-            _fail(file, key, f"must be a string, got {value!r}")
-        return value
-    if rng is not None:
-        _check_range(file, key, value, rng)
-    return value
-
-
-def _build(file: Path, prefix: str, table: dict, cls: type) -> Any:
-    """Build ``cls`` from a TOML table. Every field is required: no default is taken from code."""
-    hints = typing.get_type_hints(cls)
-    spec = [f for f in fields(cls) if not f.metadata.get("internal")]
-    known = {f.name for f in spec}
-    errors = [
-        f"{file}:{f'{prefix}.{k}' if prefix else k}: unknown key (expected one of: "
-        f"{', '.join(sorted(known))})"
-        for k in table
-        if k not in known
-    ]
-    kwargs = {}
-    for f in spec:
-        where = f"{prefix}.{f.name}" if prefix else f.name
-        try:  # every broken key is reported at once, not only the first
-            if f.name not in table:
-                if f.metadata.get("optional"):
-                    continue
-                _fail(file, where, f"missing key ({_type_name(hints[f.name])} required)")
-            kwargs[f.name] = _convert(
-                file, where, table[f.name], hints[f.name], f.metadata.get("range")
-            )
-        except ProtocolError as exc:
-            errors.append(str(exc))
-    if errors:
-        raise ProtocolError("\n".join(errors))
-    return cls(**kwargs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -624,7 +475,7 @@ def _check_rules(p: Protocol, file: Path) -> None:
     window("movement.sync_event_window_s", m.sync_event_window_s)
     window("calibration.static_window_s", p.calibration.static_window_s)
     if p.cor_tracking.max_lag_s >= m.repetition_s / 2:
-        _fail(
+        fail_at(
             file,
             "cor_tracking.max_lag_s",
             f"must be below half a repetition ({m.repetition_s / 2:g} s): a periodic movement "
@@ -715,153 +566,45 @@ def _check_rules(p: Protocol, file: Path) -> None:
 def _check_homogeneous(file: Path, key: str, t: tuple[tuple[float, ...], ...]) -> None:
     """A rigid transform: bottom row 0 0 0 1 and an orthonormal, right-handed rotation block."""
     if tuple(t[3]) != (0.0, 0.0, 0.0, 1.0):
-        _fail(file, key, f"bottom row must be 0 0 0 1, got {' '.join(str(v) for v in t[3])}")
+        fail_at(file, key, f"bottom row must be 0 0 0 1, got {' '.join(str(v) for v in t[3])}")
     r = [row[:3] for row in t[:3]]
     for i in range(3):
         for j in range(3):
             dot = sum(r[k][i] * r[k][j] for k in range(3))
             if abs(dot - (1.0 if i == j else 0.0)) > 1e-6:
-                _fail(file, key, "rotation block must be orthonormal (R^T R = I within 1e-6)")
+                fail_at(file, key, "rotation block must be orthonormal (R^T R = I within 1e-6)")
     det = (
         r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
         - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
         + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0])
     )
     if det < 0:
-        _fail(file, key, "rotation block must be right-handed (det = +1), got a reflection")
+        fail_at(file, key, "rotation block must be right-handed (det = +1), got a reflection")
 
 
-# ---------------------------------------------------------------------------------------------
-# Public API
+def load(name_or_path: str | Path, base: Path | None = None, *, refuse=None) -> Protocol:
+    """A shoulder-compatibility protocol by name (shipped in ``PROTOCOLS_DIR``) or path, read
+    with this kind's schema (``pipeline.kinds.load_protocol`` reads any kind's).
 
-
-def _read_toml(path: Path, error=ProtocolError) -> tuple[dict, bytes]:
-    try:
-        if path.exists() and not path.is_file():  # a FIFO or device would block or never end
-            raise error(f"{path}: not a regular file")
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise error(f"{path}: cannot read ({exc.strerror or exc})") from None
-    try:
-        return tomllib.loads(raw.decode("utf-8")), raw
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: not valid TOML ({exc})") from None
-
-
-def resolve_protocol_path(name_or_path: str | Path, base: Path | None = None) -> Path:
-    """A protocol given by name (``nesm-gamma`` -> ``protocols/nesm-gamma.toml``) or by path.
-
-    A relative path is taken relative to ``base`` (the study folder) when given.
+    A file whose ``[protocol] kind`` names another kind raises ``refuse(path, kind)`` (default:
+    a ``ProtocolError`` naming both kinds) instead of this schema's errors about its keys.
     """
-    text = str(name_or_path)
-    if text.endswith(".toml") or "/" in text:
-        path = Path(text)
-        if not path.is_absolute() and base is not None:
-            path = base / path
-        return path
-    return PROTOCOLS_DIR / f"{text}.toml"
 
+    def build_own(path: Path, table: dict) -> Protocol:
+        info = table.get("protocol")
+        kind = info.get("kind") if isinstance(info, dict) else None
+        if isinstance(kind, str) and kind != KIND_NAME:
+            if refuse is not None:
+                raise refuse(path.resolve(), kind)
+            fail_at(path, "protocol.kind", f"{kind!r} is not this study kind ({KIND_NAME!r})")
+        return build_reference(path, table)
 
-def load_protocol(name_or_path: str | Path, base: Path | None = None) -> Protocol:
-    """Load and validate a protocol; raise ``ProtocolError`` naming ``file:key`` and the rule."""
-    path = resolve_protocol_path(name_or_path, base)
-    if path.exists() and not path.is_file():
-        raise ProtocolError(f"{path}: not a regular file (a folder, FIFO or device)")
-    if not path.is_file():
-        known = sorted(p.stem for p in PROTOCOLS_DIR.glob("*.toml"))
-        raise ProtocolError(
-            f"{path}: no such protocol file (protocols shipped: {', '.join(known)})"
-        )
-    table, raw = _read_toml(path)
-    proto = _study_kind(path, table).load_protocol(path, table)
-    return replace(proto, path=path.resolve(), sha256=hashlib.sha256(raw).hexdigest())
-
-
-def _study_kind(path: Path, table: dict):
-    """The study kind named by ``[protocol] kind``; without a usable name the reference kind,
-    whose schema then reports the missing or mistyped key."""
-    from pipeline import kinds
-
-    info = table.get("protocol")
-    kind = info.get("kind") if isinstance(info, dict) else None
-    if not isinstance(kind, str):
-        return kinds.get(kinds.DEFAULT)
-    if kind not in kinds.names():
-        known = ", ".join(repr(k) for k in kinds.names())
-        _fail(path, "protocol.kind", f"must be one of {known}, got {kind!r}")
-    return kinds.get(kind)
+    path = resolve_path(name_or_path, base, (PROTOCOLS_DIR,))
+    return load_file(path, build_own, (PROTOCOLS_DIR,))
 
 
 def build_reference(file: Path, table: dict) -> Protocol:
     """The shoulder-compatibility protocol from a parsed TOML document, rules checked."""
-    proto = _build(file, "", table, Protocol)
+    proto = build_table(file, "", table, Protocol)
     _check_rules(proto, file)
     return proto
-
-
-def build(file: Path, table: dict, cls: type) -> Any:
-    """Build dataclass ``cls`` from a whole TOML document with this module's rules and messages."""
-    return _build(file, "", table, cls)
-
-
-@dataclass(frozen=True)
-class Study:
-    """A study folder: ``study.toml`` names the protocol and lists the subjects."""
-
-    root: Path
-    name: str
-    protocol_ref: str
-    subjects: tuple[str, ...]
-    rejected_subjects: tuple[tuple[str, str], ...] = ()  # (label as written, reason)
-    synthetic: dict = field(default_factory=dict)
-
-    def subject_dir(self, subject: str) -> Path:
-        return self.root / subject
-
-
-def load_study(root: str | Path) -> Study:
-    """Read ``root/study.toml``; raise ``StudyError`` for a missing file, key or unsafe subject."""
-    root = Path(root)
-    path = root / "study.toml"
-    if not root.is_dir():
-        raise StudyError(f"{root}: not a study folder (no such directory)")
-    if not path.is_file():
-        raise StudyError(f"{path}: missing (a study folder needs study.toml naming its protocol)")
-    table, _ = _read_toml(path, StudyError)
-    study = table.get("study")
-    if not isinstance(study, dict):
-        raise StudyError(f"{path}:study: missing table [study]")
-    unknown = set(study) - {"name", "protocol", "subjects"}
-    if unknown:
-        raise StudyError(f"{path}:study.{sorted(unknown)[0]}: unknown key")
-    for key in ("protocol", "subjects"):
-        if key not in study:
-            raise StudyError(f"{path}:study.{key}: missing key")
-    subjects = study["subjects"]
-    if not isinstance(subjects, list) or not subjects:
-        raise StudyError(f"{path}:study.subjects: must be a non-empty list of subject labels")
-    accepted, rejected = [], []
-    for i, s in enumerate(subjects):
-        # Subject labels become folder names and report text: only BIDS-safe labels are accepted,
-        # so no label can name a path outside the study folder. A bad label excludes that subject
-        # (the runner reports it in qc.csv), not the whole study.
-        if not isinstance(s, str) or not SUBJECT_RE.match(s):
-            rejected.append(
-                (
-                    str(s),
-                    f"{path}:study.subjects[{i}]: {str(s)!r} is not a subject label like 'sub-01' "
-                    "(letters and digits after 'sub-'; no path separators)",
-                )
-            )
-        elif s in accepted:
-            raise StudyError(f"{path}:study.subjects[{i}]: duplicate subject label {s!r}")
-        else:
-            accepted.append(s)
-    return Study(
-        root=root.resolve(),
-        name=str(study.get("name", root.name)),
-        protocol_ref=str(study["protocol"]),
-        subjects=tuple(accepted),
-        rejected_subjects=tuple(rejected),
-        synthetic=dict(table.get("synthetic", {})),
-    )

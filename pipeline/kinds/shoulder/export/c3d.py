@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.acquisition.device import import_driver
 from pipeline.core.atomic import atomic_path
 from pipeline.core.errors import UsageError
-from pipeline.export.source import ExportResult, files_export, open_study, staged_outdir
+from pipeline.export.staging import ExportResult, StudySource, files_export, staged_outdir
 from pipeline.kinds.shoulder.export.series import frame_grid, markers_m, resample, study_series
 from pipeline.kinds.shoulder.trial import TaskSeries
 
@@ -66,12 +66,11 @@ def build_c3d(series: TaskSeries, point_rate_hz: float, analog_rate_hz: float):
     return c
 
 
-def export_c3d(study_root: Path, out_dir: Path, *, force: bool = False) -> ExportResult:
-    """Write a .c3d per task trial of the study into ``out_dir/SUBJECT/``.
+def export_c3d(source: StudySource, out_dir: Path, *, force: bool = False) -> ExportResult:
+    """Write a .c3d per task trial of the opened study (``pipeline.export.source.open_study``) into ``out_dir/SUBJECT/``.
 
     ``out_dir`` is replaced whole when it is an earlier C3D export (or with ``force``).
     """
-    source = open_study(study_root)
     with staged_outdir(source, out_dir, files_export((".c3d",)), force=force) as root:
         return _write_c3d(source, root)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.core.atomic import write_text
-from pipeline.export.source import ExportResult, files_export, open_study, staged_outdir
+from pipeline.export.staging import ExportResult, StudySource, files_export, staged_outdir
 from pipeline.kinds.shoulder.export.series import frame_grid, markers_m, resample, study_series
 from pipeline.kinds.shoulder.trial import TaskSeries
 
@@ -70,12 +70,11 @@ def mot_columns(series: TaskSeries) -> dict[str, np.ndarray]:
     return cols
 
 
-def export_opensim(study_root: Path, out_dir: Path, *, force: bool = False) -> ExportResult:
+def export_opensim(source: StudySource, out_dir: Path, *, force: bool = False) -> ExportResult:
     """Write a .trc and a .mot per task trial of the study into ``out_dir/SUBJECT/``.
 
     ``out_dir`` is replaced whole when it is an earlier OpenSim export (or with ``force``).
     """
-    source = open_study(study_root)
     with staged_outdir(source, out_dir, files_export((".trc", ".mot")), force=force) as root:
         return _write_opensim(source, root)
 

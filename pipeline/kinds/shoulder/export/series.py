@@ -14,7 +14,7 @@ import numpy as np
 
 from pipeline.config.layout import TrialId
 from pipeline.core.errors import ExocompatError
-from pipeline.export.source import StudySource
+from pipeline.export.staging import StudySource
 from pipeline.kinds.shoulder import trial as analysis
 
 #: Marker name of the glenohumeral centre P_GH beside the tracker sensors.

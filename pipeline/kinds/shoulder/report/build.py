@@ -26,12 +26,9 @@ from pipeline.kinds.shoulder.report.spm import spm_paragraph, spm_view
 from pipeline.reporting import builder, qc
 from pipeline.reporting.builder import (
     Callout,
-    Empty,
     Facts,
     FigureRef,
     Heading,
-    KeyValues,
-    Note,
     Paragraphs,
     Report,
     ReportPaths,
@@ -41,11 +38,17 @@ from pipeline.reporting.builder import (
 from pipeline.reporting.figure_output import FigurePool, RenderedFigure, bound_arguments, render_all
 from pipeline.reporting.figure_registry import FigureContext, ReportFigure, report_figures
 from pipeline.reporting.pdf_figures import render_pdf
-from pipeline.reporting.provenance_view import MANIFEST, inputs_view
-from pipeline.reporting.provenance_view import facts as provenance_facts
+from pipeline.reporting.provenance_view import provenance_section
 from pipeline.results.tables import COLUMNS
 
 __all__ = ["ReportPaths", "build_report", "draw_figures", "render_html", "render_pdf"]
+
+#: The report's figure sources, in the order their figures appear.
+FIGURE_SOURCES: tuple[str, ...] = (
+    "pipeline.kinds.shoulder.report.paper_figures:paper_figures",
+    "pipeline.kinds.shoulder.report.cor_tracking:cor_tracking_figures",
+    "pipeline.kinds.shoulder.report.spm:spm_figures",
+)
 
 
 def _table(tables: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
@@ -162,26 +165,6 @@ def _quality(t, protocol: Protocol, subjects: list[str]) -> Section:
     )
 
 
-def provenance_section(provenance: Mapping, manifest: str | None = MANIFEST) -> Section:
-    """The run's facts and one compact table of its input files, linking ``manifest`` (the
-    file beside the report with every full hash; None: there is none)."""
-    inputs = inputs_view(provenance, manifest)
-    facts = provenance_facts(provenance)
-    if not facts and inputs.empty:
-        blocks = (Empty("No provenance was given.", "table-provenance"),)
-    else:
-        blocks = (
-            KeyValues("table-provenance", "How this report was produced", tuple(facts)),
-            Table(inputs),
-        )
-        if manifest:
-            note = Note(
-                "Every input's full sha256 and the run's outputs:", manifest, " beside this report."
-            )
-            blocks += (note,)
-    return Section("provenance", "Provenance", blocks)
-
-
 def study_report(
     tables: Mapping[str, pd.DataFrame],
     protocol: Protocol,
@@ -219,7 +202,9 @@ def _figure_context(tables, protocol: Protocol, subjects: list[str], representat
     rep = choose_representative(
         subjects, t["representative.csv"], t["trajectories.csv"], representative
     )
-    figures = report_figures(FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason))
+    figures = report_figures(
+        FigureContext(t, protocol, tuple(subjects), rep.subject, rep.reason), FIGURE_SOURCES
+    )
     return t, rep, figures
 
 

@@ -23,6 +23,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from pipeline.reporting.figure_output import JOURNAL_WIDTH_IN
+from pipeline.reporting.views import stars
+
 CONDITION_COLOURS = {"baseline": "#444444", "unlocked": "#1f77b4", "locked": "#d62728"}
 CONDITION_LABELS = {"baseline": "baseline", "unlocked": "HIL-unlocked", "locked": "HIL-locked"}
 #: Fig. 8 panels: (quantity, axis, title) in trajectories.csv.
@@ -46,32 +49,7 @@ RMSE_PANELS = tuple(
     (_RMSE_METRICS[quantity], axis, "RMSE " + title.replace(" (", "\n("))
     for quantity, axis, title in TRAJECTORY_PANELS
 )
-JOURNAL_WIDTH_IN = 7.16  # IEEE Transactions double column (182 mm); single column is 3.5 in
 _PANEL_H = 1.3  # inches per panel row
-
-
-#: α divided by these gives the levels of ``*``, ``**`` and ``***`` (Pan et al. Fig. 10 at
-#: α = 0.05: 0.05, 0.01, 0.001).
-STAR_DIVISORS = (1, 5, 50)
-
-
-def star_thresholds(alpha: float) -> tuple[float, ...]:
-    """The p thresholds of ``*``, ``**`` and ``***`` at significance level ``alpha``."""
-    return tuple(alpha / d for d in STAR_DIVISORS)
-
-
-def stars(p: float, alpha: float) -> str:
-    """Significance mark of p at level ``alpha``: one ``*`` per threshold it is at or below."""
-    if p is None or not np.isfinite(p):
-        return ""
-    return "*" * sum(p <= level for level in star_thresholds(alpha))
-
-
-def stars_legend(alpha: float) -> str:
-    """``* p ≤ 0.05, ** p ≤ 0.01, *** p ≤ 0.001`` for ``alpha`` (captions and notes)."""
-    return ", ".join(
-        f"{'*' * (i + 1)} p ≤ {level:.3g}" for i, level in enumerate(star_thresholds(alpha))
-    )
 
 
 def _text(s: str) -> str:

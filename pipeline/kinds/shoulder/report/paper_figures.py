@@ -1,6 +1,6 @@
 """Figure source of the paper's Figs. 8-10 (Pan et al., IEEE TNSRE 2023) for the report.
 
-Registered in ``pipeline.reporting.figure_registry.FIGURE_SOURCES``; drawn by
+Registered in ``pipeline.kinds.shoulder.report.build.FIGURE_SOURCES``; drawn by
 ``pipeline.kinds.shoulder.report.figures``.
 """
 
@@ -10,6 +10,7 @@ from functools import partial
 
 from pipeline.kinds.shoulder.report import figures
 from pipeline.reporting.figure_registry import FigureContext, ReportFigure
+from pipeline.reporting.views import stars_legend
 
 
 def paper_figures(context: FigureContext) -> list[ReportFigure]:
@@ -18,7 +19,7 @@ def paper_figures(context: FigureContext) -> list[ReportFigure]:
     tasks, conds, muscles = protocol.tasks, protocol.conditions, protocol.devices.emg.muscles
     who = f"subject {subject}" if subject else "no subject"
     alpha = protocol.statistics.alpha
-    marks = figures.stars_legend(alpha)
+    marks = stars_legend(alpha)
     rows = len(tasks)
 
     def of_subject(table: str) -> bool:  # the representative has rows in ``table``

@@ -15,7 +15,6 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from pipeline.kinds.shoulder.report.figures import stars_legend
 from pipeline.reporting.views import (
     MISSING,
     TableView,
@@ -28,6 +27,7 @@ from pipeline.reporting.views import (
     is_missing,
     make_view,
     median_iqr,
+    stars_legend,
 )
 
 METRIC_LABELS = {

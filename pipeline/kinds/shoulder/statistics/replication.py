@@ -51,29 +51,9 @@ import pandas as pd
 from pipeline.core.errors import ProtocolError
 from pipeline.kinds.shoulder.statistics import emg as emg_stats
 from pipeline.kinds.shoulder.statistics import kinematic
+from pipeline.results.tables import REPLICATION_COLUMNS
 
-COLUMNS = (
-    "comparison_id",
-    "source",
-    "table",
-    "task",
-    "target",
-    "pair",
-    "quantity",
-    "unit",
-    "paper_value",
-    "paper_p",
-    "paper_p_relation",
-    "paper_direction",
-    "paper_significant",
-    "pipeline_n",
-    "pipeline_value",
-    "pipeline_p",
-    "pipeline_direction",
-    "pipeline_significant",
-    "truth_value",
-    "agree",
-)
+COLUMNS = REPLICATION_COLUMNS
 QUANTITIES = ("change_pct", "change", "median_locked")
 _KIN_PAIRS = ("unlocked-locked",)
 _EMG_PAIRS = emg_stats.COMPARISON_ORDER

@@ -9,8 +9,6 @@ process pool; results are gathered in subject order, so the output does not depe
 from __future__ import annotations
 
 import multiprocessing
-import shutil
-import tomllib
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -18,19 +16,17 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline._version import __version__
 from pipeline.config.layout import check_inside
-from pipeline.core import toml_write
 from pipeline.core.atomic import write_csv, write_text
 from pipeline.core.errors import UsageError
-from pipeline.core.labels import subject_problem
 from pipeline.core.rotations import matrix_to_quat
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.kinds.shoulder.synth import io as synth_io
 from pipeline.kinds.shoulder.synth import trials, windows
 from pipeline.kinds.shoulder.synth.subject import draw_subject
 from pipeline.results.tables import make_table
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
+from pipeline.synth.study import prepare_out, write_study_toml
 
 GENERATOR = "exocompat-synth/1"
 FAULT_KINDS = (
@@ -227,35 +223,6 @@ def truth_tables(
     return _frames(_map(spec, seed, n_subjects, None, jobs, progress))
 
 
-def prepare_out(out: Path, force: bool) -> None:
-    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
-        return
-    study = out / "study.toml"
-    if not force:
-        raise UsageError(
-            f"{out}: exists and is not empty (use --force to replace a generated study)"
-        )
-    try:
-        table = tomllib.loads(study.read_text("utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
-        table = {}
-    if "synthetic" not in table:
-        raise UsageError(
-            f"{out}: not a generated study (no study.toml with a [synthetic] table); "
-            "--force only replaces studies written by exocompat synth"
-        )
-    for s in table.get("study", {}).get("subjects", []):
-        # Only a subject label (pipeline.core.labels) names a folder to remove, and only a real
-        # folder inside ``out``: never a symlink, never a path that resolves elsewhere.
-        folder = out / s if subject_problem(s) is None else None
-        if folder is not None and folder.is_dir() and not folder.is_symlink():
-            check_inside(out, folder)
-            shutil.rmtree(folder)
-    if (out / "ground_truth").is_dir():
-        shutil.rmtree(out / "ground_truth")
-    study.unlink()
-
-
 def generate_study(
     spec_path: str | Path,
     n_subjects: int,
@@ -319,29 +286,3 @@ def emg_median_changes(frames: dict[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 __all__ = ["generate_study", "truth_tables", "group_medians", "emg_median_changes"]
-
-
-def write_study_toml(out: Path, spec: CohortSpec, subjects: list[str], seed: int, generator: str):
-    """``study.toml`` of a generated study: the protocol, the subjects and a [synthetic] table
-    (cohort spec path and sha256, seed, generator and package versions) that marks it generated.
-    """
-    try:
-        rel = spec.path.relative_to(Path.cwd())
-    except ValueError:
-        rel = spec.path
-    document = {
-        "study": {
-            "name": spec.name,
-            "protocol": str(spec.get("cohort", "protocol")),
-            "subjects": list(subjects),
-        },
-        "synthetic": {
-            "cohort": rel.as_posix(),
-            "cohort_sha256": spec.sha256,
-            "seed": int(seed),
-            "generator": generator,
-            "exocompat_version": __version__,
-        },
-    }
-    # toml_write escapes what an f-string would not (a name with '"', '\\' or a newline)
-    write_text(out / "study.toml", toml_write.dumps(document))

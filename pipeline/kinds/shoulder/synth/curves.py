@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.config.layout import TrialId
-from pipeline.kinds.shoulder.protocol import load_protocol
+from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.kinds.shoulder.synth import emg as emg_model
 from pipeline.kinds.shoulder.synth import truth
 from pipeline.kinds.shoulder.synth.motion import make_task_motion

@@ -18,9 +18,11 @@ import numpy as np
 import pandas as pd
 
 from pipeline.config.layout import TrialId, parse_trial_filename
+from pipeline.config.study import load_study
 from pipeline.core.errors import ExocompatError, StageError, UsageError
 from pipeline.kinds.shoulder import trial as analysis
-from pipeline.kinds.shoulder.protocol import Protocol, load_protocol, load_study
+from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.recording.types import Recording
 from pipeline.stages.calibrate import TrackerCalibration
 from pipeline.stages.ghfit import SphereFit

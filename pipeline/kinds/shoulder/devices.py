@@ -51,7 +51,7 @@ def build_devices(words: list[str], protocol: Protocol, trial: TrialId, opt: Opt
             opt.tags.update(tags)
             paced = True
         elif head == "replay" and rest:
-            from pipeline.acquisition.replay import replay_devices
+            from pipeline.kinds.shoulder.replay import replay_devices
 
             devs, ft = replay_devices(rest, speed=opt.speed)
             devices += devs
