@@ -43,12 +43,12 @@ from spm1d import rft1d, stats
 
 from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.kinds.shoulder.synth.cohort import generate_study
 from pipeline.kinds.shoulder.synth.curves import truth_curves
 from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows
 from pipeline.runner.study import run_study
 from pipeline.stats.spm import (
-    CONDITIONS,
     OMNIBUS,
     PAIRS,
     SpmSettings,
@@ -153,7 +153,7 @@ def bench_recovery(n_seeds: int, s: SpmSettings) -> None:
         t0 = time.perf_counter()
         traj, emg = truth_curves(SPM_COHORT, SUBJECTS, seed, tasks=tasks)
         t1 = time.perf_counter()
-        clusters, _, _ = spm_tables(*_subset(traj, emg, families), s)
+        clusters, _, _ = spm_tables(*_subset(traj, emg, families), s, vocabulary=PAPER)
         t_spm += time.perf_counter() - t1
         t_curves += t1 - t0
         rows += recovery(clusters, windows)
@@ -307,7 +307,7 @@ def calibration(y: np.ndarray, kinematic: bool, alpha: float, s: SpmSettings) ->
     if not kinematic:
         out[OMNIBUS] = bool(anova1rm(y, alpha, parametric=True, s=s).clusters)
     for first, second in PAIRS:
-        i, j = CONDITIONS.index(first), CONDITIONS.index(second)
+        i, j = PAPER.condition.index(first), PAPER.condition.index(second)
         res = paired_t(y[:, i], y[:, j], alpha, parametric=True, s=s, skip=skip)
         perm = paired_t(y[:, i], y[:, j], alpha, parametric=False, s=s, skip=skip)
         d = (y[:, j] - y[:, i])[:, skip:]
@@ -344,7 +344,7 @@ def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
     for seed in range(1, n_seeds + 1):
         traj, emg = truth_curves(NULL_COHORT, SUBJECTS, seed, tasks=tasks)
         traj, emg = _subset(traj, emg, NULL_FAMILIES)
-        pipe.append(_hits(spm_tables(traj, emg, s)[0]))
+        pipe.append(_hits(spm_tables(traj, emg, s, vocabulary=PAPER)[0]))
         row = {}
         for task, quantity, axis, muscle in NULL_FAMILIES:
             kin = quantity != "emg"
@@ -353,7 +353,7 @@ def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
                 if kin
                 else emg[(emg.task == task) & (emg.muscle == muscle)]
             )
-            y = _curves(g, "mean" if kin else "mean_pct_mvc", CONDITIONS)[0]
+            y = _curves(g, "mean" if kin else "mean_pct_mvc", PAPER.condition)[0]
             for k, v in calibration(y, kin, s.alpha, s).items():
                 row[(task, quantity, axis, muscle, k)] = v
         calib.append(row)

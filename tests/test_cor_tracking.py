@@ -21,6 +21,7 @@ from pipeline.kinds.shoulder.report.cor_tracking import (
 )
 from pipeline.kinds.shoulder.report.results import described
 from pipeline.kinds.shoulder.statistics.cor_tracking import compare_cor_tracking
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER as PAPER_WORDS
 from pipeline.kinds.shoulder.synth import trials
 from pipeline.kinds.shoulder.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
 from pipeline.kinds.shoulder.synth.subject import draw_subject
@@ -316,7 +317,7 @@ def test_stats_follow_the_paired_rule_and_skip_the_lag():
     assert row["median_locked"] == pytest.approx(np.median(w["locked"]))
     conditions = ("baseline", "unlocked", "locked")
     none = pd.DataFrame(columns=["subject", "task", "condition"])
-    desc = described(group_descriptives(none, none, table), "cor_tracking")
+    desc = described(group_descriptives(none, none, table, vocabulary=PAPER_WORDS), "cor_tracking")
     view = cor_tracking_view(desc, stats, ("abd-frontal",), conditions, 0.05)
     assert view.columns[1] == "quantity" and "unlocked median [IQR]" in view.columns
     assert "baseline median [IQR]" not in view.columns

@@ -25,6 +25,7 @@ from pipeline.kinds.shoulder.report.methods import bandpass_orders, methods_para
 from pipeline.kinds.shoulder.report.representative import choose_representative
 from pipeline.kinds.shoulder.report.results import described, emg_view, kinematics_view
 from pipeline.kinds.shoulder.statistics.emg import emg_changes
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.reporting import views
 from pipeline.reporting.figure_output import render
 from pipeline.reporting.figure_registry import ReportFigure
@@ -196,7 +197,9 @@ def with_cohort_tables(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFram
     """``tables`` plus the cohort step's descriptives.csv and representative.csv of their
     per-subject tables."""
     cor = tables.get("cor_tracking.csv", make_table("cor_tracking.csv", []))
-    desc = group_descriptives(tables["kinematics.csv"], tables["emg_peaks.csv"], cor)
+    desc = group_descriptives(
+        tables["kinematics.csv"], tables["emg_peaks.csv"], cor, vocabulary=PAPER
+    )
     scores = median_distance_scores(tables["kinematics.csv"])
     return {
         **tables,

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from pipeline.kinds import load_protocol  # noqa: E402
 from pipeline.kinds.shoulder.report.spm import spm_figure, spm_paragraph, spm_view  # noqa: E402
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.kinds.shoulder.synth.curves import truth_curves  # noqa: E402
 from pipeline.stats.group_curves import group_curves  # noqa: E402
 from pipeline.stats.spm import SpmSettings, spm_tables  # noqa: E402
@@ -27,13 +28,15 @@ def tables():
     traj, emg = truth_curves(SPM, 8, 1, tasks=["abd-frontal"])
     traj = traj[traj.quantity.isin(["limb_angle", "delta_gh"])]
     emg = emg[emg.muscle.isin(["MD", "AD"])]
-    clusters, curves, _ = spm_tables(traj, emg, SpmSettings(0.05, "sidak", 200, 0))
+    clusters, curves, _ = spm_tables(
+        traj, emg, SpmSettings(0.05, "sidak", 200, 0), vocabulary=PAPER
+    )
     return traj, emg, clusters, curves
 
 
 def test_group_curves_equal_numpy_mean_and_sd(tables):
     traj, emg, *_ = tables
-    bands = group_curves(traj, emg)
+    bands = group_curves(traj, emg, PAPER)
     for rows, source, value in (
         (bands[bands["quantity"] == "delta_gh"], traj[traj["quantity"] == "delta_gh"], "mean"),
         (bands[bands["muscle"] == "MD"], emg[emg["muscle"] == "MD"], "mean_pct_mvc"),
@@ -51,7 +54,9 @@ def test_group_curves_equal_numpy_mean_and_sd(tables):
 
 def test_figure_has_means_spm_threshold_and_labelled_clusters(tables):
     traj, emg, clusters, curves = tables
-    fig = spm_figure("abd-frontal", group_curves(traj, emg), clusters, curves, MUSCLES, CONDS)
+    fig = spm_figure(
+        "abd-frontal", group_curves(traj, emg, PAPER), clusters, curves, MUSCLES, CONDS
+    )
     axes = fig.get_axes()
     assert len(axes) == 4 * 7
     gh_z = axes[7 + 3]  # SPM{t} of delta_gh z
@@ -59,7 +64,7 @@ def test_figure_has_means_spm_threshold_and_labelled_clusters(tables):
     assert any(t.get_text().startswith("p") for t in gh_z.texts)  # the window's cluster
     assert len(gh_z.lines) >= 3  # statistic, +- threshold
     assert axes[21 + 1].get_ylabel() == "SPM{F}"  # MD omnibus
-    bands = group_curves(traj, emg)
+    bands = group_curves(traj, emg, PAPER)
     assert spm_figure("flex-sagittal", bands, clusters, curves, MUSCLES, CONDS) is None
 
 

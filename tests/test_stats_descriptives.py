@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.results.tables import make_table
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.representative import median_distance_scores
@@ -62,7 +63,7 @@ def _direct(table: pd.DataFrame, keys: list[str], value: str) -> pd.DataFrame:
     ],
 )
 def test_descriptives_equal_pandas_quantiles(inputs, source, position, keys, value):
-    desc = group_descriptives(*inputs)
+    desc = group_descriptives(*inputs, vocabulary=PAPER)
     rows = desc[desc["source"] == source]
     if source == "kinematics":
         rows = rows.rename(columns={"quantity": "metric"})
@@ -73,7 +74,7 @@ def test_descriptives_equal_pandas_quantiles(inputs, source, position, keys, val
 
 
 def test_descriptives_units_and_empty_groups(inputs):
-    desc = group_descriptives(*inputs)
+    desc = group_descriptives(*inputs, vocabulary=PAPER)
     assert set(desc.loc[desc["source"] == "emg_peaks", "unit"]) == {"% MVC"}
     assert set(desc.loc[desc["source"] == "kinematics", "muscle"]) == {""}
     # a group with no finite value keeps its row: n = 0, no median
@@ -85,7 +86,7 @@ def test_descriptives_units_and_empty_groups(inputs):
 
 def test_descriptives_of_no_tables():
     empty = [make_table(n, []) for n in ("kinematics.csv", "emg_peaks.csv", "cor_tracking.csv")]
-    assert group_descriptives(*empty).empty
+    assert group_descriptives(*empty, vocabulary=PAPER).empty
 
 
 def test_representative_scores_equal_a_direct_computation(inputs):

@@ -8,6 +8,7 @@ import pytest
 
 spm1d = pytest.importorskip("spm1d")
 
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER  # noqa: E402
 from pipeline.stats import spm  # noqa: E402
 
 POINTS = 101
@@ -210,7 +211,7 @@ def test_normality_decision_equals_spm1d_inference():
 def _tables(y: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows, emg = [], []
     for i in range(y.shape[0]):
-        for j, c in enumerate(spm.CONDITIONS):
+        for j, c in enumerate(PAPER.condition):
             for k in range(POINTS):
                 ident = {"subject": f"sub-{i + 1:02d}", "task": "abd-frontal", "condition": c}
                 rows.append({**ident, "quantity": "delta_gh", "axis": "z", "point": k,
@@ -222,7 +223,7 @@ def _tables(y: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
 def test_tables_one_row_per_comparison_without_clusters_and_listwise_drop(curves):
     traj, emg = _tables(curves)
     traj = traj[~((traj["subject"] == "sub-01") & (traj["condition"] == "baseline"))]
-    clusters, curve_rows, qc = spm.spm_tables(traj, emg, SETTINGS)
+    clusters, curve_rows, qc = spm.spm_tables(traj, emg, SETTINGS, vocabulary=PAPER)
     kin = clusters[clusters["quantity"] == "delta_gh"]
     assert set(kin["comparison"]) == {"unlocked-locked", "baseline-unlocked", "baseline-locked"}
     assert (kin["n_subjects"] == 9).all()
@@ -241,8 +242,10 @@ def test_tables_one_row_per_comparison_without_clusters_and_listwise_drop(curves
 
 def test_correction_setting_changes_alpha_and_threshold(curves):
     traj, emg = _tables(curves)
-    sidak, _, _ = spm.spm_tables(traj, emg, SETTINGS)
-    bonf, _, _ = spm.spm_tables(traj, emg, spm.SpmSettings(0.05, "bonferroni", 200, 3))
+    sidak, _, _ = spm.spm_tables(traj, emg, SETTINGS, vocabulary=PAPER)
+    bonf, _, _ = spm.spm_tables(
+        traj, emg, spm.SpmSettings(0.05, "bonferroni", 200, 3), vocabulary=PAPER
+    )
     pair = sidak["comparison"] == "unlocked-locked"
     assert sidak.loc[pair, "alpha"].iloc[0] == pytest.approx(1 - 0.95 ** (1 / 3))
     assert bonf.loc[pair, "alpha"].iloc[0] == pytest.approx(0.05 / 3)
@@ -251,7 +254,7 @@ def test_correction_setting_changes_alpha_and_threshold(curves):
 
 def test_too_few_subjects_gives_no_test_and_a_qc_warning(curves):
     traj, emg = _tables(curves[:2])
-    clusters, curves_rows, qc = spm.spm_tables(traj, emg, SETTINGS)
+    clusters, curves_rows, qc = spm.spm_tables(traj, emg, SETTINGS, vocabulary=PAPER)
     assert clusters.empty and curves_rows.empty
     assert {q["code"] for q in qc} == {"stats-too-few-subjects"}
 
@@ -269,16 +272,18 @@ def test_families_on_the_run_workers_assemble_to_the_same_tables(curves):
     few, few_emg = _tables(curves[:7] + 0.5)  # 7 subjects: no normality test, permutations
     traj = pd.concat([traj, few.assign(task="flex-sagittal")], ignore_index=True)
     emg = pd.concat([emg, few_emg.assign(task="flex-sagittal")], ignore_index=True)
-    families, _ = spm.spm_families(traj, emg)
+    families, _ = spm.spm_families(traj, emg, PAPER)
     assert len(families) == 4
     settings = spm.SpmSettings(alpha=0.05, correction="sidak", permutations=60, seed=3)
-    serial = spm.spm_tables(traj, emg, settings)
+    serial = spm.spm_tables(traj, emg, settings, vocabulary=PAPER)
     assert set(serial[0]["test"]) >= {"snpm-paired-t", "snpm-anova1rm", "spm-paired-t"}
 
     def backwards(fn, items):
         return [fn(item) for item in list(items)[::-1]][::-1]
 
-    pooled = spm.spm_tables(traj, emg, settings, partial(map_on, Executor("local", jobs=2)))
-    for got in (pooled, spm.spm_tables(traj, emg, settings, backwards)):
+    pooled = spm.spm_tables(
+        traj, emg, settings, partial(map_on, Executor("local", jobs=2)), vocabulary=PAPER
+    )
+    for got in (pooled, spm.spm_tables(traj, emg, settings, backwards, vocabulary=PAPER)):
         assert [csv_text(t) for t in got[:2]] == [csv_text(t) for t in serial[:2]]
         assert got[2] == serial[2]

@@ -13,6 +13,7 @@ import pytest
 
 from pipeline.core.errors import ProtocolError
 from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER as PAPER_WORDS
 from pipeline.kinds.shoulder.synth.cohort import _write_windows
 from pipeline.kinds.shoulder.synth.curves import truth_curves
 from pipeline.kinds.shoulder.synth.windows import Window, cycle_phase_pct, load_windows
@@ -111,7 +112,7 @@ def test_spm_step_recovers_the_true_windows_from_truth_curves():
     traj, emg = truth_curves(SPM, 8, 1, tasks=["abd-frontal", "flex-sagittal"])
     traj = traj[(traj.quantity == "delta_gh") & (traj.axis == "z")]
     emg = emg[emg.muscle == "AD"]
-    clusters, _, _ = spm_tables(traj, emg, settings())
+    clusters, _, _ = spm_tables(traj, emg, settings(), vocabulary=PAPER_WORDS)
     for r in recovery(clusters, true_windows(SPM)):
         assert r["iou"] >= 0.7, r
         assert r["start_err"] <= 5 and r["end_err"] <= 5, r

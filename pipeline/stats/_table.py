@@ -20,21 +20,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import StageError
-
-#: Vocabulary order used to sort output rows (values outside it sort after, alphabetically).
-TASK_ORDER = ("abd-frontal", "flex-sagittal", "flex-horizontal")
-CONDITION_ORDER = ("baseline", "unlocked", "locked")
-MUSCLE_ORDER = ("TD", "MD", "AD", "PD", "PM")
-METRIC_ORDER = ("limb_angle_rmse", "gh_rmse", "trunk_rmse", "limb_angle_rom")
-AXIS_ORDER = ("", "x", "y", "z")
-
-_ORDERS = {
-    "task": TASK_ORDER,
-    "condition": CONDITION_ORDER,
-    "muscle": MUSCLE_ORDER,
-    "metric": METRIC_ORDER,
-    "axis": AXIS_ORDER,
-}
+from pipeline.stats.vocabulary import Vocabulary
 
 
 def require_columns(table: pd.DataFrame, columns: Sequence[str], what: str) -> None:
@@ -77,14 +63,14 @@ def check_values(table: pd.DataFrame, value_col: str, what: str) -> None:
         )
 
 
-def check_conditions(table: pd.DataFrame, what: str) -> None:
-    """Raise ``StageError`` (``stats-bad-table``) for a condition outside the vocabulary."""
-    unknown = sorted(set(table["condition"].astype(str)) - set(CONDITION_ORDER))
+def check_conditions(table: pd.DataFrame, what: str, conditions: Sequence[str]) -> None:
+    """Raise ``StageError`` (``stats-bad-table``) for a condition outside ``conditions``."""
+    unknown = sorted(set(table["condition"].astype(str)) - set(conditions))
     if unknown:
         raise StageError(
             "stats-bad-table",
             f"{what} table has unknown condition(s) {', '.join(unknown)}; "
-            f"expected {', '.join(CONDITION_ORDER)}",
+            f"expected {', '.join(conditions)}",
         )
 
 
@@ -181,13 +167,13 @@ def testable_values(
     return None
 
 
-def sort_rows(frame: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
-    """Rows of ``frame`` sorted by ``by`` in vocabulary order; the index is reset."""
+def sort_rows(frame: pd.DataFrame, by: Sequence[str], vocabulary: Vocabulary) -> pd.DataFrame:
+    """Rows of ``frame`` sorted by ``by`` in ``vocabulary`` order; the index is reset."""
     if frame.empty:
         return frame.reset_index(drop=True)
 
     def key(col: pd.Series) -> pd.Series:
-        order = _ORDERS.get(col.name)
+        order = vocabulary.order(str(col.name))
         if order is None:
             return col.astype(str)
         # rank known values by vocabulary position, unknown ones after them, alphabetically
@@ -211,21 +197,25 @@ def qc_record(
     }
 
 
-def dropped_qc(drops: dict[tuple[str, str, str], list[str]], what: str) -> list[dict[str, str]]:
+def dropped_qc(
+    drops: dict[tuple[str, str, str], list[str]], what: str, vocabulary: Vocabulary
+) -> list[dict[str, str]]:
     """qc warnings for listwise-dropped subjects, one per subject x task x missing condition.
 
     Args:
         drops: ``(subject, task, condition) -> [comparison labels]`` collected while comparing.
         what: ``"kinematic"`` or ``"EMG"``, for the message.
+        vocabulary: the study's task and condition order of the rows.
     """
     out = []
+    tasks, conditions = vocabulary.task, vocabulary.condition
     for (subject, task, condition), labels in sorted(
         drops.items(),
         key=lambda kv: (
             kv[0][0],
-            TASK_ORDER.index(kv[0][1]) if kv[0][1] in TASK_ORDER else len(TASK_ORDER),
+            tasks.index(kv[0][1]) if kv[0][1] in tasks else len(tasks),
             kv[0][1],
-            CONDITION_ORDER.index(kv[0][2]) if kv[0][2] in CONDITION_ORDER else 9,
+            conditions.index(kv[0][2]) if kv[0][2] in conditions else 9,
             kv[0][2],
         ),
     ):

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.stats import _table
+from pipeline.stats.vocabulary import Vocabulary
 
 DESCRIBE_COLUMNS = ("condition", "n", "median", "q1", "q3", "mean", "sd")
 
@@ -51,7 +52,12 @@ def change_pct(first: float, second: float) -> float:
 
 
 def describe(
-    table: pd.DataFrame, keys: Sequence[str], value_col: str, what: str = "input"
+    table: pd.DataFrame,
+    keys: Sequence[str],
+    value_col: str,
+    what: str = "input",
+    *,
+    vocabulary: Vocabulary,
 ) -> pd.DataFrame:
     """Descriptives per ``keys`` x condition on all available (non-NaN) values.
 
@@ -73,7 +79,7 @@ def describe(
             }
         )
     out = pd.DataFrame(rows, columns=[*keys, *DESCRIBE_COLUMNS])
-    return _table.sort_rows(out, [*keys, "condition"])
+    return _table.sort_rows(out, [*keys, "condition"], vocabulary)
 
 
 def median_change(
@@ -83,6 +89,8 @@ def median_change(
     first: str,
     second: str,
     what: str = "input",
+    *,
+    vocabulary: Vocabulary,
 ) -> pd.DataFrame:
     """Medians of ``first`` and ``second`` on complete cases, and their change.
 
@@ -108,7 +116,7 @@ def median_change(
             }
         )
     cols = [*keys, "n", f"median_{first}", f"median_{second}", "change", "change_pct"]
-    return _table.sort_rows(pd.DataFrame(rows, columns=cols), list(keys))
+    return _table.sort_rows(pd.DataFrame(rows, columns=cols), list(keys), vocabulary)
 
 
 GROUP_KEYS = ("source", "task", "quantity", "axis", "muscle", "condition")
@@ -125,7 +133,11 @@ def _long(source: str, table: pd.DataFrame) -> pd.DataFrame:
 
 
 def group_descriptives(
-    kinematics: pd.DataFrame, emg_peaks: pd.DataFrame, cor_tracking: pd.DataFrame
+    kinematics: pd.DataFrame,
+    emg_peaks: pd.DataFrame,
+    cor_tracking: pd.DataFrame,
+    *,
+    vocabulary: Vocabulary,
 ) -> pd.DataFrame:
     """descriptives.csv: n, median, q1, q3 per source x task x quantity x axis x muscle x
     condition, in the unit of the source table's rows.
@@ -145,5 +157,7 @@ def group_descriptives(
     if not parts:
         return pd.DataFrame(columns=list(GROUP_COLUMNS))
     keys = ["source", "task", "quantity", "axis", "muscle", "unit"]
-    out = describe(pd.concat(parts, ignore_index=True), keys, "value", "descriptives")
-    return _table.sort_rows(out[list(GROUP_COLUMNS)], list(GROUP_KEYS))
+    out = describe(
+        pd.concat(parts, ignore_index=True), keys, "value", "descriptives", vocabulary=vocabulary
+    )
+    return _table.sort_rows(out[list(GROUP_COLUMNS)], list(GROUP_KEYS), vocabulary)

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.stats import _table
+from pipeline.stats.vocabulary import Vocabulary
 
 KEYS = ("task", "quantity", "axis", "muscle", "condition")
 COLUMNS = (*KEYS, "point", "n", "mean", "sd")
@@ -56,8 +57,11 @@ def _group_rows(table: pd.DataFrame, keys: list[str]) -> list[np.ndarray]:
     return np.split(order, np.flatnonzero(np.diff(ids[order])) + 1)
 
 
-def group_curves(trajectories: pd.DataFrame, emg_profiles: pd.DataFrame) -> pd.DataFrame:
-    """group_curves.csv from the mean-cycle tables (columns :data:`COLUMNS`)."""
+def group_curves(
+    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame, vocabulary: Vocabulary
+) -> pd.DataFrame:
+    """group_curves.csv from the mean-cycle tables (columns :data:`COLUMNS`), rows in the
+    study's ``vocabulary`` order."""
     traj = trajectories
     if traj["axis"].isna().any():  # a copy only when needed: the table is the cohort's largest
         traj = traj.assign(axis=traj["axis"].fillna("").astype(str))
@@ -73,4 +77,6 @@ def group_curves(trajectories: pd.DataFrame, emg_profiles: pd.DataFrame) -> pd.D
     if not parts:
         return pd.DataFrame(columns=list(COLUMNS))
     out = pd.concat(parts, ignore_index=True)[list(COLUMNS)]
-    return _table.sort_rows(out, list(KEYS))  # stable: points stay in order within a group
+    return _table.sort_rows(
+        out, list(KEYS), vocabulary
+    )  # stable: points stay in order within a group

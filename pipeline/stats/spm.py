@@ -43,8 +43,8 @@ import pandas as pd
 
 from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table
+from pipeline.stats.vocabulary import Vocabulary
 
-CONDITIONS = ("baseline", "unlocked", "locked")
 PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
 OMNIBUS = "omnibus"
 #: (quantity, axis) of the kinematic curves in trajectories.csv, in report order.
@@ -362,15 +362,23 @@ def _rows(ident: dict, comparison: str, n: int, res: SpmResult) -> tuple[list, l
     return clusters, curve
 
 
-def _family_pairs(y: np.ndarray, alpha: float, s: SpmSettings, parametric=None, skip: int = 0):
-    """The three post hoc / kinematic pairs of one family: [(comparison, result)].
+def _family_pairs(
+    y: np.ndarray,
+    conditions: Sequence[str],
+    alpha: float,
+    s: SpmSettings,
+    parametric=None,
+    skip: int = 0,
+):
+    """The three post hoc / kinematic pairs of one family: [(comparison, result)]; ``y``'s
+    second axis holds ``conditions`` in order.
 
     ``parametric`` None: each pair's own normality test decides (kinematics); else the family's.
     """
     a = corrected_alpha(alpha, len(PAIRS), s.correction)
     out = []
     for first, second in PAIRS:
-        i, j = CONDITIONS.index(first), CONDITIONS.index(second)
+        i, j = conditions.index(first), conditions.index(second)
         yi, yj = y[:, i], y[:, j]
         par = paired_normal(yi, yj, alpha, skip) if parametric is None else parametric
         res = paired_t(yi, yj, a, parametric=par, s=s, skip=skip)
@@ -378,14 +386,14 @@ def _family_pairs(y: np.ndarray, alpha: float, s: SpmSettings, parametric=None, 
     return out
 
 
-def _too_few(task: str, label: str, n: int) -> dict[str, str]:
+def _too_few(task: str, label: str, n: int, conditions: Sequence[str]) -> dict[str, str]:
     return _table.qc_record(
         "",
         task,
         "",
         "warning",
         "stats-too-few-subjects",
-        f"{task} {label}: {n} subject(s) with all of {', '.join(CONDITIONS)}; at least "
+        f"{task} {label}: {n} subject(s) with all of {', '.join(conditions)}; at least "
         f"{MIN_SUBJECTS} needed, no SPM test run",
     )
 
@@ -396,13 +404,15 @@ class Family:
 
     ``ident``: its task, quantity, axis and muscle columns; ``y``: the complete-case curves
     ``(n_subjects, 3 conditions, points)``; ``skip``: leading points not tested (ΔP curves are
-    zero at their first point); ``emg``: an rm-ANOVA family (omnibus, then post hoc pairs).
+    zero at their first point); ``emg``: an rm-ANOVA family (omnibus, then post hoc pairs);
+    ``conditions``: the conditions along ``y``'s second axis.
     """
 
     ident: dict
     y: np.ndarray
     skip: int
     emg: bool
+    conditions: tuple[str, ...]
 
 
 def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
@@ -415,39 +425,44 @@ def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
     curves: list = []
     y, ident, n = family.y, family.ident, family.y.shape[0]
     if not family.emg:
-        for comparison, res in _family_pairs(y, settings.alpha, settings, skip=family.skip):
+        pairs = _family_pairs(y, family.conditions, settings.alpha, settings, skip=family.skip)
+        for comparison, res in pairs:
             _extend(clusters, curves, _rows(ident, comparison, n, res))
         return clusters, curves
     par = rm_normal(y, settings.alpha)
     omni = anova1rm(y, settings.alpha, parametric=par, s=settings)
     _extend(clusters, curves, _rows(ident, OMNIBUS, n, omni))
-    for comparison, res in _family_pairs(y, settings.alpha, settings, parametric=par):
+    for comparison, res in _family_pairs(
+        y, family.conditions, settings.alpha, settings, parametric=par
+    ):
         _extend(clusters, curves, _rows(ident, comparison, n, res))
     return clusters, curves
 
 
 def spm_families(
-    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame
+    trajectories: pd.DataFrame, emg_profiles: pd.DataFrame, vocabulary: Vocabulary
 ) -> tuple[list[Family], list[dict[str, str]]]:
-    """The families to test, in table order (tasks in protocol order; kinematic curves, then
-    muscles), and the qc records of subjects dropped and families with too few subjects."""
+    """The families to test, in table order (tasks in ``vocabulary`` order; kinematic curves,
+    then muscles), and the qc records of subjects dropped and families with too few subjects;
+    each family compares ``vocabulary.condition``."""
+    conditions = vocabulary.condition
     families, qc = [], []
     drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
 
     def family(task, label, group, value):
-        y, _, dropped = _curves(group, value, CONDITIONS)
+        y, _, dropped = _curves(group, value, conditions)
         for subject, lacking in dropped.items():
             for condition in lacking:
                 drops[(subject, task, condition)].append(label)
         if y.shape[0] < MIN_SUBJECTS:
-            qc.append(_too_few(task, label, y.shape[0]))
+            qc.append(_too_few(task, label, y.shape[0], conditions))
             return None
         return y
 
     traj = trajectories  # read only: copied to normalise the axis only when one is missing
     if "axis" not in traj.columns or traj["axis"].isna().any():
         traj = _table.normalise_axis(traj)
-    for task in _present(traj["task"], _table.TASK_ORDER):
+    for task in _present(traj["task"], vocabulary.task):
         for quantity, axis in KINEMATIC_CURVES:
             g = traj[
                 (traj["task"] == task) & (traj["quantity"] == quantity) & (traj["axis"] == axis)
@@ -456,16 +471,17 @@ def spm_families(
                 continue
             ident = {"task": task, "quantity": quantity, "axis": axis, "muscle": ""}
             # ΔP is offset by its first point: zero there for everyone, so not tested
-            families.append(Family(ident, y, 1 if quantity.startswith("delta_") else 0, False))
+            skip = 1 if quantity.startswith("delta_") else 0
+            families.append(Family(ident, y, skip, False, conditions))
     emg = emg_profiles
-    for task in _present(emg["task"], _table.TASK_ORDER):
-        for muscle in _present(emg.loc[emg["task"] == task, "muscle"], _table.MUSCLE_ORDER):
+    for task in _present(emg["task"], vocabulary.task):
+        for muscle in _present(emg.loc[emg["task"] == task, "muscle"], vocabulary.muscle):
             g = emg[(emg["task"] == task) & (emg["muscle"] == muscle)]
             if (y := family(task, f"{muscle} profile", g, "mean_pct_mvc")) is None:
                 continue
             ident = {"task": task, "quantity": EMG_QUANTITY, "axis": "", "muscle": muscle}
-            families.append(Family(ident, y, 0, True))
-    return families, _table.dropped_qc(drops, "SPM") + qc
+            families.append(Family(ident, y, 0, True, conditions))
+    return families, _table.dropped_qc(drops, "SPM", vocabulary) + qc
 
 
 def spm_tables(
@@ -473,6 +489,8 @@ def spm_tables(
     emg_profiles: pd.DataFrame,
     settings: SpmSettings,
     map_fn: Callable = map,
+    *,
+    vocabulary: Vocabulary,
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[dict[str, str]]]:
     """spm_clusters.csv and spm_curves.csv from the mean-cycle tables, plus qc records.
 
@@ -482,11 +500,12 @@ def spm_tables(
         settings: α, correction, permutations and seed (protocol ``[statistics.spm]``).
         map_fn: ``map_fn(fn, families)`` -> each family's rows in the families' order: the
             builtin ``map`` (this process) or the run's workers (``pipeline.runner.execute``).
+        vocabulary: the study's tasks, conditions (compared) and muscles, in table order.
 
     Returns:
         ``(clusters, curves, qc)`` with :data:`CLUSTER_COLUMNS` and :data:`CURVE_COLUMNS`.
     """
-    families, qc = spm_families(trajectories, emg_profiles)
+    families, qc = spm_families(trajectories, emg_profiles, vocabulary)
     if families:
         _spm1d()  # imported once here, before any worker forks, not in each worker
     # The rm-ANOVA families (four tests, permutations) go to the workers first, so that the

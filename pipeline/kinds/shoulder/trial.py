@@ -27,6 +27,7 @@ from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.shoulder.statistics.cor_tracking import compare_cor_tracking
 from pipeline.kinds.shoulder.statistics.emg import compare_emg, emg_changes
 from pipeline.kinds.shoulder.statistics.kinematic import compare_kinematics
+from pipeline.kinds.shoulder.statistics.vocabulary import vocabulary
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
 from pipeline.results.tables import qc_row
@@ -975,24 +976,34 @@ def cohort_statistics(
 ) -> tuple[dict[str, pd.DataFrame], list[dict]]:
     """stats_kinematics.csv, stats_emg.csv, emg_changes.csv, stats_cor_tracking.csv,
     descriptives.csv and representative.csv from the per-subject tables, plus qc rows."""
-    st = protocol.statistics
+    st, words = protocol.statistics, vocabulary(protocol)
     kin, qc_k = compare_kinematics(
-        tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality
+        tables["kinematics.csv"], alpha=st.alpha, normality=st.kinematic_normality, vocabulary=words
     )
     emg, qc_e = compare_emg(
-        tables["emg_peaks.csv"], alpha=st.alpha, adjust=st.adjust, normality=st.emg_normality
+        tables["emg_peaks.csv"],
+        alpha=st.alpha,
+        adjust=st.adjust,
+        normality=st.emg_normality,
+        vocabulary=words,
     )
     cor, qc_c = compare_cor_tracking(
-        tables["cor_tracking.csv"], alpha=st.alpha, normality=st.kinematic_normality
+        tables["cor_tracking.csv"],
+        alpha=st.alpha,
+        normality=st.kinematic_normality,
+        vocabulary=words,
     )
-    changes = emg_changes(tables["emg_peaks.csv"])
+    changes = emg_changes(tables["emg_peaks.csv"], words)
     out = {
         "stats_kinematics.csv": kin,
         "stats_emg.csv": emg,
         "emg_changes.csv": changes,
         "stats_cor_tracking.csv": cor,
         "descriptives.csv": group_descriptives(
-            tables["kinematics.csv"], tables["emg_peaks.csv"], tables["cor_tracking.csv"]
+            tables["kinematics.csv"],
+            tables["emg_peaks.csv"],
+            tables["cor_tracking.csv"],
+            vocabulary=words,
         ),
         "representative.csv": median_distance_scores(tables["kinematics.csv"]),
     }
@@ -1007,8 +1018,9 @@ def cohort_spm(
     (``pipeline.stats.spm.spm_tables``)."""
     st = protocol.statistics
     settings = SpmSettings(st.alpha, st.spm.correction, st.spm.permutations, st.spm.seed)
+    words = vocabulary(protocol)
     clusters, curves, qc = spm_tables(
-        tables["trajectories.csv"], tables["emg_profiles.csv"], settings, map_fn
+        tables["trajectories.csv"], tables["emg_profiles.csv"], settings, map_fn, vocabulary=words
     )
-    bands = group_curves(tables["trajectories.csv"], tables["emg_profiles.csv"])
+    bands = group_curves(tables["trajectories.csv"], tables["emg_profiles.csv"], words)
     return {"spm_clusters.csv": clusters, "spm_curves.csv": curves, "group_curves.csv": bands}, qc

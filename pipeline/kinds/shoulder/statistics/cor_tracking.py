@@ -12,17 +12,19 @@ from __future__ import annotations
 import pandas as pd
 
 from pipeline.kinds.shoulder.statistics.kinematic import compare_kinematics
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.results.tables import COLUMNS
+from pipeline.stats.vocabulary import Vocabulary
 
 TESTED = ("static_offset", "dynamic_rms", "dynamic_max")
 
 
 def compare_cor_tracking(
-    table: pd.DataFrame, *, alpha: float, normality: str
+    table: pd.DataFrame, *, alpha: float, normality: str, vocabulary: Vocabulary = PAPER
 ) -> tuple[pd.DataFrame, list[dict[str, str]]]:
     """stats_cor_tracking.csv rows (unlocked vs locked) and qc records for ``table``;
     ``normality`` as in :func:`~pipeline.kinds.shoulder.statistics.kinematic.compare_kinematics`."""
     t = table[table["quantity"].isin(TESTED)].rename(columns={"quantity": "metric"})
-    stats, qc = compare_kinematics(t, alpha=alpha, normality=normality)
+    stats, qc = compare_kinematics(t, alpha=alpha, normality=normality, vocabulary=vocabulary)
     stats = stats.rename(columns={"metric": "quantity"})
     return stats.loc[:, list(COLUMNS["stats_cor_tracking.csv"])], qc

@@ -23,8 +23,10 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table, decision, descriptives
+from pipeline.stats.vocabulary import Vocabulary
 
 COLUMNS = TABLE_COLUMNS["stats_emg.csv"]  # the results contract, pipeline/results/tables.py
 INPUT_COLUMNS = TABLE_COLUMNS["emg_peaks.csv"]
@@ -34,18 +36,23 @@ COMPARISON_ORDER = ("omnibus", "baseline-unlocked", "baseline-locked", "unlocked
 VALUE = "peak_pct_mvc"
 
 
-def _prepare(table: pd.DataFrame) -> pd.DataFrame:
+def _prepare(table: pd.DataFrame, vocabulary: Vocabulary) -> pd.DataFrame:
     _table.require_columns(table, INPUT_COLUMNS, "emg_peaks")
     _table.check_values(table, VALUE, "emg_peaks")
     t = table.copy()
     t[VALUE] = pd.to_numeric(t[VALUE])
-    _table.check_conditions(t, "emg_peaks")
+    _table.check_conditions(t, "emg_peaks", vocabulary.condition)
     _table.check_duplicates(t, ["subject", "condition", *KEYS], "emg_peaks")
     return t
 
 
 def compare_emg(
-    table: pd.DataFrame, *, alpha: float, adjust: str, normality: str
+    table: pd.DataFrame,
+    *,
+    alpha: float,
+    adjust: str,
+    normality: str,
+    vocabulary: Vocabulary = PAPER,
 ) -> tuple[pd.DataFrame, list[dict[str, str]]]:
     """Omnibus and post hoc tests for every task x muscle of ``table``.
 
@@ -71,7 +78,7 @@ def compare_emg(
         raise ValueError(f"normality must be one of {decision.NORMALITY_MODES}, not {normality!r}")
     if adjust not in ("bonf", "holm"):
         raise ValueError(f"adjust must be 'bonf' or 'holm', not {adjust!r}")
-    t = _prepare(table)
+    t = _prepare(table, vocabulary)
     rows, qc = [], []
     drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
     for (task, muscle), group in t.groupby(list(KEYS), sort=False):
@@ -124,43 +131,47 @@ def compare_emg(
                 }
             )
     frame = pd.DataFrame(rows, columns=list(COLUMNS))
-    stats = _sort(frame)
+    stats = _sort(frame, vocabulary)
     stats["n"] = stats["n"].astype(int)
-    return stats, _table.dropped_qc(drops, "EMG") + qc
+    return stats, _table.dropped_qc(drops, "EMG", vocabulary) + qc
 
 
-def _sort(frame: pd.DataFrame) -> pd.DataFrame:
+def _sort(frame: pd.DataFrame, vocabulary: Vocabulary) -> pd.DataFrame:
     rank = frame["comparison"].map(
         lambda c: COMPARISON_ORDER.index(c) if c in COMPARISON_ORDER else len(COMPARISON_ORDER)
     )
     frame = frame.assign(_rank=rank.astype(int))
-    return _table.sort_rows(frame, [*KEYS, "_rank"]).drop(columns="_rank")
+    return _table.sort_rows(frame, [*KEYS, "_rank"], vocabulary).drop(columns="_rank")
 
 
-def describe_emg(table: pd.DataFrame) -> pd.DataFrame:
+def describe_emg(table: pd.DataFrame, vocabulary: Vocabulary = PAPER) -> pd.DataFrame:
     """Descriptives (% MVC) per task x muscle x condition on all available values.
 
     Returns:
         Columns ``task, muscle, condition, n, median, q1, q3, mean, sd``.
     """
-    return descriptives.describe(_prepare(table), list(KEYS), VALUE, "emg_peaks")
+    return descriptives.describe(
+        _prepare(table, vocabulary), list(KEYS), VALUE, "emg_peaks", vocabulary=vocabulary
+    )
 
 
-def emg_changes(table: pd.DataFrame) -> pd.DataFrame:
+def emg_changes(table: pd.DataFrame, vocabulary: Vocabulary = PAPER) -> pd.DataFrame:
     """Change of median peaks for each pair, on the subjects that have both conditions.
 
     Returns:
         Columns ``task, muscle, comparison, n, median_first, median_second, change,
         change_pct``: ``change`` in % MVC points, ``change_pct`` in % of ``median_first``.
     """
-    t = _prepare(table)
+    t = _prepare(table, vocabulary)
     parts = []
     for comparison in COMPARISON_ORDER[1:]:
         first, second = comparison.split("-")
-        part = descriptives.median_change(t, list(KEYS), VALUE, first, second, "emg_peaks")
+        part = descriptives.median_change(
+            t, list(KEYS), VALUE, first, second, "emg_peaks", vocabulary=vocabulary
+        )
         part = part.rename(
             columns={f"median_{first}": "median_first", f"median_{second}": "median_second"}
         )
         part.insert(2, "comparison", comparison)
         parts.append(part)
-    return _sort(pd.concat(parts, ignore_index=True))
+    return _sort(pd.concat(parts, ignore_index=True), vocabulary)

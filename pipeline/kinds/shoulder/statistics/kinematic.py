@@ -26,8 +26,10 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table, decision, descriptives
+from pipeline.stats.vocabulary import Vocabulary
 
 COLUMNS = TABLE_COLUMNS["stats_kinematics.csv"]  # the results contract, pipeline/results/tables.py
 INPUT_COLUMNS = TABLE_COLUMNS["kinematics.csv"]
@@ -35,12 +37,12 @@ KEYS = ("task", "metric", "axis")
 FIRST, SECOND = "unlocked", "locked"
 
 
-def _prepare(table: pd.DataFrame) -> pd.DataFrame:
+def _prepare(table: pd.DataFrame, vocabulary: Vocabulary) -> pd.DataFrame:
     _table.require_columns(table, [c for c in INPUT_COLUMNS if c != "axis"], "kinematics")
     t = _table.normalise_axis(table)
     _table.check_values(t, "value", "kinematics")
     t["value"] = pd.to_numeric(t["value"])
-    _table.check_conditions(t, "kinematics")
+    _table.check_conditions(t, "kinematics", vocabulary.condition)
     _table.check_duplicates(t, ["subject", "condition", *KEYS], "kinematics")
     units = t.groupby(list(KEYS), sort=False)["unit"].nunique(dropna=False)
     if (units > 1).any():
@@ -57,7 +59,7 @@ def _label(metric: str, axis: str) -> str:
 
 
 def compare_kinematics(
-    table: pd.DataFrame, *, alpha: float, normality: str
+    table: pd.DataFrame, *, alpha: float, normality: str, vocabulary: Vocabulary = PAPER
 ) -> tuple[pd.DataFrame, list[dict[str, str]]]:
     """Unlocked vs locked test for every task x metric x axis of ``table``.
 
@@ -71,7 +73,7 @@ def compare_kinematics(
         ``(stats, qc)``: ``stats`` has exactly :data:`COLUMNS` (stats_kinematics.csv), sorted by
         task, metric, axis in vocabulary order; ``qc`` is a list of qc.csv records.
     """
-    t = _prepare(table)
+    t = _prepare(table, vocabulary)
     rows, qc = [], []
     drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
     for (task, metric, axis), group in t.groupby(list(KEYS), sort=False):
@@ -114,29 +116,33 @@ def compare_kinematics(
                 "change_pct": descriptives.change_pct(m1, m2),
             }
         )
-    stats = _table.sort_rows(pd.DataFrame(rows, columns=list(COLUMNS)), list(KEYS))
+    stats = _table.sort_rows(pd.DataFrame(rows, columns=list(COLUMNS)), list(KEYS), vocabulary)
     stats["n"] = stats["n"].astype(int)
-    return stats, _table.dropped_qc(drops, "kinematic") + qc
+    return stats, _table.dropped_qc(drops, "kinematic", vocabulary) + qc
 
 
-def describe_kinematics(table: pd.DataFrame) -> pd.DataFrame:
+def describe_kinematics(table: pd.DataFrame, vocabulary: Vocabulary = PAPER) -> pd.DataFrame:
     """Descriptives per task x metric x axis x condition on all available values.
 
     Returns:
         Columns ``task, metric, axis, unit, condition, n, median, q1, q3, mean, sd`` (values in
         ``unit``), sorted in vocabulary order.
     """
-    return descriptives.describe(_prepare(table), [*KEYS, "unit"], "value", "kinematics")
+    return descriptives.describe(
+        _prepare(table, vocabulary), [*KEYS, "unit"], "value", "kinematics", vocabulary=vocabulary
+    )
 
 
-def kinematic_changes(table: pd.DataFrame) -> pd.DataFrame:
+def kinematic_changes(table: pd.DataFrame, vocabulary: Vocabulary = PAPER) -> pd.DataFrame:
     """Change of medians from unlocked to locked, on the subjects that have both.
 
     Returns:
         Columns ``task, metric, axis, unit, n, median_unlocked, median_locked, change,
         change_pct``: ``change`` in ``unit``, ``change_pct`` in % of ``median_unlocked``.
     """
-    t = _prepare(table)
+    t = _prepare(table, vocabulary)
     if len(t):  # an empty table keeps its columns (every trial excluded)
         t = t[t.groupby(list(KEYS))["condition"].transform(lambda c: c.isin([FIRST, SECOND]).any())]
-    return descriptives.median_change(t, [*KEYS, "unit"], "value", FIRST, SECOND, "kinematics")
+    return descriptives.median_change(
+        t, [*KEYS, "unit"], "value", FIRST, SECOND, "kinematics", vocabulary=vocabulary
+    )

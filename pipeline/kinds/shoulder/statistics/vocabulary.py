@@ -1,0 +1,27 @@
+"""The shoulder study's label vocabulary for the statistics library: its protocol's tasks,
+conditions and muscles, and the kinematic metrics, in the order the tables list them."""
+
+from __future__ import annotations
+
+from pipeline.kinds.shoulder.protocol import KNOWN_CONDITIONS, KNOWN_TASKS, Protocol
+from pipeline.stats.vocabulary import Vocabulary
+
+#: kinematics.csv metrics in table order (docs/results-tables.md).
+METRIC_ORDER = ("limb_angle_rmse", "gh_rmse", "trunk_rmse", "limb_angle_rom")
+#: The reference study's muscles (Pan et al. 2023, III-C-1), the order of protocols/nesm-gamma.toml.
+PAPER_MUSCLES = ("TD", "MD", "AD", "PD", "PM")
+
+#: The reference protocol's vocabulary: the default of the comparisons when no protocol is given.
+PAPER = Vocabulary(
+    task=KNOWN_TASKS, condition=KNOWN_CONDITIONS, muscle=PAPER_MUSCLES, metric=METRIC_ORDER
+)
+
+
+def vocabulary(protocol: Protocol) -> Vocabulary:
+    """The vocabulary of ``protocol``: its tasks, conditions and muscles in its order."""
+    return Vocabulary(
+        task=tuple(protocol.tasks),
+        condition=tuple(protocol.conditions),
+        muscle=tuple(protocol.devices.emg.muscles),
+        metric=METRIC_ORDER,
+    )
