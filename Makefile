@@ -24,9 +24,9 @@ $(STAMP): pyproject.toml constraints.txt
 # The main job on a generated cohort: the 8-subject paper cohort (Pan et al. 2023), then the arm-swing
 # bench (Bloom et al.). `exocompat run` exits 1 when trials were excluded; the paper cohort has none.
 demo: install
-	$(EXO) synth --cohort data/synthetic/paper-cohort.toml --subjects 8 --seed 1 --out $(DEMO_STUDY) --force
+	$(EXO) synth --cohort paper-cohort --subjects 8 --seed 1 --out $(DEMO_STUDY) --force
 	$(EXO) run $(DEMO_STUDY) --out $(DEMO_OUT)
-	$(EXO) synth --cohort data/synthetic/armswing-bench.toml --seed 1 --out $(SWING_STUDY) --force
+	$(EXO) synth --cohort armswing-bench --seed 1 --out $(SWING_STUDY) --force
 	$(EXO) run $(SWING_STUDY) --out $(SWING_OUT) --quiet
 
 # Test files are shared out over two processes (pytest-xdist; a file's tests stay in one process,

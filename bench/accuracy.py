@@ -91,7 +91,9 @@ def seeds_1_to_3() -> None:
     from pipeline.runner.study import run_study
 
     work = Path("/tmp/exocompat-bench")
-    cohort = Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
+    cohort = (
+        Path(__file__).resolve().parents[1] / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
+    )
     for seed in (1, 2, 3):
         study, out = work / f"accuracy-seed{seed}", work / f"accuracy-seed{seed}-out"
         if not (study / "study.toml").is_file():

@@ -56,7 +56,9 @@ def seeds_1_to_3() -> None:
     from pipeline.runner.study import run_study
 
     work = Path("/tmp/exocompat-bench") / f"cor-tracking-{code_fingerprint()[:12]}"
-    cohort = Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
+    cohort = (
+        Path(__file__).resolve().parents[1] / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
+    )
     every = []
     for seed in (1, 2, 3):
         study, out = work / f"seed{seed}", work / f"seed{seed}-out"

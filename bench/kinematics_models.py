@@ -21,7 +21,10 @@ from pipeline.robot.manipulability import select, yoshikawa
 from pipeline.robot.model import load_device_model
 from pipeline.robot.workspace import sample_configurations
 
-MODEL = Path(__file__).resolve().parents[1] / "protocols" / "devices" / "nesm-gamma.toml"
+MODEL = (
+    Path(__file__).resolve().parents[1]
+    / "pipeline/kinds/shoulder/protocols/devices/nesm-gamma.toml"
+)
 ACTIVE = ["theta1", "theta2", "theta3", "theta4", "p7"]
 
 

@@ -46,7 +46,7 @@ from pipeline.recording.reader import load_recording
 from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
-COHORT = REPO / "data/synthetic/paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 WORK = Path(os.environ.get("EXOCOMPAT_BENCH_DIR", "/tmp/exocompat-bench"))
 REPEATS = 3
 
@@ -163,7 +163,7 @@ def snapshot(dest: Path) -> Path:
     package, the protocols, the cohort specs), so that editing the tree during a long
     benchmark cannot mix two versions into one figure."""
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for top in ("pipeline", "protocols", "data/synthetic"):
+    for top in ("pipeline",):  # protocols and cohort specs are package data inside it
         shutil.copytree(REPO / top, dest / top, ignore=skip, dirs_exist_ok=True)
     return dest
 

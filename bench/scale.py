@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-COHORT = REPO / "data/synthetic/paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 WORK = Path(os.environ.get("EXOCOMPAT_SCALE_DIR", "/tmp/exocompat-scale"))
 EXECUTORS = ("local", "dask")
 

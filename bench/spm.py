@@ -1,14 +1,14 @@
 """Benchmark of the waveform statistics (pipeline.stats.spm): window recovery, false positives,
 cost.
 
-1. Window recovery: over 20 seeds of data/synthetic/spm-cohort.toml (8 subjects), the SPM step on
+1. Window recovery: over 20 seeds of pipeline/kinds/shoulder/cohorts/spm-cohort.toml (8 subjects), the SPM step on
    the generator's noise-free per-subject mean cycles (pipeline.kinds.shoulder.synth.curves) of the curves that
    carry a window; intersection over union of the recovered clusters with the true windows
    (ground_truth/spm_windows.csv's definition) and the errors of their edges (% of the cycle).
 2. Measurement path: seed 1 of the SPM cohort generated and run through `exocompat run`; the
    same figures on the pipeline's own spm_clusters.csv, and the cost of the SPM step against the
    rest of the run.
-3. Family-wise false-positive rate on data/synthetic/spm-null.toml (no condition effect), with
+3. Family-wise false-positive rate on pipeline/kinds/shoulder/cohorts/spm-null.toml (no condition effect), with
    exact binomial 95 % intervals. A family is the three paired comparisons of a curve (each at
    the corrected alpha) or, for a muscle, the omnibus SPM{F} at alpha and its three post hoc
    tests; it is a false positive when any of its tests has a cluster. Printed per test, per
@@ -61,8 +61,8 @@ from pipeline.stats.spm import (
 from pipeline.synth.spec import load_cohort_spec
 
 REPO = Path(__file__).resolve().parents[1]
-SPM_COHORT = REPO / "data/synthetic/spm-cohort.toml"
-NULL_COHORT = REPO / "data/synthetic/spm-null.toml"
+SPM_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"
+NULL_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/spm-null.toml"
 SUBJECTS = 8
 #: Families of the false-positive run (task, quantity, axis, muscle): two kinematic curves
 #: (three comparisons each) and one EMG muscle (omnibus + three post hoc), of one task; each

@@ -18,7 +18,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "paper-cohort"
         t0 = time.perf_counter()
-        generate_study(ROOT / "data/synthetic/paper-cohort.toml", 8, 1, out, jobs=jobs)
+        generate_study(
+            ROOT / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml", 8, 1, out, jobs=jobs
+        )
         elapsed = time.perf_counter() - t0
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
         mcap = sum(p.stat().st_size for p in out.rglob("*.mcap"))

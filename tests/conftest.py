@@ -21,7 +21,7 @@ def real_data() -> Path:
     return REAL_DATA
 
 
-PAPER_COHORT = REPO / "data/synthetic/paper-cohort.toml"
+PAPER_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 
 
 @pytest.fixture(scope="session")

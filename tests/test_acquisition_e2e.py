@@ -19,7 +19,7 @@ from pipeline.kinds.trials import expected_trials
 from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
-COHORT = REPO / "data/synthetic/paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 SEED = 5
 #: Playback speed of the sim devices. The recorder's queue holds minutes of real-time blocks, so
 #: at 100x a writer starved of CPU for about a second (a loaded 2-core CI machine) drops blocks

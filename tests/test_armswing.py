@@ -20,8 +20,8 @@ from pipeline.kinds.armswing.report import armswing_report
 from pipeline.reporting.builder import draw_figures, render_html
 
 REPO = Path(__file__).resolve().parents[1]
-PROTOCOL = REPO / "protocols" / "armswing-induction.toml"
-BENCH = REPO / "data" / "synthetic" / "armswing-bench.toml"
+PROTOCOL = REPO / "pipeline/kinds/armswing/protocols/armswing-induction.toml"
+BENCH = REPO / "pipeline/kinds/armswing/cohorts/armswing-bench.toml"
 KEYS = ["subject", "condition", "frequency_hz"]
 
 

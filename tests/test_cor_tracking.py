@@ -31,7 +31,7 @@ from pipeline.stats.descriptives import group_descriptives
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "data/synthetic/paper-cohort.toml"
+PAPER = ROOT / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 RATE = 40.0
 PERIOD = 5.0
 AMP = np.array([0.008, 0.004, 0.030])  # m, GH swing per axis
@@ -243,7 +243,7 @@ def test_tracking_model_draws_and_the_streams_it_leaves_alone():
 
 
 def _variant(tmp_path, old: str, new: str):
-    text = (ROOT / "protocols/nesm-gamma.toml").read_text()
+    text = (ROOT / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     assert old in text
     f = tmp_path / "variant.toml"
     f.write_text(text.replace(old, new, 1))

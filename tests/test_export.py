@@ -28,7 +28,7 @@ from pipeline.recording.reader import load_recording
 from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
-FAULTS = REPO / "data/synthetic/test-cohort.toml"
+FAULTS = REPO / "pipeline/kinds/shoulder/cohorts/test-cohort.toml"
 VALIDATOR = shutil.which("bids-validator-deno") or str(
     Path(__file__).resolve().parents[1] / ".venv/bin/bids-validator-deno"
 )

@@ -179,11 +179,11 @@ def test_dejittered_and_measured_rates_are_recorded(tmp_path):
 
 def _one_clock_protocol(root: Path) -> Path:
     """nesm-gamma with every sync link common-clock (one LSL clock)."""
-    text = (REPO / "protocols" / "nesm-gamma.toml").read_text()
+    text = (REPO / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     text = text.replace('method = "trigger"', 'method = "common-clock"')
     text = text.replace('method = "abrupt-movement"', 'method = "common-clock"')
     text = text.replace('"reference/', f'"{REPO}/protocols/reference/')
-    text = text.replace('"devices/', f'"{REPO}/protocols/devices/')
+    text = text.replace('"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/')
     path = root / "protocol.toml"
     path.write_text(text)
     return path

@@ -341,7 +341,7 @@ def test_real_xdf_import_command(real_data, tmp_path, capsys):
 
 def _exact_xdf_map(root: Path) -> Path:
     """The default XDF map without de-jittering: the test writer's time stamps are exact."""
-    text = (REPO / "protocols" / "import" / "xdf-lsl.toml").read_text()
+    text = (REPO / "pipeline/importers/maps" / "xdf-lsl.toml").read_text()
     path = root / "xdf-exact.toml"
     path.write_text(text.replace("dejitter = true", "dejitter = false"))
     return path
@@ -441,7 +441,7 @@ def original(tmp_path_factory):
     _exo(
         "synth",
         "--cohort",
-        "data/synthetic/paper-cohort.toml",
+        "pipeline/kinds/shoulder/cohorts/paper-cohort.toml",
         "--subjects",
         "1",
         "--seed",
@@ -617,7 +617,7 @@ def test_round_trip_three_sources(original, tmp_path):
             sources.append(d / "emg.c3d")
             # C3D has no time stamps: the map gives the EMG-clock time of the first sample
             t0 = repr(float(rec.stream("/emg/raw").time_s[0]))
-            text = (REPO / "protocols" / "import" / "bts-c3d.toml").read_text()
+            text = (REPO / "pipeline/importers/maps" / "bts-c3d.toml").read_text()
             (d / "c3d.toml").write_text(text.replace("# start_s = 0.0", f"start_s = {t0}"))
             maps.append(d / "c3d.toml")
         sources += _write_robot_csv(d, rec)
@@ -661,11 +661,11 @@ def test_common_clock_study(original, tmp_path):
         trials.append({**trial, "sources": [str(src)]})
     imported = tmp_path / "imported"
     assert main(["import", "--batch", str(_batch(tmp_path, imported, trials))]) == 0
-    text = (REPO / "protocols" / "nesm-gamma.toml").read_text()
+    text = (REPO / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     text = text.replace('method = "trigger"', 'method = "common-clock"')
     text = text.replace('method = "abrupt-movement"', 'method = "common-clock"')
     text = text.replace('"reference/', f'"{REPO}/protocols/reference/').replace(
-        '"devices/', f'"{REPO}/protocols/devices/'
+        '"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/'
     )
     (imported / "protocol.toml").write_text(text)
     toml = (

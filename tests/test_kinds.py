@@ -40,7 +40,7 @@ def test_an_unknown_kind_is_one_protocol_error(tmp_path):
 
 def test_synth_refuses_a_spec_of_an_unknown_kind(tmp_path, capsys):
     spec = tmp_path / "spec.toml"
-    text = (REPO / "data/synthetic/armswing-bench.toml").read_text()
+    text = (REPO / "pipeline/kinds/armswing/cohorts/armswing-bench.toml").read_text()
     spec.write_text(text.replace('kind = "armswing-induction"', 'kind = "knee-brace"', 1))
     assert main(["synth", "--cohort", str(spec), "--out", str(tmp_path / "s")]) == 2
     assert f"{spec}:cohort.kind: unknown study kind 'knee-brace'" in capsys.readouterr().err

@@ -33,19 +33,25 @@ from pipeline.robot.workspace import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-DEVICES = ROOT / "protocols" / "devices"
+#: Every device model shipped: the robot package's and those beside each kind's protocols.
+DEVICES = {
+    p.name: p
+    for p in [
+        *(ROOT / "pipeline" / "robot" / "devices").glob("*.toml"),
+        *(ROOT / "pipeline" / "kinds").glob("*/protocols/devices/*.toml"),
+    ]
+}
 REF = ROOT / "tests" / "data" / "kinematics"
 MODELS = ["nesm-gamma", "armswing-mdpl", "float-eulerian", "spherical-float"]
 
 
 def model_path(name: str) -> Path:
-    p = DEVICES / f"{name}.toml"
-    return p if p.exists() else REF / f"{name}.toml"
+    return DEVICES.get(f"{name}.toml", REF / f"{name}.toml")
 
 
 @pytest.fixture(scope="module")
 def nesm():
-    return load_device_model(DEVICES / "nesm-gamma.toml")
+    return load_device_model(DEVICES["nesm-gamma.toml"])
 
 
 # --- FK and Jacobians against roboticstoolbox-python reference vectors -------------------------
@@ -271,14 +277,14 @@ def test_loader_rejects_reflection_and_missing_file(tmp_path):
 
 
 def test_spherical_float_uses_corrected_t6ee():
-    sf = load_device_model(DEVICES / "spherical-float.toml")
+    sf = load_device_model(DEVICES["spherical-float.toml"])
     ee = np.array(sf.rows[-1].matrix)
     np.testing.assert_array_equal(ee[3], [0, 0, 0, 1])
     np.testing.assert_array_equal(ee[:3, 3], [0, -0.150, 0.080])
 
 
 def test_armswing_dependent_lower_limit():
-    arm = load_device_model(DEVICES / "armswing-mdpl.toml")
+    arm = load_device_model(DEVICES["armswing-mdpl.toml"])
     q = sample_configurations(arm, 2000, seed=4, joints=["theta1", "theta2", "theta3", "theta5"])
     assert np.all(arm.within_limits(q))
     # assumed table: -165 deg at theta2 = 0 rising to -120 deg at |theta2| = 58 deg
@@ -336,7 +342,7 @@ def test_manipulability_of_planar_2r_by_hand():
 
 
 def test_gimbal_lock_of_float_at_rest():
-    fl = load_device_model(DEVICES / "float-eulerian.toml")
+    fl = load_device_model(DEVICES["float-eulerian.toml"])
     q = np.radians([[0, 0, 30, 0, 10], [0, 0, 30, 0.5, 10], [0, 0, 30, 60, 10]])
     np.testing.assert_array_equal(
         gimbal_lock(fl, q, ("theta3", "theta4", "theta5")), [True, True, False]
@@ -375,7 +381,7 @@ def test_seed_002_coverage_column():
 
 
 def test_float_roll_pitch_yaw_by_construction():
-    fl = load_device_model(DEVICES / "float-eulerian.toml")
+    fl = load_device_model(DEVICES["float-eulerian.toml"])
     # J3 = J4 = 90 deg puts the arm straight forward; J5 then is pure axial rotation
     q = np.radians([[0, 0, 90, 90, r] for r in (-40, 0, 25)])
     ypr = np.degrees(yaw_pitch_roll(fl, q))
@@ -393,7 +399,7 @@ def test_cli_pose_prints_transform(capsys):
         main(
             [
                 "kinematics",
-                str(DEVICES / "nesm-gamma.toml"),
+                str(DEVICES["nesm-gamma.toml"]),
                 "--pose",
                 "0",
                 "90",
@@ -411,7 +417,7 @@ def test_cli_pose_prints_transform(capsys):
     )
     t = np.array(json.loads(capsys.readouterr().out)["transform"])
     np.testing.assert_allclose(t[:3, 3], [0.3088 + 0.1505, 0.639, 1.0893], atol=1e-12)
-    assert main(["kinematics", str(DEVICES / "nesm-gamma.toml"), "--pose", "0"]) == 2
+    assert main(["kinematics", str(DEVICES["nesm-gamma.toml"]), "--pose", "0"]) == 2
 
 
 @pytest.mark.slow
@@ -425,7 +431,7 @@ def test_cli_analysis_writes_tables(tmp_path):
         main(
             [
                 "kinematics",
-                str(DEVICES / "armswing-mdpl.toml"),
+                str(DEVICES["armswing-mdpl.toml"]),
                 "--out",
                 str(out),
                 "--samples",

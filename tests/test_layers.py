@@ -52,6 +52,8 @@ LAYERS: dict[str, int] = {
     # 7 the kinds; they never import one another (test_kinds_do_not_import_each_other)
     "pipeline.kinds.shoulder": 7,
     "pipeline.kinds.armswing": 7,
+    # the facade's analyse_trial: it loads any kind's protocol (the registry) to refuse it
+    "pipeline.kinds.shoulder.one_trial": 10,
     # 8 the registry with load_protocol, the importers and exporters, the protocol reference
     "pipeline.kinds": 8,
     "pipeline.importers": 8,

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from test_protocol_keys import schema_classes
 
-from pipeline.kinds import protocol_doc
+from pipeline.kinds import protocol_doc, resolve_protocol_path
 from pipeline.kinds.armswing.protocol import ArmswingProtocol
-from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR, Protocol
+from pipeline.kinds.shoulder.protocol import Protocol
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
 
@@ -51,4 +51,4 @@ def test_every_key_of_the_shipped_files_is_on_the_page():
                 assert f"| `{k}` |" in page, path
 
     for name in ("nesm-gamma", "armswing-induction"):
-        check(tomllib.loads((PROTOCOLS_DIR / f"{name}.toml").read_text()), "")
+        check(tomllib.loads(resolve_protocol_path(name).read_text()), "")

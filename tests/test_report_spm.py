@@ -18,7 +18,7 @@ from pipeline.kinds.shoulder.synth.curves import truth_curves  # noqa: E402
 from pipeline.stats.group_curves import group_curves  # noqa: E402
 from pipeline.stats.spm import SpmSettings, spm_tables  # noqa: E402
 
-SPM = Path(__file__).resolve().parents[1] / "data/synthetic/spm-cohort.toml"
+SPM = Path(__file__).resolve().parents[1] / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"
 PROTOCOL = load_protocol("nesm-gamma")
 MUSCLES, CONDS = PROTOCOL.devices.emg.muscles, PROTOCOL.conditions
 

@@ -12,7 +12,10 @@ import pytest
 from pipeline.core.errors import ProtocolError
 from pipeline.kinds.shoulder.statistics import emg, kinematic, replication
 
-REFERENCE = Path(__file__).resolve().parents[1] / "protocols/reference/nesm-gamma-2023.toml"
+REFERENCE = (
+    Path(__file__).resolve().parents[1]
+    / "pipeline/kinds/shoulder/protocols/reference/nesm-gamma-2023.toml"
+)
 
 
 def test_reference_file_holds_the_papers_comparisons():

@@ -23,7 +23,7 @@ sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
 from cor_tracking import compare as compare_cor_tracking  # noqa: E402
 
-FAULTS = REPO / "data/synthetic/test-cohort.toml"
+FAULTS = REPO / "pipeline/kinds/shoulder/cohorts/test-cohort.toml"
 
 
 pytestmark = pytest.mark.slow

@@ -31,8 +31,8 @@ from pipeline.robot.model import cached_device_model as device_model
 from pipeline.synth.spec import load_cohort_spec
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "data/synthetic/paper-cohort.toml"
-TEST = ROOT / "data/synthetic/test-cohort.toml"
+PAPER = ROOT / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
+TEST = ROOT / "pipeline/kinds/shoulder/cohorts/test-cohort.toml"
 
 
 @cache

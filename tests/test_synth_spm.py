@@ -23,8 +23,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from spm import recovery, settings, true_windows  # noqa: E402
 
-SPM = REPO / "data/synthetic/spm-cohort.toml"
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
+SPM = REPO / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"
+PAPER = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 PROTOCOL = load_protocol("nesm-gamma")
 
 

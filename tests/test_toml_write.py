@@ -34,7 +34,7 @@ def test_values_that_need_escaping_read_back_equal() -> None:
 
 @pytest.mark.parametrize(
     "path",
-    sorted((REPO / "protocols").rglob("*.toml")) + sorted((REPO / "data").glob("synthetic/*.toml")),
+    sorted(p for p in (REPO / "pipeline").rglob("*.toml")),
     ids=lambda p: p.name,
 )
 def test_every_toml_file_of_the_project_reads_back_equal(path: Path) -> None:

@@ -21,7 +21,12 @@ from pipeline.robot.urdf import (
 yourdfpy = pytest.importorskip("yourdfpy")
 
 REPO = Path(__file__).resolve().parents[1]
-MODELS = sorted((REPO / "protocols" / "devices").glob("*.toml"))
+MODELS = sorted(
+    [
+        *(REPO / "pipeline" / "robot" / "devices").glob("*.toml"),
+        *(REPO / "pipeline" / "kinds").glob("*/protocols/devices/*.toml"),
+    ]
+)
 
 
 def _random_q(model, rng, n):
@@ -54,7 +59,7 @@ def test_urdf_forward_kinematics_equals_the_dh_model(path, tmp_path):
 
 
 def test_nesm_coupled_joint_mimics_its_input():
-    model = load_device_model(REPO / "protocols/devices/nesm-gamma.toml")
+    model = load_device_model(REPO / "pipeline/kinds/shoulder/protocols/devices/nesm-gamma.toml")
     assert input_joints(model) == ("theta3",)
     xml = urdf_xml(model)
     assert xml.count('<mimic joint="theta3" multiplier="0.5"') == 2
@@ -96,7 +101,14 @@ def test_rpy_round_trip_at_and_near_gimbal_lock():
 def test_kinematics_urdf_command(tmp_path):
     out = tmp_path / "nesm.urdf"
     assert (
-        main(["kinematics", str(REPO / "protocols/devices/nesm-gamma.toml"), "--urdf", str(out)])
+        main(
+            [
+                "kinematics",
+                str(REPO / "pipeline/kinds/shoulder/protocols/devices/nesm-gamma.toml"),
+                "--urdf",
+                str(out),
+            ]
+        )
         == 0
     )
     assert out.read_text().startswith('<?xml version="1.0"?>\n<robot name="nesm-gamma">')

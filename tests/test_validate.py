@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def one_subject(tmp_path_factory) -> Path:
     study = tmp_path_factory.mktemp("validate") / "study"
-    generate_study(REPO / "data/synthetic/paper-cohort.toml", 1, 3, study)
+    generate_study(REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml", 1, 3, study)
     return study
 
 
@@ -60,7 +60,9 @@ def test_armswing_study_validates(tmp_path, capsys):
     from pipeline.kinds.armswing.synth import generate_bench
 
     study = tmp_path / "bench"
-    generate_bench(REPO / "data/synthetic/armswing-bench.toml", 1, 2, study, force=False)
+    generate_bench(
+        REPO / "pipeline/kinds/armswing/cohorts/armswing-bench.toml", 1, 2, study, force=False
+    )
     assert main(["validate", str(study)]) == 0
     next(study.glob("sub-01/*.mcap")).unlink()
     assert main(["validate", str(study)]) == 1

@@ -44,7 +44,7 @@ def generate_subject(
     from pipeline.synth.study import write_study_toml
 
     spec = load_cohort_spec(
-        Path(__file__).resolve().parents[1] / "data/synthetic/paper-cohort.toml"
+        Path(__file__).resolve().parents[1] / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
     )
     protocol = load_protocol(spec.get("cohort", "protocol"))
     subj = draw_subject(spec, protocol, 7, 0)

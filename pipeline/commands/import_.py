@@ -4,7 +4,7 @@ One trial: ``exocompat import FILE [FILE ...] --subject S --task T [--condition 
 --out STUDY`` converts the trial's source files, in any mix of formats, into one recording in
 the documented format (docs/recording-format.md) and adds the subject to STUDY/study.toml. The
 format of each file comes from its content (``--format`` overrides); map files (``--map``, one
-per format; defaults in protocols/import/) say which stream or column goes where. Source streams
+per format; defaults in pipeline/importers/maps/) say which stream or column goes where. Source streams
 or columns that map to nothing are listed. Source files are only read.
 
 Whole study: ``exocompat import --batch IMPORT.toml`` with one ``[[trial]]`` table per trial
@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         type=Path,
-        help="map file (repeatable, one per format; default protocols/import/*.toml)",
+        help="map file (repeatable, one per format; default pipeline/importers/maps/*.toml)",
     )
     parser.add_argument("--batch", type=Path, help="IMPORT.toml listing the sources per trial")
     parser.add_argument("--out", type=Path, help="study folder to write into (created)")

@@ -17,7 +17,12 @@ HELP = "generate a synthetic study (recordings + ground truth) from a cohort spe
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--cohort", required=True, help="cohort spec TOML (data/synthetic/*.toml)")
+    parser.add_argument(
+        "--cohort",
+        required=True,
+        help="cohort spec: a TOML path, or the name of one shipped with a kind (paper-cohort, "
+        "test-cohort, spm-cohort, spm-null, armswing-bench)",
+    )
     parser.add_argument(
         "--subjects", type=int, default=None, help="number of subjects (default: the spec's)"
     )
@@ -35,7 +40,7 @@ def run(args) -> int:
             raise UsageError(f"--{name} must be at least {0 if name == 'seed' else 1}")
     if args.subjects is not None and args.subjects < 1:
         raise UsageError(f"--subjects must be at least 1, got {args.subjects}")
-    spec = load_cohort_spec(args.cohort)
+    spec = load_cohort_spec(kinds.resolve_cohort_path(args.cohort))
     n = args.subjects if args.subjects is not None else int(spec.num("cohort", "subjects"))
     t0 = time.perf_counter()
 

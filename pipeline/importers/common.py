@@ -21,10 +21,11 @@ import numpy as np
 from pipeline.config.layout import check_inside
 from pipeline.core.atomic import atomic_path
 from pipeline.core.errors import ExocompatError, RecordingError
+from pipeline.core.resources import package_folder
 from pipeline.runner.cache import file_sha256
 
-#: The ready map files (protocols/import/*.toml), one per format.
-MAPS_DIR = Path(__file__).resolve().parents[2] / "protocols" / "import"
+#: The ready map files (pipeline/importers/maps/*.toml), one per format.
+MAPS_DIR = package_folder("pipeline.importers", "maps")
 DEFAULT_MAPS = {
     "xdf": "xdf-lsl.toml",
     "ndi-csv": "ndi-track-csv.toml",
@@ -110,7 +111,7 @@ def load_map(path: str | os.PathLike) -> dict:
 
 
 def maps_by_format(paths: Sequence[str | os.PathLike]) -> dict[str, dict]:
-    """format -> map: the given map files, and the ready map of protocols/import/ for the rest."""
+    """format -> map: the given map files, and the ready map of pipeline/importers/maps/ for the rest."""
     out = {fmt: load_map(MAPS_DIR / name) for fmt, name in DEFAULT_MAPS.items()}
     for p in paths:
         m = load_map(p)

@@ -13,14 +13,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pipeline.config.schema import ProtocolFile, fail, load_file, resolve_path
+from pipeline.core.resources import package_folder
 
 if TYPE_CHECKING:
     from pipeline.kinds.base import StudyKind
 
 #: The protocol files shipped with each kind: kind name -> folder.
 PROTOCOL_FOLDERS: dict[str, Path] = {
-    "shoulder-compatibility": Path(__file__).resolve().parents[2] / "protocols",
-    "armswing-induction": Path(__file__).resolve().parents[2] / "protocols",
+    "shoulder-compatibility": package_folder("pipeline.kinds.shoulder", "protocols"),
+    "armswing-induction": package_folder("pipeline.kinds.armswing", "protocols"),
+}
+#: The cohort specs shipped with each kind's generator: kind name -> folder.
+COHORT_FOLDERS: dict[str, Path] = {
+    "shoulder-compatibility": package_folder("pipeline.kinds.shoulder", "cohorts"),
+    "armswing-induction": package_folder("pipeline.kinds.armswing", "cohorts"),
 }
 
 DEFAULT = "shoulder-compatibility"
@@ -65,6 +71,11 @@ def of(protocol) -> StudyKind:
 def protocol_folders() -> tuple[Path, ...]:
     """The folders of the protocols shipped with the package, one per shipped kind."""
     return tuple(PROTOCOL_FOLDERS.values())
+
+
+def resolve_cohort_path(name_or_path: str | Path) -> Path:
+    """A cohort spec given by name (``paper-cohort``: a spec shipped with a kind) or by path."""
+    return resolve_path(name_or_path, None, tuple(COHORT_FOLDERS.values()))
 
 
 def resolve_protocol_path(name_or_path: str | Path, base: Path | None = None) -> Path:

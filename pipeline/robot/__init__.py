@@ -1,2 +1,2 @@
-"""Device kinematics: models as data (protocols/devices/*.toml), vectorised FK, Jacobians,
+"""Device kinematics: models as data (pipeline/robot/devices/, pipeline/kinds/*/protocols/devices/), vectorised FK, Jacobians,
 manipulability, workspace and ROM-coverage analyses."""

@@ -1,4 +1,4 @@
-"""Device kinematic models as data: load and validate ``protocols/devices/*.toml``.
+"""Device kinematic models as data: load and validate ``pipeline/robot/devices/*.toml`` and the kinds' ``protocols/devices/``.
 
 A model is a serial chain of rows. A *DH row* holds a, alpha, d, theta in either the standard
 convention ``T = Rz(theta) Tz(d) Tx(a) Rx(alpha)`` or the modified (Craig) convention

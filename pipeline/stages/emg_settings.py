@@ -1,7 +1,7 @@
 """Settings of the EMG chain (protocol table ``[emg]``) and their checks against a stream's rate.
 
 The field names match the keys of the protocol's ``[emg]`` table; their values come only from the
-protocol file (``protocols/nesm-gamma.toml`` has the reference study's, Pan et al. IEEE TNSRE 2023
+protocol file (``pipeline/kinds/shoulder/protocols/nesm-gamma.toml`` has the reference study's, Pan et al. IEEE TNSRE 2023
 III-E-3). The protocol loader builds this dataclass; no field has a default in code.
 """
 

@@ -103,7 +103,6 @@ def load_cohort_spec(path: str | Path) -> CohortSpec:
     return spec
 
 
-REFERENCE_SPEC = Path(__file__).resolve().parents[2] / "data" / "synthetic" / "paper-cohort.toml"
 FREE_FORM = ("faults",)  # entries checked by the fault injector itself
 
 
@@ -117,19 +116,18 @@ def _key_paths(node: dict, prefix: str = "") -> set[str]:
     return out
 
 
-def check_known_keys(spec: CohortSpec) -> None:
-    """Raise ``ProtocolError`` naming ``file:key`` for a key the paper cohort's spec lacks.
+def check_known_keys(spec: CohortSpec, reference: Path) -> None:
+    """Raise ``ProtocolError`` naming ``file:key`` for a key the ``reference`` spec lacks.
 
-    Every model parameter has a value in ``data/synthetic/paper-cohort.toml``, so a key it
-    does not know is a typo that would otherwise be ignored silently.
+    Every model parameter of a generator has a value in its reference spec (the shoulder's:
+    ``pipeline/kinds/shoulder/cohorts/paper-cohort.toml``), so a key it does not know is a typo
+    that would otherwise be ignored silently.
     """
-    if not REFERENCE_SPEC.is_file():
-        return
-    known = _key_paths(load_cohort_spec(REFERENCE_SPEC).data)
+    known = _key_paths(load_cohort_spec(reference).data)
     data = {k: v for k, v in spec.data.items() if k not in FREE_FORM}
     unknown = sorted(_key_paths(data) - known)
     if unknown:
         raise ProtocolError(
-            f"{spec.path}:{unknown[0]}: unknown key (not a parameter of {REFERENCE_SPEC.name})"
+            f"{spec.path}:{unknown[0]}: unknown key (not a parameter of {reference.name})"
             + (f"; also {', '.join(unknown[1:4])}" if len(unknown) > 1 else "")
         )

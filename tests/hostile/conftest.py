@@ -20,7 +20,7 @@ from pipeline.runner.study import run_study
 from .matrix import World
 
 REPO = Path(__file__).resolve().parents[2]
-COHORT = REPO / "data" / "synthetic" / "paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 
 
 @pytest.fixture(scope="session")

@@ -8,8 +8,8 @@ import pytest
 
 from .matrix import Case, World, check, invoke, params
 
-COHORT = "data/synthetic/paper-cohort.toml"
-MODEL = "protocols/devices/nesm-gamma.toml"
+COHORT = "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
+MODEL = "pipeline/kinds/shoulder/protocols/devices/nesm-gamma.toml"
 TRIAL = "sub-01/sub-01_task-calib.mcap"
 
 

@@ -19,7 +19,7 @@ from pipeline.recording.schema import JOINT_CHANNELS
 from .matrix import Case, World, check, params
 
 REPO = Path(__file__).resolve().parents[2]
-NDI_MAP = REPO / "protocols" / "import" / "ndi-track-csv.toml"
+NDI_MAP = REPO / "pipeline/importers/maps" / "ndi-track-csv.toml"
 
 
 @pytest.fixture

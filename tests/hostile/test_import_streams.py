@@ -34,7 +34,7 @@ def _import(src: str, task: str = "cor", *extra: str):
 
 
 def _exact_map(w: World) -> None:
-    text = (REPO / "protocols" / "import" / "xdf-lsl.toml").read_text()
+    text = (REPO / "pipeline/importers/maps" / "xdf-lsl.toml").read_text()
     (w.root / "exact.toml").write_text(text.replace("dejitter = true", "dejitter = false"))
 
 
@@ -88,7 +88,7 @@ def _track(rows: list[list[str]]) -> str:
 
 def _ndi_map(tools: str, extra: str = ""):
     def setup(w: World) -> None:
-        text = (REPO / "protocols" / "import" / "ndi-track-csv.toml").read_text()
+        text = (REPO / "pipeline/importers/maps" / "ndi-track-csv.toml").read_text()
         head, _ = text.split("[ndi-csv.tools]")
         head = head.replace("[ndi-csv]", f"[ndi-csv]\n{extra}")
         (w.root / "ndi.toml").write_text(f"{head}[ndi-csv.tools]\n{tools}")
@@ -216,7 +216,7 @@ CASES = [
         setup=_both(
             _text("track.csv", _track([["OK", "OK"]])),
             lambda w: (w.root / "ndi.toml").write_text(
-                (REPO / "protocols/import/ndi-track-csv.toml")
+                (REPO / "pipeline/importers/maps/ndi-track-csv.toml")
                 .read_text()
                 .replace("frame_rate_hz = 40.0", "frame_rate_hz = 0")
             ),

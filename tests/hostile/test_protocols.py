@@ -11,7 +11,7 @@ import os
 
 import pytest
 
-from pipeline.kinds import PROTOCOLS_DIR
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
 from .matrix import Case, World, check, params
 

@@ -7,7 +7,7 @@ import shutil
 import pandas as pd
 import pytest
 
-from pipeline.kinds import PROTOCOLS_DIR
+from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
 
 from .matrix import Case, World, check, params
 

@@ -11,7 +11,10 @@ import pytest
 from .matrix import Case, World, check, params
 
 TASK = "cond-unlocked_task-abd-frontal"
-MODEL = Path(__file__).resolve().parents[2] / "protocols" / "devices" / "nesm-gamma.toml"
+MODEL = (
+    Path(__file__).resolve().parents[2]
+    / "pipeline/kinds/shoulder/protocols/devices/nesm-gamma.toml"
+)
 
 
 def _view(*extra: str, trial: str = TASK):

@@ -1,6 +1,6 @@
 """Arm-swing induction study (Bloom et al. IV-A): a motor drives a passive arm through a cable.
 
-Modules: ``protocol`` (schema of protocols/armswing-induction.toml, trial names), ``dynamics``
+Modules: ``protocol`` (schema of pipeline/kinds/armswing/protocols/armswing-induction.toml, trial names), ``dynamics``
 (forward model of the bench), ``synth`` (synthetic bench generator), ``angles`` (IMU quaternion
 to swing angle), ``pendulum`` (filtered derivatives and
 the one-DOF pendulum torque), ``cycles`` (steady cycles from the motor angle), ``analysis`` (one

@@ -25,6 +25,7 @@ from pipeline.config.schema import (
     resolve_path,
 )
 from pipeline.config.schema import fail as _fail
+from pipeline.core.resources import package_folder
 
 KNOWN_CONDITIONS = ("inplane", "outofplane")
 _TASK_RE = re.compile(r"^swing-(?P<int>[0-9]+)p(?P<frac>[0-9]{2})hz$")
@@ -257,7 +258,7 @@ def check_rules(p: ArmswingProtocol, file: Path) -> None:
 
 
 #: The protocol files shipped with the kind (package data).
-PROTOCOLS_DIR = Path(__file__).resolve().parents[3] / "protocols"
+PROTOCOLS_DIR = package_folder("pipeline.kinds.armswing", "protocols")
 
 
 def build_protocol(file: Path, table: dict) -> ArmswingProtocol:

@@ -36,7 +36,7 @@ from pipeline.kinds.api import (
 )
 from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.preflight import reference_claims
-from pipeline.kinds.shoulder.protocol import Protocol, build_reference
+from pipeline.kinds.shoulder.protocol import COHORTS_DIR, Protocol, build_reference
 from pipeline.kinds.shoulder.statistics.replication import build_replication
 from pipeline.results import dictionary, tables
 
@@ -411,11 +411,11 @@ def summary(result) -> list[str]:
 
 
 def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, progress) -> None:
-    """A synthetic cohort with its ground truth (pipeline.synth, data/synthetic/*.toml)."""
+    """A synthetic cohort with its ground truth (pipeline.kinds.shoulder.synth, the specs in pipeline/kinds/shoulder/cohorts/)."""
     from pipeline.kinds.shoulder.synth.cohort import generate_study
     from pipeline.synth.spec import check_known_keys
 
-    check_known_keys(spec)
+    check_known_keys(spec, COHORTS_DIR / "paper-cohort.toml")
     generate_study(spec.path, n_subjects, seed, out, force=force, jobs=jobs, progress=progress)
 
 

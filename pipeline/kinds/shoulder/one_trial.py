@@ -18,9 +18,9 @@ import pandas as pd
 from pipeline.config.layout import TrialId, parse_trial_filename
 from pipeline.config.schema import ProtocolFile
 from pipeline.core.errors import UsageError
+from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.protocol import Protocol
-from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording
 from pipeline.results.tables import make_table
@@ -135,9 +135,7 @@ def analyse_trial(
     _check_payload(gh, SphereFit, "gh", "cor")
     if not isinstance(emg, bool):
         raise TypeError(f"emg must be True or False, not {type(emg).__name__}")
-    proto = (
-        protocol if isinstance(protocol, ProtocolFile) else load_protocol(protocol, refuse=_refuse)
-    )
+    proto = protocol if isinstance(protocol, ProtocolFile) else load_protocol(protocol)
     if not isinstance(proto, Protocol):
         raise _refuse(proto.path, proto.protocol.kind)
     _check_mvc(mvc, proto.devices.emg.muscles)

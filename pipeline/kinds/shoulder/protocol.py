@@ -1,6 +1,6 @@
 """The shoulder-compatibility protocol: its schema (frozen dataclasses) and cross-field rules.
 
-The dataclasses below are the schema of ``protocols/nesm-gamma.toml``; ``build_reference`` builds
+The dataclasses below are the schema of ``pipeline/kinds/shoulder/protocols/nesm-gamma.toml``; ``build_reference`` builds
 it from a parsed document with the generic machinery (``pipeline.config.schema``: unknown,
 missing, mistyped or out-of-range keys name ``file:key`` and the rule), then checks the
 cross-field rules (analysed repetitions <= repetitions, a band edge below Nyquist, ...).
@@ -26,6 +26,7 @@ from pipeline.config.schema import (
 )
 from pipeline.config.schema import fail as fail_at
 from pipeline.core.errors import ProtocolError
+from pipeline.core.resources import package_folder
 from pipeline.stages.emg_mvc import ContractionSettings
 from pipeline.stages.emg_qc import EmgQcSettings
 from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_settings
@@ -33,7 +34,9 @@ from pipeline.stages.emg_settings import EmgSettings, EmgSettingsError, check_se
 #: The kind this schema belongs to (``[protocol] kind``).
 KIND_NAME = "shoulder-compatibility"
 #: The protocol files shipped with the kind (package data).
-PROTOCOLS_DIR = Path(__file__).resolve().parents[3] / "protocols"
+PROTOCOLS_DIR = package_folder("pipeline.kinds.shoulder", "protocols")
+#: The cohort specs of the synthetic generator shipped with the kind (package data).
+COHORTS_DIR = package_folder("pipeline.kinds.shoulder", "cohorts")
 
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
@@ -582,20 +585,18 @@ def _check_homogeneous(file: Path, key: str, t: tuple[tuple[float, ...], ...]) -
         fail_at(file, key, "rotation block must be right-handed (det = +1), got a reflection")
 
 
-def load(name_or_path: str | Path, base: Path | None = None, *, refuse=None) -> Protocol:
+def load(name_or_path: str | Path, base: Path | None = None) -> Protocol:
     """A shoulder-compatibility protocol by name (shipped in ``PROTOCOLS_DIR``) or path, read
     with this kind's schema (``pipeline.kinds.load_protocol`` reads any kind's).
 
-    A file whose ``[protocol] kind`` names another kind raises ``refuse(path, kind)`` (default:
-    a ``ProtocolError`` naming both kinds) instead of this schema's errors about its keys.
+    A file whose ``[protocol] kind`` names another kind raises a ``ProtocolError`` naming both
+    kinds instead of this schema's errors about its keys.
     """
 
     def build_own(path: Path, table: dict) -> Protocol:
         info = table.get("protocol")
         kind = info.get("kind") if isinstance(info, dict) else None
         if isinstance(kind, str) and kind != KIND_NAME:
-            if refuse is not None:
-                raise refuse(path.resolve(), kind)
             fail_at(path, "protocol.kind", f"{kind!r} is not this study kind ({KIND_NAME!r})")
         return build_reference(path, table)
 

@@ -25,11 +25,11 @@ from pipeline.acquisition.playback import (
 )
 from pipeline.config.layout import TrialId
 from pipeline.core.errors import UsageError
-from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.shoulder.protocol import COHORTS_DIR, Protocol
 from pipeline.recording.writer import DEFAULT_BLOCK_S
 
 #: Cohort spec the simulation uses unless told otherwise.
-DEFAULT_COHORT = Path(__file__).resolve().parents[3] / "data" / "synthetic" / "paper-cohort.toml"
+DEFAULT_COHORT = COHORTS_DIR / "paper-cohort.toml"
 _SUBJECT_RE = re.compile(r"^sub-(\d+)$")
 #: Device of each topic prefix.
 DEVICE_OF_PREFIX = {"/robot/": "robot", "/aurora/": "aurora", "/emg/": "emg"}

@@ -26,7 +26,7 @@ import roboticstoolbox as rtb
 from roboticstoolbox import ET
 
 HERE = Path(__file__).resolve().parent
-DEVICES = HERE.parents[2] / "protocols" / "devices"
+DEVICES = HERE.parents[2] / "pipeline" / "robot" / "devices"  # and beside the kinds' protocols
 MODELS = ("nesm-gamma", "armswing-mdpl", "float-eulerian", "spherical-float", "standard-dh-test")
 N_CONFIGS = 25
 SEED = 20240909

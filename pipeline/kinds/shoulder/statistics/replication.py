@@ -1,6 +1,6 @@
 """Paper replication: the reference study's reported comparisons beside the pipeline's.
 
-The reported results live in a reference TOML (``protocols/reference/nesm-gamma-2023.toml``, its
+The reported results live in a reference TOML (``pipeline/kinds/shoulder/protocols/reference/nesm-gamma-2023.toml``, its
 header documents the keys), one ``[[comparison]]`` per claim of Pan et al. 2023. :func:`load_reference`
 reads and checks it; :func:`build_replication` returns the rows of ``replication.csv``:
 

@@ -8,7 +8,7 @@ from pipeline.stats.vocabulary import Vocabulary
 
 #: kinematics.csv metrics in table order (docs/results-tables.md).
 METRIC_ORDER = ("limb_angle_rmse", "gh_rmse", "trunk_rmse", "limb_angle_rom")
-#: The reference study's muscles (Pan et al. 2023, III-C-1), the order of protocols/nesm-gamma.toml.
+#: The reference study's muscles (Pan et al. 2023, III-C-1), the order of pipeline/kinds/shoulder/protocols/nesm-gamma.toml.
 PAPER_MUSCLES = ("TD", "MD", "AD", "PD", "PM")
 
 #: The reference protocol's vocabulary: the default of the comparisons when no protocol is given.
