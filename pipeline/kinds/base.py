@@ -100,6 +100,8 @@ class StudyKind:
     - ``summary(result) -> [line]``: the kind's lines of the run summary.
     - ``generate(spec, n_subjects, seed, out, *, force, jobs, progress)``: optional synthetic
       study generator (``exocompat synth``), ``None`` when the kind has none.
+    - ``wide_tables``: {wide table: (long table, measure columns, value column, unit)} of the
+      JASP/SPSS copies written beside the tables (``pipeline.results.wide``).
     - ``streamed_tables``: {table: {column: Table Schema type}} of the tables written subject
       by subject as each is done (``pipeline.runner.stream``), never held whole; their rows
       must sort by subject first in ``make_table``.
@@ -122,3 +124,4 @@ class StudyKind:
     generate: Callable[..., Any] | None = None
     start_report: Callable[..., Any] | None = None
     streamed_tables: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
+    wide_tables: Mapping[str, tuple] = field(default_factory=dict)

@@ -9,15 +9,9 @@ condition joined by ``_``, every other character replaced by ``_`` (``abd-fronta
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import pandas as pd
-
-#: wide table -> (long table, measure columns, value column, unit: None = the long unit column).
-WIDE_TABLES = {
-    "wide_kinematics.csv": ("kinematics.csv", ("task", "metric", "axis"), "value", None),
-    "wide_emg_peaks.csv": ("emg_peaks.csv", ("task", "muscle"), "peak_pct_mvc", "% MVC"),
-}
 
 
 def variable_name(parts: Sequence[str]) -> str:
@@ -53,10 +47,17 @@ def wide_table(
     return out, {"subject": ""} | {c: units[c] for c in names.values()}
 
 
-def wide_tables(tables: dict[str, pd.DataFrame]) -> dict[str, tuple[pd.DataFrame, dict]]:
-    """Every wide table whose long table is in ``tables``: name -> (table, column -> unit)."""
+#: wide table -> (long table, measure columns, value column, unit: None = the long unit column).
+WideSpecs = Mapping[str, tuple[str, tuple[str, ...], str, str | None]]
+
+
+def wide_tables(
+    tables: dict[str, pd.DataFrame], specs: WideSpecs
+) -> dict[str, tuple[pd.DataFrame, dict]]:
+    """Every wide table of ``specs`` (a kind's) whose long table is in ``tables``: name ->
+    (table, column -> unit)."""
     return {
         name: wide_table(tables[src], measure, value, unit)
-        for name, (src, measure, value, unit) in WIDE_TABLES.items()
+        for name, (src, measure, value, unit) in specs.items()
         if src in tables
     }

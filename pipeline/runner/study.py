@@ -148,7 +148,7 @@ def run_study(
             tables = cohort_step(
                 kind, tables, hashes, protocol, study, cache_root, progress, started, executor
             )
-        wide = wide_tables(tables)
+        wide = wide_tables(tables, kind.wide_tables)
         tables.update({name: table for name, (table, _) in wide.items()})
         units = {n: u for n, (_, u) in wide.items()}
         write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))

@@ -53,6 +53,12 @@ SUBJECT_TABLES = (
     "cor_tracking.csv",
     "qc.csv",
 )
+#: The JASP/SPSS wide copies: wide table -> (long table, measure columns, value column, unit:
+#: None = the long table's unit column).
+WIDE_TABLES = {
+    "wide_kinematics.csv": ("kinematics.csv", ("task", "metric", "axis"), "value", None),
+    "wide_emg_peaks.csv": ("emg_peaks.csv", ("task", "muscle"), "peak_pct_mvc", "% MVC"),
+}
 #: The per-cycle tables, about 0.7 MB of CSV per subject: written subject by subject.
 STREAMED_TABLES = ("trajectories.csv", "emg_profiles.csv")
 COHORT_TABLES = (
@@ -435,6 +441,7 @@ KIND = StudyKind(
         t: {c: f.type for c, f in dictionary.fields(t).items()} for t in STREAMED_TABLES
     },
     make_table=tables.make_table,
+    wide_tables=WIDE_TABLES,
     cohort=cohort,
     cohort_tables=COHORT_TABLES,
     report=report,
