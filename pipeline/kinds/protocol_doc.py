@@ -18,6 +18,8 @@ from typing import Any
 from pipeline.core.atomic import write_text
 from pipeline.kinds import load_protocol
 
+_PACKAGE_ROOT = Path(__file__).resolve().parents[2]  # the folder holding pipeline/
+
 #: (title, shipped protocol) of each kind documented, in page order.
 KINDS = (
     ("Reference study (Pan et al., IEEE TNSRE 2023)", "nesm-gamma"),
@@ -30,7 +32,7 @@ Every key of a protocol file, generated from the schema (`python -m pipeline.kin
 do not edit by hand). Every key is required unless its table is marked optional; an unknown key,
 a wrong type or a value out of range is reported as `file:key: rule`, and cross-field rules
 (windows, band edges below Nyquist, names that must be among the devices') are checked after the
-structure. The value column is that of the protocol file shipped in `protocols/`; the method each
+structure. The value column is that of the protocol file shipped with its kind; the method each
 key belongs to is described in [method.md](method.md) and [armswing.md](armswing.md).
 """
 
@@ -150,7 +152,10 @@ def page() -> str:
     out = [HEADER]
     for title, name in KINDS:
         proto = load_protocol(name)
-        out += [f"## {title}: `protocols/{name}.toml`", ""]
+        shipped = proto.path.relative_to(
+            _PACKAGE_ROOT
+        ).as_posix()  # the same in a checkout and a wheel
+        out += [f"## {title}: `{shipped}`", ""]
         out += _sections(type(proto), [proto], "", "Keys outside any table.", False)
     return "\n".join(out).rstrip("\n") + "\n"
 
