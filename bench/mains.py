@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.protocol import load_protocol
+from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 

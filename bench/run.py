@@ -45,13 +45,13 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-COHORT = REPO / "data/synthetic/paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 WORK = Path(os.environ.get("EXOCOMPAT_BENCH_DIR", "/tmp/exocompat-bench"))
 REPEATS = 3
 
 
 def cohort(n: int) -> Path:
-    from pipeline.synth.cohort import generate_study
+    from pipeline.kinds.shoulder.synth.cohort import generate_study
 
     study = WORK / f"paper-{n}"
     if not (study / "study.toml").is_file():
@@ -106,7 +106,7 @@ def cli_run(study: Path, out: Path, *extra: str) -> tuple[float, float]:
 def figures() -> None:
     """The issue-4/7 figures of this tree alone."""
     from pipeline.recording.reader import load_recording
-    from pipeline.study import run_study
+    from pipeline.runner.study import run_study
 
     WORK.mkdir(parents=True, exist_ok=True)
     s8 = cohort(8)
@@ -170,7 +170,7 @@ def snapshot(dest: Path) -> Path:
     package, the protocols, the cohort specs), so that editing the tree during a long
     benchmark cannot mix two versions into one figure."""
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for top in ("pipeline", "protocols", "data/synthetic"):
+    for top in ("pipeline",):  # protocols and cohort specs are package data inside it
         shutil.copytree(REPO / top, dest / top, ignore=skip, dirs_exist_ok=True)
     return dest
 

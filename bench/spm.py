@@ -1,14 +1,14 @@
 """Benchmark of the waveform statistics (pipeline.stats.spm): window recovery, false positives,
 cost.
 
-1. Window recovery: over 20 seeds of data/synthetic/spm-cohort.toml (8 subjects), the SPM step on
-   the generator's noise-free per-subject mean cycles (pipeline.synth.curves) of the curves that
+1. Window recovery: over 20 seeds of pipeline/kinds/shoulder/cohorts/spm-cohort.toml (8 subjects), the SPM step on
+   the generator's noise-free per-subject mean cycles (pipeline.kinds.shoulder.synth.curves) of the curves that
    carry a window; intersection over union of the recovered clusters with the true windows
    (ground_truth/spm_windows.csv's definition) and the errors of their edges (% of the cycle).
 2. Measurement path: seed 1 of the SPM cohort generated and run through `exocompat run`; the
    same figures on the pipeline's own spm_clusters.csv, and the cost of the SPM step against the
    rest of the run.
-3. Family-wise false-positive rate on data/synthetic/spm-null.toml (no condition effect), with
+3. Family-wise false-positive rate on pipeline/kinds/shoulder/cohorts/spm-null.toml (no condition effect), with
    exact binomial 95 % intervals. A family is the three paired comparisons of a curve (each at
    the corrected alpha) or, for a muscle, the omnibus SPM{F} at alpha and its three post hoc
    tests; it is a false positive when any of its tests has a cluster. Printed per test, per
@@ -16,7 +16,7 @@ cost.
    combination, their sum) and pooled.
    - Through `exocompat run` (measurement chain included), every family, over
      --null-pipeline-seeds seeds (about a minute and a half each here).
-   - Over --null-seeds seeds, the noise-free curves (pipeline.synth.curves) of NULL_FAMILIES.
+   - Over --null-seeds seeds, the noise-free curves (pipeline.kinds.shoulder.synth.curves) of NULL_FAMILIES.
      Calibration of each test alone at uncorrected alpha on the same curves: the parametric
      (RFT) test, its permutation counterpart, and how often |t| exceeds the one-point (0-D)
      critical t anywhere; the RFT smoothness (FWHM) and the share of the paired differences'
@@ -41,10 +41,14 @@ from scipy.stats import binomtest
 from scipy.stats import t as t_dist
 from spm1d import rft1d, stats
 
-from pipeline import analysis
-from pipeline.protocol import load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.curves import truth_curves
+from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows
+from pipeline.runner.study import run_study
 from pipeline.stats.spm import (
-    CONDITIONS,
     OMNIBUS,
     PAIRS,
     SpmSettings,
@@ -54,15 +58,11 @@ from pipeline.stats.spm import (
     paired_t,
     spm_tables,
 )
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
-from pipeline.synth.curves import truth_curves
 from pipeline.synth.spec import load_cohort_spec
-from pipeline.synth.windows import load_windows, truth_rows
 
 REPO = Path(__file__).resolve().parents[1]
-SPM_COHORT = REPO / "data/synthetic/spm-cohort.toml"
-NULL_COHORT = REPO / "data/synthetic/spm-null.toml"
+SPM_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"
+NULL_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/spm-null.toml"
 SUBJECTS = 8
 #: Families of the false-positive run (task, quantity, axis, muscle): two kinematic curves
 #: (three comparisons each) and one EMG muscle (omnibus + three post hoc), of one task; each
@@ -153,7 +153,7 @@ def bench_recovery(n_seeds: int, s: SpmSettings) -> None:
         t0 = time.perf_counter()
         traj, emg = truth_curves(SPM_COHORT, SUBJECTS, seed, tasks=tasks)
         t1 = time.perf_counter()
-        clusters, _, _ = spm_tables(*_subset(traj, emg, families), s)
+        clusters, _, _ = spm_tables(*_subset(traj, emg, families), s, vocabulary=PAPER)
         t_spm += time.perf_counter() - t1
         t_curves += t1 - t0
         rows += recovery(clusters, windows)
@@ -307,7 +307,7 @@ def calibration(y: np.ndarray, kinematic: bool, alpha: float, s: SpmSettings) ->
     if not kinematic:
         out[OMNIBUS] = bool(anova1rm(y, alpha, parametric=True, s=s).clusters)
     for first, second in PAIRS:
-        i, j = CONDITIONS.index(first), CONDITIONS.index(second)
+        i, j = PAPER.condition.index(first), PAPER.condition.index(second)
         res = paired_t(y[:, i], y[:, j], alpha, parametric=True, s=s, skip=skip)
         perm = paired_t(y[:, i], y[:, j], alpha, parametric=False, s=s, skip=skip)
         d = (y[:, j] - y[:, i])[:, skip:]
@@ -344,7 +344,7 @@ def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
     for seed in range(1, n_seeds + 1):
         traj, emg = truth_curves(NULL_COHORT, SUBJECTS, seed, tasks=tasks)
         traj, emg = _subset(traj, emg, NULL_FAMILIES)
-        pipe.append(_hits(spm_tables(traj, emg, s)[0]))
+        pipe.append(_hits(spm_tables(traj, emg, s, vocabulary=PAPER)[0]))
         row = {}
         for task, quantity, axis, muscle in NULL_FAMILIES:
             kin = quantity != "emg"
@@ -353,7 +353,7 @@ def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
                 if kin
                 else emg[(emg.task == task) & (emg.muscle == muscle)]
             )
-            y = _curves(g, "mean" if kin else "mean_pct_mvc", CONDITIONS)[0]
+            y = _curves(g, "mean" if kin else "mean_pct_mvc", PAPER.condition)[0]
             for k, v in calibration(y, kin, s.alpha, s).items():
                 row[(task, quantity, axis, muscle, k)] = v
         calib.append(row)

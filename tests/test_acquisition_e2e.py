@@ -13,13 +13,13 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.layout import expected_trials
-from pipeline.protocol import load_protocol
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.kinds.trials import expected_trials
+from pipeline.runner.study import run_study
 
 REPO = Path(__file__).resolve().parents[1]
-COHORT = REPO / "data/synthetic/paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 SEED = 5
 #: Playback speed of the sim devices. The recorder's queue holds minutes of real-time blocks, so
 #: at 100x a writer starved of CPU for about a second (a loaded 2-core CI machine) drops blocks

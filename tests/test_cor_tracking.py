@@ -12,21 +12,26 @@ import pandas as pd
 import pytest
 from scipy.stats import ttest_rel
 
-from pipeline.errors import ProtocolError, StageError
-from pipeline.protocol import load_protocol
-from pipeline.report.cor_tracking import cor_tracking_figure, cor_tracking_view, methods_paragraph
-from pipeline.report.results import described
+from pipeline.core.errors import ProtocolError, StageError
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.report.cor_tracking import (
+    cor_tracking_figure,
+    cor_tracking_view,
+    methods_paragraph,
+)
+from pipeline.kinds.shoulder.report.results import described
+from pipeline.kinds.shoulder.statistics.cor_tracking import compare_cor_tracking
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER as PAPER_WORDS
+from pipeline.kinds.shoulder.synth import trials
+from pipeline.kinds.shoulder.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
+from pipeline.kinds.shoulder.synth.subject import draw_subject
 from pipeline.stages.cor_tracking import cor_on_samples, encoder_long_gaps, noise_variance, track
 from pipeline.stages.xcorr import cross_correlation
-from pipeline.stats.cor_tracking import compare_cor_tracking
 from pipeline.stats.descriptives import group_descriptives
-from pipeline.synth import trials
-from pipeline.synth.cor_tracking import chain_cor, draw_tracking, first_order, play
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
-from pipeline.synth.subject import draw_subject
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "data/synthetic/paper-cohort.toml"
+PAPER = ROOT / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 RATE = 40.0
 PERIOD = 5.0
 AMP = np.array([0.008, 0.004, 0.030])  # m, GH swing per axis
@@ -238,7 +243,7 @@ def test_tracking_model_draws_and_the_streams_it_leaves_alone():
 
 
 def _variant(tmp_path, old: str, new: str):
-    text = (ROOT / "protocols/nesm-gamma.toml").read_text()
+    text = (ROOT / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     assert old in text
     f = tmp_path / "variant.toml"
     f.write_text(text.replace(old, new, 1))
@@ -312,7 +317,7 @@ def test_stats_follow_the_paired_rule_and_skip_the_lag():
     assert row["median_locked"] == pytest.approx(np.median(w["locked"]))
     conditions = ("baseline", "unlocked", "locked")
     none = pd.DataFrame(columns=["subject", "task", "condition"])
-    desc = described(group_descriptives(none, none, table), "cor_tracking")
+    desc = described(group_descriptives(none, none, table, vocabulary=PAPER_WORDS), "cor_tracking")
     view = cor_tracking_view(desc, stats, ("abd-frontal",), conditions, 0.05)
     assert view.columns[1] == "quantity" and "unlocked median [IQR]" in view.columns
     assert "baseline median [IQR]" not in view.columns

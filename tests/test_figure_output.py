@@ -11,10 +11,11 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-from pipeline.protocol import load_protocol
-from pipeline.report import builder, figure_registry
-from pipeline.report.build import _figures, build_report
-from pipeline.report.figure_output import (
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.report import build as report_build
+from pipeline.kinds.shoulder.report.build import _figures, build_report
+from pipeline.reporting import builder, figure_registry
+from pipeline.reporting.figure_output import (
     NO_LIGATURES,
     FigurePool,
     RenderedFigure,
@@ -24,8 +25,8 @@ from pipeline.report.figure_output import (
     render_all,
     write_figure_files,
 )
-from pipeline.report.figure_registry import FigureContext, ReportFigure
-from pipeline.report.table_layout import PAGE_WIDTH_PT, column_widths, split_table
+from pipeline.reporting.figure_registry import FigureContext, ReportFigure
+from pipeline.reporting.table_layout import PAGE_WIDTH_PT, column_widths, split_table
 
 LABEL = "zqxcustomlabel"
 
@@ -51,7 +52,7 @@ def custom_source(context: FigureContext) -> list[ReportFigure]:
 def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch):
     from pypdf import PdfReader
 
-    monkeypatch.setattr(figure_registry, "FIGURE_SOURCES", (f"{__name__}:custom_source",))
+    monkeypatch.setattr(report_build, "FIGURE_SOURCES", (f"{__name__}:custom_source",))
     paths = build_report(
         {}, load_protocol("nesm-gamma"), study_name="s", subjects=["a", "b"], out_dir=tmp_path,
         provenance={},
@@ -70,14 +71,10 @@ def test_a_registered_source_gets_files_svg_and_vector_pdf(tmp_path, monkeypatch
     assert all(not p.images for p in reader.pages)
 
 
-def test_unique_figure_ids(monkeypatch):
-    monkeypatch.setattr(
-        figure_registry,
-        "FIGURE_SOURCES",
-        (f"{__name__}:custom_source", f"{__name__}:custom_source"),
-    )
+def test_unique_figure_ids():
+    twice = (f"{__name__}:custom_source", f"{__name__}:custom_source")
     with pytest.raises(ValueError, match="not unique"):
-        figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""))
+        figure_registry.report_figures(FigureContext({}, None, ("a",), None, ""), twice)
 
 
 @pytest.mark.slow
@@ -188,7 +185,7 @@ class _RecordingPool:
 def test_representative_figures_wait_for_the_subject_scores(paper_run):
     """Before the cohort step has scored the subjects, the representative subject is
     provisional: its figures (Figs. 8 and 10a) are not started, the others are."""
-    from pipeline.report.build import start_figures
+    from pipeline.kinds.shoulder.report.build import start_figures
 
     _, result = paper_run
     protocol, subjects = result.protocol, list(result.study.subjects)
@@ -251,7 +248,7 @@ def test_figure_text_has_no_ligatures_and_one_font_subset_per_font():
 def test_figure_workers_run_at_lower_priority():
     import os
 
-    from pipeline.report.figure_output import FIGURE_NICE, _figure_workers
+    from pipeline.reporting.figure_output import FIGURE_NICE, _figure_workers
 
     with _figure_workers(1) as pool:
         assert pool.submit(os.nice, 0).result() == min(19, os.nice(0) + FIGURE_NICE)
@@ -263,8 +260,8 @@ def test_fixed_title_position_draws_what_automatic_placement_draws():
     bytes as with matplotlib's automatic placement."""
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, _save
-    from pipeline.report.figures import _grid
+    from pipeline.kinds.shoulder.report.figures import _grid
+    from pipeline.reporting.figure_output import _RC, _save
 
     def svg(rc):
         with matplotlib.rc_context(rc):
@@ -285,7 +282,7 @@ def _busy_figure() -> Figure:
     and an image and a rasterised line, which no report figure has yet."""
     import numpy as np
 
-    from pipeline.report.figures import _grid
+    from pipeline.kinds.shoulder.report.figures import _grid
 
     fig, axes = _grid(2, 2, title=True)
     x = np.linspace(0.0, 100.0, 51)
@@ -323,7 +320,7 @@ def test_one_draw_gives_the_pdf_bytes_and_the_svg_of_separate_saves(monkeypatch)
 
     import matplotlib
 
-    from pipeline.report.figure_output import _RC, _save, save_svg_and_pdf
+    from pipeline.reporting.figure_output import _RC, _save, save_svg_and_pdf
 
     with matplotlib.rc_context(_RC):
         fig = _busy_figure()

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.config.layout import TrialId
 from pipeline.importers.common import SourceError, maps_by_format
 from pipeline.importers.xdf import read_xdf
-from pipeline.layout import TrialId, required_topics
-from pipeline.protocol import load_protocol
+from pipeline.kinds import load_protocol
+from pipeline.kinds.trials import required_topics
 from pipeline.recording.reader import load_recording
 from pipeline.recording.writer import RecordingWriter
 from tests.conftest import REPO
@@ -178,11 +179,11 @@ def test_dejittered_and_measured_rates_are_recorded(tmp_path):
 
 def _one_clock_protocol(root: Path) -> Path:
     """nesm-gamma with every sync link common-clock (one LSL clock)."""
-    text = (REPO / "protocols" / "nesm-gamma.toml").read_text()
+    text = (REPO / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     text = text.replace('method = "trigger"', 'method = "common-clock"')
     text = text.replace('method = "abrupt-movement"', 'method = "common-clock"')
     text = text.replace('"reference/', f'"{REPO}/protocols/reference/')
-    text = text.replace('"devices/', f'"{REPO}/protocols/devices/')
+    text = text.replace('"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/')
     path = root / "protocol.toml"
     path.write_text(text)
     return path

@@ -26,88 +26,53 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "pipeline"
 
 #: module prefix -> layer, lowest first; a module may import from its own layer and below.
-#: Where today's modules will go in the package-per-kind tree is noted; a mixed module sits at
-#: the lowest layer its content and imports allow, and its upward imports are in ALLOWED.
 LAYERS: dict[str, int] = {
-    # 1 core: no knowledge of protocols, recordings or kinds
+    # 1 core: errors, atomic writes, progress, rotations, clock mapping, labels, TOML, units
     "pipeline._version": 1,
-    "pipeline.errors": 1,
-    "pipeline.atomic": 1,
-    "pipeline.progress": 1,
-    "pipeline.rotations": 1,
-    "pipeline.clock": 1,  # the clock-mapping formula of sync.csv
-    "pipeline.html_table": 1,  # escaped HTML tables of the Jupyter reprs
-    "pipeline.labels": 1,  # the trial-name characters
-    "pipeline.toml_write": 1,
-    "pipeline.units": 1,  # unit names and their scale to SI, no imports
-    # 2 config: the protocol-schema machinery (field metadata)
-    "pipeline.protocol_keys": 2,
-    # 3 recordings and the robot model (today's kinematics/: the device models)
+    "pipeline.core": 1,
+    # 2 config: the protocol-schema machinery, the study folder's layout
+    "pipeline.config": 2,
+    # 3 recordings and the robot (device) models
     "pipeline.recording": 3,
-    "pipeline.kinematics": 3,
-    # 4 stages, statistics, the table contract, reporting, synth, acquisition
+    "pipeline.robot": 3,
+    # 4 stages, statistics library, results-table contract, reporting toolkit, synth toolkit,
+    # acquisition
     "pipeline.stages": 4,
-    "pipeline.cycles": 4,  # a public view of the segmentation stage's output
     "pipeline.stats": 4,
-    "pipeline.tables": 4,
-    "pipeline.dictionary": 4,  # the units and meanings of the table contract's columns
-    "pipeline.parquet": 4,  # the tables' Parquet form, with the dictionary's units
-    "pipeline.wide": 4,  # the tables' wide form
-    "pipeline.report": 4,
-    "pipeline.kinematics.report": 4,  # the device report, built on the reporting toolkit
-    "pipeline.notebook": 4,  # HTML views of study runs
+    "pipeline.results": 4,
+    "pipeline.reporting": 4,
+    "pipeline.robot.report": 4,  # the device report, built on the reporting toolkit
     "pipeline.synth": 4,
     "pipeline.acquisition": 4,
-    # Today's Protocol is the shoulder schema, made of the stages' own settings dataclasses
-    # (emg_settings, emg_qc, emg_mvc, stats.spm), so it cannot sit below the stages; its
-    # generic machinery is protocol_keys (2). Its load_protocol goes to the registry (8).
-    "pipeline.protocol": 4,
-    # Trial file names; today it takes the protocol's trials from the kind registry, and moves
-    # to core once discover_trials takes the expected trials as an argument.
-    "pipeline.layout": 4,
     # 5 runner framework: plan, trial guard, executors, parts, store (+codec), manifest
     "pipeline.runner": 5,
-    "pipeline.cache": 5,  # the runner's result store
-    "pipeline.codec": 5,  # the store's encoding
-    "pipeline.manifest": 5,
-    "pipeline.provenance": 5,
     # 6 what a kind author imports
     "pipeline.kinds.base": 6,
-    # 7 the kinds (today's top-level shoulder glue with them)
+    "pipeline.kinds.api": 6,
+    # 7 the kinds; they never import one another (test_kinds_do_not_import_each_other)
     "pipeline.kinds.shoulder": 7,
-    "pipeline.analysis": 7,  # the shoulder's trial analyses
-    "pipeline.preflight": 7,  # the shoulder's reference-result files
     "pipeline.kinds.armswing": 7,
-    "pipeline.armswing": 7,
-    # 8 the registry (+ load_protocol later), importers, exporters (they read trial analyses)
+    # the facade's analyse_trial: it loads any kind's protocol (the registry) to refuse it
+    "pipeline.kinds.shoulder.one_trial": 10,
+    # 8 the registry with load_protocol, the importers and exporters, the protocol reference
     "pipeline.kinds": 8,
     "pipeline.importers": 8,
-    "pipeline.view": 8,  # the Foxglove view: reads trial analyses, like export
     "pipeline.export": 8,
+    "pipeline.export.staging": 4,  # the export folder and result types, for the kinds' exports
     # 9 run_study: any kind through the registry
     "pipeline.runner.study": 9,
-    # 10 facade, CLI, commands, tools
+    # 10 facade, CLI, commands
     "pipeline": 10,
-    "pipeline.api": 10,
-    "pipeline.study": 10,
     "pipeline.cli": 10,
     "pipeline.commands": 10,
-    "pipeline.protocol_doc": 10,  # python -m pipeline.protocol_doc writes docs/protocol.md
 }
 
-#: Today's violations: (importer, imported, why it is still there). Only ever remove entries.
-ALLOWED: list[tuple[str, str, str]] = [
-    (
-        "pipeline.protocol",
-        "pipeline.kinds",
-        "load_protocol asks the registry for the kind's schema; moves to the registry",
-    ),
-    (
-        "pipeline.layout",
-        "pipeline.kinds",
-        "expected_trials/required_topics ask the registry; callers should pass the kind's trials",
-    ),
-]
+#: Upward imports and imports that close a cycle, each with the reason it is still there. Empty
+#: since the package-per-kind layout (issue #29); test_allow_list_is_empty keeps it so.
+ALLOWED: list[tuple[str, str, str]] = []
+
+#: The kinds' packages: none imports another (a kind is one package, docs/developing.md).
+KIND_PACKAGES = ("pipeline.kinds.shoulder", "pipeline.kinds.armswing")
 
 
 # --------------------------------------------------------------------------------------------
@@ -303,6 +268,22 @@ def edges():
 def test_every_module_has_a_layer():
     missing = [m for m in module_names(ROOT, PACKAGE) if layer_of(m, LAYERS) is None]
     assert not missing, f"modules without a layer in LAYERS: {', '.join(missing)}"
+
+
+def test_allow_list_is_empty():
+    assert ALLOWED == [], "the layers hold without exceptions: fix the import, do not list it"
+
+
+def test_kinds_do_not_import_each_other(edges):
+    def kind_of(module: str) -> str | None:
+        return next((k for k in KIND_PACKAGES if module == k or module.startswith(k + ".")), None)
+
+    crossing = sorted(
+        (a, b) for a, b in edges if kind_of(a) and kind_of(b) and kind_of(a) != kind_of(b)
+    )
+    assert not crossing, "kinds importing another kind:\n" + "\n".join(
+        f"{_where(edges, a, b)}: {a} imports {b}" for a, b in crossing
+    )
 
 
 def test_allow_list_is_well_formed():

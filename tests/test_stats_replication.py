@@ -9,10 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.stats import emg, kinematic, replication
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.statistics import emg, kinematic, replication
 
-REFERENCE = Path(__file__).resolve().parents[1] / "protocols/reference/nesm-gamma-2023.toml"
+REFERENCE = (
+    Path(__file__).resolve().parents[1]
+    / "pipeline/kinds/shoulder/protocols/reference/nesm-gamma-2023.toml"
+)
 
 
 def test_reference_file_holds_the_papers_comparisons():

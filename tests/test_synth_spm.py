@@ -1,4 +1,4 @@
-"""The generator's SPM ground truth (pipeline.synth.windows, pipeline.synth.curves) and the SPM
+"""The generator's SPM ground truth (pipeline.kinds.shoulder.synth.windows, pipeline.kinds.shoulder.synth.curves) and the SPM
 step's recovery of it."""
 
 from __future__ import annotations
@@ -11,19 +11,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol import load_protocol
-from pipeline.synth.cohort import _write_windows
-from pipeline.synth.curves import truth_curves
+from pipeline.core.errors import ProtocolError
+from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.statistics.vocabulary import PAPER as PAPER_WORDS
+from pipeline.kinds.shoulder.synth.cohort import _write_windows
+from pipeline.kinds.shoulder.synth.curves import truth_curves
+from pipeline.kinds.shoulder.synth.windows import Window, cycle_phase_pct, load_windows
 from pipeline.synth.spec import load_cohort_spec
-from pipeline.synth.windows import Window, cycle_phase_pct, load_windows
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from spm import recovery, settings, true_windows  # noqa: E402
 
-SPM = REPO / "data/synthetic/spm-cohort.toml"
-PAPER = REPO / "data/synthetic/paper-cohort.toml"
+SPM = REPO / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"
+PAPER = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 PROTOCOL = load_protocol("nesm-gamma")
 
 
@@ -111,7 +112,7 @@ def test_spm_step_recovers_the_true_windows_from_truth_curves():
     traj, emg = truth_curves(SPM, 8, 1, tasks=["abd-frontal", "flex-sagittal"])
     traj = traj[(traj.quantity == "delta_gh") & (traj.axis == "z")]
     emg = emg[emg.muscle == "AD"]
-    clusters, _, _ = spm_tables(traj, emg, settings())
+    clusters, _, _ = spm_tables(traj, emg, settings(), vocabulary=PAPER_WORDS)
     for r in recovery(clusters, true_windows(SPM)):
         assert r["iou"] >= 0.7, r
         assert r["start_err"] <= 5 and r["end_err"] <= 5, r

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def one_subject(tmp_path_factory) -> Path:
     study = tmp_path_factory.mktemp("validate") / "study"
-    generate_study(REPO / "data/synthetic/paper-cohort.toml", 1, 3, study)
+    generate_study(REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml", 1, 3, study)
     return study
 
 
@@ -57,10 +57,12 @@ def test_unusable_study_is_exit_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_armswing_study_validates(tmp_path, capsys):
-    from pipeline.armswing.synth import generate_bench
+    from pipeline.kinds.armswing.synth import generate_bench
 
     study = tmp_path / "bench"
-    generate_bench(REPO / "data/synthetic/armswing-bench.toml", 1, 2, study, force=False)
+    generate_bench(
+        REPO / "pipeline/kinds/armswing/cohorts/armswing-bench.toml", 1, 2, study, force=False
+    )
     assert main(["validate", str(study)]) == 0
     next(study.glob("sub-01/*.mcap")).unlink()
     assert main(["validate", str(study)]) == 1

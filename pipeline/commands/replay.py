@@ -17,7 +17,7 @@ import os
 import sys
 import time
 
-from pipeline.errors import UsageError
+from pipeline.core.errors import UsageError
 
 HELP = "play a recorded trial back in real time or --speed N, printing per-stream progress"
 
@@ -35,7 +35,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pipeline.acquisition.device import import_driver
-    from pipeline.acquisition.replay import replay_devices
+    from pipeline.kinds.shoulder.replay import replay_devices
     from pipeline.recording.schema import file_descriptor_set
 
     if not (args.speed > 0 and math.isfinite(args.speed)):
@@ -63,7 +63,7 @@ def run(args) -> int:
             for b, raw in zip(ft.blocks[topic], ft.payloads[topic], strict=True)
         }
 
-        from pipeline.view.live import live_view
+        from pipeline.kinds.shoulder.view.live import live_view
 
         derived = live_view(
             ft,

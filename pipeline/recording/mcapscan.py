@@ -21,7 +21,7 @@ import numpy as np
 import zstandard
 from isal.isal_zlib import crc32  # zlib's CRC-32, computed ~4x faster (ISA-L)
 
-from pipeline.errors import RecordingError
+from pipeline.core.errors import RecordingError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6

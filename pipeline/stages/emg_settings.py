@@ -1,7 +1,7 @@
 """Settings of the EMG chain (protocol table ``[emg]``) and their checks against a stream's rate.
 
 The field names match the keys of the protocol's ``[emg]`` table; their values come only from the
-protocol file (``protocols/nesm-gamma.toml`` has the reference study's, Pan et al. IEEE TNSRE 2023
+protocol file (``pipeline/kinds/shoulder/protocols/nesm-gamma.toml`` has the reference study's, Pan et al. IEEE TNSRE 2023
 III-E-3). The protocol loader builds this dataclass; no field has a default in code.
 """
 
@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.errors import ProtocolError
-from pipeline.protocol_keys import about
+from pipeline.config.keys import about
+from pipeline.core.errors import ProtocolError
 
 
 class EmgSettingsError(ProtocolError, ValueError):

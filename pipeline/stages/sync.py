@@ -29,9 +29,9 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
-from pipeline import rotations as rot
-from pipeline.clock import to_reference_time_s
-from pipeline.errors import StageError
+from pipeline.core import rotations as rot
+from pipeline.core.clock import to_reference_time_s
+from pipeline.core.errors import StageError
 from pipeline.stages.xcorr import parabolic_vertex
 
 

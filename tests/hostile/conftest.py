@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
+from pipeline.kinds.shoulder.synth.cohort import generate_study
+from pipeline.runner.study import run_study
 
 from .matrix import World
 
 REPO = Path(__file__).resolve().parents[2]
-COHORT = REPO / "data" / "synthetic" / "paper-cohort.toml"
+COHORT = REPO / "pipeline/kinds/shoulder/cohorts/paper-cohort.toml"
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """Build FK / Jacobian reference vectors for every device model with roboticstoolbox-python.
 
-Independent of ``pipeline.kinematics``: it parses the TOML itself and builds an rtb ``Robot``
+Independent of ``pipeline.robot``: it parses the TOML itself and builds an rtb ``Robot``
 from elementary transforms (ETS). A joint that drives several rows (NESM-γ's θ3/2 + θ3/2)
 becomes one rtb joint per row; its Jacobian column is the scale-weighted sum of those columns.
 
@@ -26,7 +26,7 @@ import roboticstoolbox as rtb
 from roboticstoolbox import ET
 
 HERE = Path(__file__).resolve().parent
-DEVICES = HERE.parents[2] / "protocols" / "devices"
+DEVICES = HERE.parents[2] / "pipeline" / "robot" / "devices"  # and beside the kinds' protocols
 MODELS = ("nesm-gamma", "armswing-mdpl", "float-eulerian", "spherical-float", "standard-dh-test")
 N_CONFIGS = 25
 SEED = 20240909
