@@ -30,7 +30,8 @@ demo: install
 	$(EXO) run $(SWING_STUDY) --out $(SWING_OUT) --quiet
 
 # Test files are shared out over two processes (pytest-xdist; a file's tests stay in one process,
-# so its module fixtures are built once): 535 s instead of 858 s on this project's 2-core machine.
+# so its module fixtures are built once; the cohorts and runs that several files read are built
+# once per run, tests/conftest.py). 780 CPU-s in all (945 before the shared fixtures).
 test: install
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
@@ -40,7 +41,7 @@ test-fast: install
 
 # The report's headless-browser test: installs Debian's chromium (needs root), then runs it.
 test-browser: install
-	command -v chromium >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq chromium)
+	command -v chromium >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium)
 	$(PY) -m pytest -q -m browser
 
 lint: install

@@ -1,9 +1,23 @@
-"""Shared fixtures: paths to the repository, its protocols and the shared real-data folder."""
+"""Shared fixtures: paths to the repository, its protocols and the shared real-data folder, and
+the generated cohorts and study runs that several test files read.
+
+A generated cohort or a study run is built once per test run, also under pytest-xdist (where
+each worker is its own process): the first worker to ask builds it in a folder that every worker
+of the run sees, under a file lock; the others wait for it and read it (``shared``). Reading
+tests never write into such a folder; a test that changes files works on a copy. Each worker
+checks at its end that no file of a shared folder was changed, added or removed.
+"""
 
 from __future__ import annotations
 
+import fcntl
 import os
+import pickle
+import shutil
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,25 +35,135 @@ def real_data() -> Path:
     return REAL_DATA
 
 
+# -- built once per test run, shared by the xdist workers ---------------------------------------
+
+
+def _run_folder(tmp_path_factory) -> Path:
+    """This test run's folder common to its xdist workers: a worker's base temp is
+    ``pytest-N/popen-gwK``, so their parent; without xdist the session's own base temp."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def _listing(folder: Path) -> dict[str, tuple[int, int]]:
+    """``{relative path: (size in bytes, mtime in ns)}`` of every file below ``folder``."""
+    out = {}
+    for path in folder.rglob("*"):
+        st = path.lstat()
+        if not path.is_dir():
+            out[path.relative_to(folder).as_posix()] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+@contextmanager
+def shared(tmp_path_factory, name: str, build: Callable[[Path], Any]) -> Iterator[tuple[Path, Any]]:
+    """``(folder, value)``: ``value = build(folder)`` run once per test run; ``build`` creates
+    ``folder`` (``name`` is its path below the run's shared folder, e.g. ``"paper/study"``).
+
+    The worker that builds it pickles ``value`` beside the folder; the others load it. A build
+    that raised leaves no marker, so the next caller builds again (and fails the same way). On
+    exit, fails when a file of the folder was changed, added or removed since it was built.
+    """
+    root = _run_folder(tmp_path_factory) / "shared"
+    folder = root / name
+    stem = name.replace("/", "-")
+    marker = root / f"{stem}.pickle"
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with (root / f"{stem}.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+        if not marker.exists():
+            shutil.rmtree(folder, ignore_errors=True)  # what a failed build left
+            value = build(folder)
+            tmp = marker.with_suffix(".tmp")
+            tmp.write_bytes(pickle.dumps((value, _listing(folder))))
+            tmp.replace(marker)
+    value, listing = pickle.loads(marker.read_bytes())
+    yield folder, value
+    now = _listing(folder)
+    changed = sorted(k for k in listing.keys() | now.keys() if listing.get(k) != now.get(k))
+    if changed:
+        pytest.fail(f"a test wrote into the shared fixture {folder}: {', '.join(changed[:5])}")
+
+
 PAPER_COHORT = REPO / "data/synthetic/paper-cohort.toml"
 
 
+def _generated(spec: Path, n_subjects: int, seed: int) -> Callable[[Path], None]:
+    """A ``build`` for ``shared``: ``generate_study(spec, n_subjects, seed)`` into the folder."""
+
+    def build(folder: Path) -> None:
+        from pipeline.synth.cohort import generate_study
+
+        generate_study(spec, n_subjects, seed, folder, jobs=2)
+
+    return build
+
+
 @pytest.fixture(scope="session")
-def paper_study(tmp_path_factory) -> Path:
-    """The paper cohort's model with 3 subjects (seed 7), generated once per test session."""
-    from pipeline.synth.cohort import generate_study
-
-    study = tmp_path_factory.mktemp("paper") / "study"
-    generate_study(PAPER_COHORT, 3, 7, study, jobs=2)
-    return study
+def paper_study(tmp_path_factory) -> Iterator[Path]:
+    """The paper cohort's model with 3 subjects (seed 7), generated once per test run."""
+    with shared(tmp_path_factory, "paper/study", _generated(PAPER_COHORT, 3, 7)) as (study, _):
+        yield study
 
 
 @pytest.fixture(scope="session")
-def paper_run(paper_study):
+def paper_run(tmp_path_factory, paper_study) -> Iterator[tuple[Path, Any]]:
     """``(out_dir, RunResult)`` of ``run_study`` on ``paper_study`` with its report (HTML and
-    PDF) and ``formats=("csv", "parquet")``, run once per test session; tests that need only
-    tables reuse it. Read it, never write to it."""
+    PDF) and ``formats=("csv", "parquet")``, run once per test run; tests that need only
+    tables reuse it. Read it, never write to it (copy it first)."""
     from pipeline.study import run_study
 
-    out = paper_study.parent / "out"  # beside the study: tests find one from the other
-    return out, run_study(paper_study, out, jobs=2, formats=("csv", "parquet"))
+    def build(out: Path):
+        return run_study(paper_study, out, jobs=2, formats=("csv", "parquet"))
+
+    # beside the study: tests find one from the other
+    with shared(tmp_path_factory, "paper/out", build) as (out, result):
+        yield out, result
+
+
+@pytest.fixture(scope="session")
+def small_study(tmp_path_factory) -> Iterator[Path]:
+    """The paper cohort's model with 1 subject (seed 1), generated once per test run."""
+    with shared(tmp_path_factory, "small/study", _generated(PAPER_COHORT, 1, 1)) as (study, _):
+        yield study
+
+
+@pytest.fixture(scope="session")
+def small_run(tmp_path_factory, small_study) -> Iterator[tuple[Path, Any]]:
+    """``(out_dir, RunResult)`` of ``run_study`` on ``small_study``, tables only (no report),
+    run once per test run beside the study. Read it, never write to it (copy it first)."""
+    from pipeline.study import run_study
+
+    def build(out: Path):
+        return run_study(small_study, out, jobs=1, report=False)
+
+    with shared(tmp_path_factory, "small/out", build) as (out, result):
+        yield out, result
+
+
+FAULTS_COHORT = REPO / "data/synthetic/test-cohort.toml"
+
+
+@pytest.fixture(scope="session")
+def faults_study(tmp_path_factory) -> Iterator[Path]:
+    """The test cohort (one of each fault kind, all on sub-01) with 3 subjects (seed 1),
+    generated once per test run."""
+    with shared(tmp_path_factory, "faults/study", _generated(FAULTS_COHORT, 3, 1)) as (study, _):
+        yield study
+
+
+@pytest.fixture(scope="session")
+def faults_run(tmp_path_factory, faults_study) -> Iterator[tuple[Path, int]]:
+    """``(out_dir, exit code)`` of ``exocompat run`` on ``faults_study`` with its HTML report
+    (the PDF is not rendered: the report tests check it), run once per test run beside the
+    study. Read it, never write to it (copy it first)."""
+    from pipeline.cli import main
+
+    def build(out: Path) -> int:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr("pipeline.report.builder.print_pdf", lambda html: None)
+            mp.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
+            return main(["run", str(faults_study), "--out", str(out), "--jobs", "2", "--quiet"])
+
+    with shared(tmp_path_factory, "faults/out", build) as (out, code):
+        yield out, code

@@ -16,11 +16,10 @@ from pipeline.cli import main
 from pipeline.layout import expected_trials
 from pipeline.protocol import load_protocol
 from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
 COHORT = REPO / "data/synthetic/paper-cohort.toml"
-SEED = 5
+SEED = 1  # the seed of the session's 1-subject study (tests/conftest.py: small_study)
 #: Playback speed of the sim devices. The recorder's queue holds minutes of real-time blocks, so
 #: at 100x a writer starved of CPU for about a second (a loaded 2-core CI machine) drops blocks
 #: and `record` rightly exits 1; at 25x it takes about four seconds of starvation.
@@ -28,7 +27,7 @@ SPEED = "25"
 
 
 @pytest.mark.slow
-def test_recorded_sim_subject_equals_generated_subject(tmp_path):
+def test_recorded_sim_subject_equals_generated_subject(tmp_path, small_run):
     recorded = tmp_path / "recorded"
     protocol = load_protocol("nesm-gamma")
     for t in expected_trials(protocol, "sub-01"):
@@ -38,13 +37,11 @@ def test_recorded_sim_subject_equals_generated_subject(tmp_path):
         if t.condition:
             args += ["--condition", t.condition]
         assert main(args) == 0, t.label
-    generated = tmp_path / "generated"
-    generate_study(COHORT, 1, SEED, generated)
     a = run_study(recorded, tmp_path / "out-recorded", jobs=1, report=False)
-    b = run_study(generated, tmp_path / "out-generated", jobs=1, report=False)
+    generated_out, b = small_run  # generate_study(COHORT, 1, SEED) and its run, report=False
     assert a.n_errors == 0
     for name in ("sync.csv", "calibration.csv", "kinematics.csv", "emg_mvc.csv", "emg_peaks.csv"):
         assert (tmp_path / "out-recorded" / "tables" / name).read_bytes() == (
-            tmp_path / "out-generated" / "tables" / name
+            generated_out / "tables" / name
         ).read_bytes(), name
     assert len(a.tables["kinematics.csv"]) == len(b.tables["kinematics.csv"]) == 3 * 3 + 3 * 2 * 7

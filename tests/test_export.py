@@ -25,10 +25,8 @@ from pipeline.importers.bids import import_bids_dataset, import_trial
 from pipeline.layout import TrialId
 from pipeline.recording.reader import load_recording
 from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
-FAULTS = REPO / "data/synthetic/test-cohort.toml"
 VALIDATOR = shutil.which("bids-validator-deno") or str(
     Path(__file__).resolve().parents[1] / ".venv/bin/bids-validator-deno"
 )
@@ -37,10 +35,12 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study(tmp_path_factory, faults_study, faults_run):
+    """A folder of this module's outputs with ``study`` and ``out``: links to the session's
+    faulty 3-subject cohort and its run (tests/conftest.py), which the exports only read."""
     root = tmp_path_factory.mktemp("export")
-    generate_study(FAULTS, 3, 1, root / "study", jobs=2)
-    run_study(root / "study", root / "out", jobs=2, report=False)
+    (root / "study").symlink_to(faults_study, target_is_directory=True)
+    (root / "out").symlink_to(faults_run[0], target_is_directory=True)
     return root
 
 

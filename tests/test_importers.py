@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import csv
 import struct
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -419,37 +417,20 @@ def test_c3d_that_crashes_ezc3d_is_one_error_line(tmp_path, capsys):
 # -- round trips on a synthetic study ----------------------------------------------------------
 
 
-def _exo(*argv):
-    """One exocompat command in a fresh process (exit 0 or 1: `run` exits 1 on qc errors)."""
-    done = subprocess.run(
-        [sys.executable, "-m", "pipeline.cli", *argv], cwd=REPO, capture_output=True
-    )
-    assert done.returncode in (0, 1), done.stderr.decode()
-
-
 def _run(study: Path, out: Path) -> dict[str, pd.DataFrame]:
     """The study's tables (no report: the comparison needs only the tables)."""
     run_study(study, out, jobs=2, report=False, use_cache=False, progress=None)
+    return _tables(out)
+
+
+def _tables(out: Path) -> dict[str, pd.DataFrame]:
     return {name: pd.read_csv(out / "tables" / name) for name in (*COMPARED, "sync.csv", "qc.csv")}
 
 
 @pytest.fixture(scope="session")
-def original(tmp_path_factory):
-    """A 1-subject synthetic study and its tables."""
-    root = tmp_path_factory.mktemp("import-original")
-    study = root / "study"
-    _exo(
-        "synth",
-        "--cohort",
-        "data/synthetic/paper-cohort.toml",
-        "--subjects",
-        "1",
-        "--seed",
-        "1",
-        "--out",
-        str(study),
-    )
-    return study, _run(study, root / "out")
+def original(small_study, small_run):
+    """The session's 1-subject synthetic study (tests/conftest.py) and its tables."""
+    return small_study, _tables(small_run[0])
 
 
 def _batch(root: Path, study: Path, trials: list[dict]) -> Path:

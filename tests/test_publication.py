@@ -83,7 +83,7 @@ def test_a_csv_only_rerun_removes_stale_parquet(run, tmp_path):
     assert (out / "tables" / "qc.parquet").is_file()
     (out / "manifest.json").unlink()  # no run-level reuse: the tables are written again
     study = run.parent / "study"  # beside OUT in the session fixture
-    assert main(["run", str(study), "--out", str(out), "--quiet"]) == 0
+    assert main(["run", str(study), "--out", str(out), "--no-report", "--quiet"]) == 0
     assert not list((out / "tables").glob("*.parquet"))
 
 

@@ -5,6 +5,7 @@ Bounds are issue 4's and issue 5's accuracy targets.
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import sys
@@ -16,15 +17,11 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 from accuracy import compare  # noqa: E402
 from cor_tracking import compare as compare_cor_tracking  # noqa: E402
-
-FAULTS = REPO / "data/synthetic/test-cohort.toml"
-
 
 pytestmark = pytest.mark.slow
 
@@ -42,13 +39,6 @@ def no_pdf(monkeypatch):
     report test checks it on the shared run)."""
     monkeypatch.setattr("pipeline.report.builder.print_pdf", lambda html: None)
     monkeypatch.setattr("pipeline.report.builder.finish_pdf", lambda layout, figures: b"%PDF-")
-
-
-@pytest.fixture(scope="module")
-def faulty(tmp_path_factory):
-    root = tmp_path_factory.mktemp("faults")
-    generate_study(FAULTS, 2, 1, root / "study", jobs=2)
-    return root
 
 
 def test_sync_against_truth(paper):
@@ -158,9 +148,8 @@ def test_cache_hit_and_partial_recompute(paper, tmp_path):
     assert "metadata-mismatch" in set(qc["code"])
 
 
-def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys, no_pdf):
-    out = faulty / "out"
-    code = main(["run", str(faulty / "study"), "--out", str(out), "--jobs", "2", "--quiet"])
+def test_faults_each_give_their_qc_row_and_the_rest_completes(faults_run):
+    out, code = faults_run  # `exocompat run` on the session's faulty cohort (tests/conftest.py)
     assert code == 1  # some trials or cycles were excluded
     qc = pd.read_csv(out / "tables" / "qc.csv", keep_default_na=False)
     codes = set(qc["code"])
@@ -183,9 +172,10 @@ def test_faults_each_give_their_qc_row_and_the_rest_completes(faulty, capsys, no
         & (peaks.condition == "unlocked")
     ]
     assert set(trial["muscle"]) == {"TD", "MD", "AD", "PM"}
-    # sub-02 has no faults: all its trials produced metrics
+    # sub-02 and sub-03 have no faults: all their trials produced metrics
     kin = pd.read_csv(out / "tables" / "kinematics.csv", keep_default_na=False)
-    assert len(kin[kin.subject == "sub-02"]) == 3 * (1 + 1 + 1) + 3 * 2 * 7
+    for subject in ("sub-02", "sub-03"):
+        assert len(kin[kin.subject == subject]) == 3 * (1 + 1 + 1) + 3 * 2 * 7, subject
     assert np.isfinite(kin["value"]).all()
 
 
@@ -210,7 +200,7 @@ def _rewrite_with_protocol(src: Path, dst: Path, protocol_name: str) -> None:
 
 
 def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path, no_pdf):
-    study, _, _ = paper
+    study, paper_out, _ = paper
     copy = tmp_path / "study"
     shutil.copytree(study, copy)
     toml = (copy / "study.toml").read_text()
@@ -221,16 +211,21 @@ def test_bad_input_study_completes_and_writes_only_out(paper, tmp_path, no_pdf):
     (copy / "sub-02" / "sub-02_cond-baseline_task-flex-sagittal.mcap").unlink()  # missing trial
     other = copy / "sub-03" / "sub-03_cond-unlocked_task-abd-frontal.mcap"
     _rewrite_with_protocol(other, other, "some-other-protocol")
-    before = sorted((p, p.stat().st_size, p.stat().st_mtime_ns) for p in tmp_path.rglob("*"))
     out = tmp_path / "out"
+    # the session run's trial results: only the trials this test changed are computed
+    shutil.copytree(paper_out / "cache" / "store", out / "cache" / "store", copy_function=os.link)
+
+    def outside_out():
+        return sorted(
+            (p, p.stat().st_size, p.stat().st_mtime_ns)
+            for p in tmp_path.rglob("*")
+            if out not in p.parents and p != out
+        )
+
+    before = outside_out()
     code = main(["run", str(copy), "--out", str(out), "--jobs", "2", "--quiet"])
     assert code == 1
-    after = sorted(
-        (p, p.stat().st_size, p.stat().st_mtime_ns)
-        for p in tmp_path.rglob("*")
-        if out not in p.parents and p != out
-    )
-    assert after == before  # nothing written outside OUT, no recording changed
+    assert outside_out() == before  # nothing written outside OUT, no recording changed
     qc = pd.read_csv(out / "tables" / "qc.csv", keep_default_na=False)
     assert (qc["code"] == "bad-subject-label").sum() == 2
     assert "protocol-mismatch" in set(qc["code"]) and "missing-trial" in set(qc["code"])

@@ -8,16 +8,14 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.synth.cohort import generate_study
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def one_subject(tmp_path_factory) -> Path:
-    study = tmp_path_factory.mktemp("validate") / "study"
-    generate_study(REPO / "data/synthetic/paper-cohort.toml", 1, 3, study)
-    return study
+@pytest.fixture(scope="session")
+def one_subject(small_study) -> Path:
+    """The session's 1-subject paper-cohort study (tests/conftest.py); copied before a change."""
+    return small_study
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Fixtures of the hostile-input matrix: one small study generated and run once per session.
+"""Fixtures of the hostile-input matrix: one small study generated and run once per test run.
 
 Every case works in a world of its own (``World``): a hard-linked copy of the base study (a
 mutation replaces a file, never writes into a shared one), a protocol copy, an OUT folder
@@ -14,23 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.study import run_study
-from pipeline.synth.cohort import generate_study
-
 from .matrix import World
-
-REPO = Path(__file__).resolve().parents[2]
-COHORT = REPO / "data" / "synthetic" / "paper-cohort.toml"
 
 
 @pytest.fixture(scope="session")
-def base(tmp_path_factory) -> tuple[Path, Path]:
-    """(study, out): a 1-subject paper-cohort study (seed 1) and its run (tables only, as the
-    matrix's ``run --no-report`` cases make it, so that a verified manifest can be reused)."""
-    root = tmp_path_factory.mktemp("hostile-base")
-    generate_study(COHORT, 1, 1, root / "study", jobs=1)
-    run_study(root / "study", root / "out", jobs=1, report=False)
-    return root / "study", root / "out"
+def base(small_study, small_run) -> tuple[Path, Path]:
+    """(study, out): the session's 1-subject paper-cohort study (seed 1) and its run (tables
+    only, as the matrix's ``run --no-report`` cases make it, so that a verified manifest can be
+    reused), shared with the other test files (tests/conftest.py)."""
+    return small_study, small_run[0]
 
 
 @pytest.fixture
