@@ -36,8 +36,9 @@ test: install
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 # Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
+# Over two processes as well: about 110 CPU-s, 88 s on the loaded machine instead of 138 s.
 test-fast: install
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow"
 
 # The report's headless-browser test: installs Debian's chromium (needs root), then runs it.
 test-browser: install
