@@ -167,3 +167,11 @@ def faults_run(tmp_path_factory, faults_study) -> Iterator[tuple[Path, int]]:
 
     with shared(tmp_path_factory, "faults/out", build) as (out, code):
         yield out, code
+
+
+def pytest_collection_modifyitems(config, items):
+    """Test files with slow tests first, each file's tests in their order: under ``-n 2 --dist
+    loadfile`` the long files then start at once and the many short ones fill the other worker,
+    instead of one long file running alone at the end (a stable sort, the same in every worker)."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)

@@ -182,7 +182,7 @@ def _one_clock_protocol(root: Path) -> Path:
     text = (REPO / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     text = text.replace('method = "trigger"', 'method = "common-clock"')
     text = text.replace('method = "abrupt-movement"', 'method = "common-clock"')
-    text = text.replace('"reference/', f'"{REPO}/protocols/reference/')
+    text = text.replace('"reference/', f'"{REPO}/pipeline/kinds/shoulder/protocols/reference/')
     text = text.replace('"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/')
     path = root / "protocol.toml"
     path.write_text(text)

@@ -645,9 +645,9 @@ def test_common_clock_study(original, tmp_path):
     text = (REPO / "pipeline/kinds/shoulder/protocols/nesm-gamma.toml").read_text()
     text = text.replace('method = "trigger"', 'method = "common-clock"')
     text = text.replace('method = "abrupt-movement"', 'method = "common-clock"')
-    text = text.replace('"reference/', f'"{REPO}/protocols/reference/').replace(
-        '"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/'
-    )
+    text = text.replace(
+        '"reference/', f'"{REPO}/pipeline/kinds/shoulder/protocols/reference/'
+    ).replace('"devices/', f'"{REPO}/pipeline/kinds/shoulder/protocols/devices/')
     (imported / "protocol.toml").write_text(text)
     toml = (
         (imported / "study.toml")

@@ -45,6 +45,7 @@ def installed(tmp_path_factory) -> Path:
         "install",
         "-q",
         "--disable-pip-version-check",
+        "--no-compile",  # no .pyc for every dependency: a third of the install time
     ]
     _run([*pip, "-c", str(ROOT / "constraints.txt"), str(wheel)], base)
     return venv / "bin" / "exocompat"
