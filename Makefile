@@ -36,7 +36,7 @@ test: install
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 # Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
-# Over two processes as well: about 110 CPU-s, 88 s on the loaded machine instead of 138 s.
+# Over two processes as well: about 95 CPU-s, 58-66 s on this idle 2-core machine.
 test-fast: install
 	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow"
 
