@@ -20,6 +20,7 @@ from pathlib import Path
 
 from pipeline.core import toml_write
 from pipeline.core.errors import UsageError
+from pipeline.recording.writer import trial_metadata
 
 HELP = "record one trial from devices (sim, replay:FILE, ndi, bts, lsl:NAME, udp:PORT)"
 RECORDER = "exocompat-record/1"
@@ -110,16 +111,7 @@ def run(args) -> int:
     out = Path(args.out)
     path = trial.path(out)
     check_inside(out, path)
-    meta = {
-        "subject": trial.subject,
-        "condition": trial.condition,
-        "task": trial.task,
-        "run": str(run),
-        "protocol": protocol.name,
-        "protocol_version": protocol.version,
-        **opt.tags,
-        "recorder": RECORDER,
-    }
+    meta = trial_metadata(trial, run, protocol, **{**opt.tags, "recorder": RECORDER})
     note = _study_file(out, protocol.name, trial.subject)
     server = observer = None
     if args.foxglove:

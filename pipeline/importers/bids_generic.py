@@ -37,6 +37,7 @@ from pipeline.core.units import LENGTH_TO_M
 from pipeline.importers.common import Part, SourceError, Topic, source_error, write_trial
 from pipeline.importers.trial import add_subject, study_protocol, trial_path
 from pipeline.kinds.trials import required_topics, trial_problems
+from pipeline.recording.writer import trial_metadata
 
 #: Gain to V of an EDF physical dimension, as MNE applies it (other units keep gain 1).
 EDF_GAIN = {"V": 1.0, "mV": 1e-3, "uV": 1e-6, "\u00b5V": 1e-6, "\u03bcV": 1e-6}
@@ -454,15 +455,7 @@ def import_foreign_dataset(
             for path, _ in items:
                 say(f"{path}: {exc}", False)
             continue
-        info = {
-            "subject": trial.subject,
-            "condition": trial.condition,
-            "task": trial.task,
-            "run": str(run),
-            "protocol": protocol.name,
-            "protocol_version": protocol.version,
-            "imported": "true",
-        }
+        info = trial_metadata(trial, run, protocol, imported="true")
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
             required = () if allow_missing else required_topics(protocol, trial)

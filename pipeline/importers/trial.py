@@ -19,6 +19,7 @@ from pipeline.importers.common import Part, SourceError, detect_format, write_tr
 from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.trials import check_trial, required_topics
+from pipeline.recording.writer import trial_metadata
 
 
 @dataclass(frozen=True)
@@ -131,15 +132,7 @@ def import_trial(
             raise SourceError(f"{path}: no such source file")
         fmt = fmt or detect_format(path)
         parts.append(read_source(path, fmt, maps[fmt], proto, allow_missing))
-    info = {
-        "subject": trial.subject,
-        "condition": trial.condition,
-        "task": trial.task,
-        "run": str(run),
-        "protocol": proto.name,
-        "protocol_version": proto.version,
-        "imported": "true",
-    }
+    info = trial_metadata(trial, run, proto, imported="true")
     out.parent.mkdir(parents=True, exist_ok=True)
     required = () if allow_missing else required_topics(proto, trial)
     topics = write_trial(out, info, parts, required, overwrite=overwrite, root=study_dir)

@@ -46,6 +46,23 @@ from pipeline.recording.schema import (
 
 #: Required keys of the ``trial`` metadata record (values are strings; condition may be "").
 TRIAL_KEYS = ("subject", "condition", "task", "run", "protocol", "protocol_version")
+
+
+def trial_metadata(trial, run: int | str, protocol, **extra: str) -> dict[str, str]:
+    """The ``trial`` metadata record of a recording: TRIAL_KEYS from ``trial`` (its
+    ``subject``, ``condition``, ``task``), ``run`` and ``protocol`` (its ``name``, ``version``),
+    then the ``extra`` string keys (e.g. ``imported="true"``, the recorder's tags)."""
+    return {
+        "subject": trial.subject,
+        "condition": trial.condition,
+        "task": trial.task,
+        "run": str(run),
+        "protocol": protocol.name,
+        "protocol_version": protocol.version,
+        **extra,
+    }
+
+
 #: Required keys of each device description in the ``devices`` metadata record.
 DEVICE_KEYS = ("model", "serial", "nominal_rate_hz", "channels", "units")
 

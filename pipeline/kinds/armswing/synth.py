@@ -27,7 +27,7 @@ from pipeline.kinds.armswing.dynamics import ArmPlant, MotorProfile, simulate
 from pipeline.kinds.armswing.pendulum import pendulum_torque
 from pipeline.kinds.armswing.protocol import ArmswingProtocol, SwingTrial
 from pipeline.kinds.armswing.protocol import load as load_protocol
-from pipeline.recording.writer import RecordingWriter
+from pipeline.recording.writer import RecordingWriter, trial_metadata
 from pipeline.synth.seeds import rng
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
 from pipeline.synth.study import prepare_out, write_study_toml
@@ -203,16 +203,7 @@ def simulate_trial(
 def write_recording(path: Path, protocol: ArmswingProtocol, trial: SwingTrial, streams) -> None:
     """One MCAP trial: the two IMU pose streams on the IMU clock."""
     imu = protocol.devices.imu
-    meta = {
-        "subject": trial.subject,
-        "condition": trial.condition,
-        "task": trial.task,
-        "run": "1",
-        "protocol": protocol.name,
-        "protocol_version": protocol.version,
-        "synthetic": "true",
-        "generator": GENERATOR,
-    }
+    meta = trial_metadata(trial, 1, protocol, synthetic="true", generator=GENERATOR)
     devices = {
         "imu": {
             "model": imu.model,

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.kinds.shoulder.protocol import Protocol
-from pipeline.recording.writer import RecordingWriter
+from pipeline.recording.writer import RecordingWriter, trial_metadata
 
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member time: the same arrays give the same bytes
 
@@ -60,15 +60,7 @@ def write_trial(
     path: Path, protocol: Protocol, trial, streams: dict, extra: dict[str, str]
 ) -> None:
     """Write ``streams`` (topic -> arrays, see ``trials.TrialData``) as one MCAP recording."""
-    meta = {
-        "subject": trial.subject,
-        "condition": trial.condition,
-        "task": trial.task,
-        "run": "1",
-        "protocol": protocol.name,
-        "protocol_version": protocol.version,
-        **extra,
-    }
+    meta = trial_metadata(trial, 1, protocol, **extra)
     order = sorted(streams)
     with RecordingWriter(path, trial=meta, devices=devices_record(protocol, order)) as w:
         for topic in order:
