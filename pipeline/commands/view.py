@@ -53,14 +53,15 @@ def run(args) -> int:
         raise UsageError(f"{args.trial}: no such file")
     if args.results is not None and not (args.results / "tables").is_dir():
         raise UsageError(f"{args.results}: no tables/ folder (give the --out of exocompat run)")
+    from pipeline.config.layout import recording_trial
     from pipeline.kinds.shoulder.view.file import write_view
-    from pipeline.kinds.shoulder.view.inputs import find_protocol, trial_of, view_inputs
+    from pipeline.kinds.shoulder.view.inputs import find_protocol, view_inputs
     from pipeline.kinds.shoulder.view.series import view_series
     from pipeline.recording.reader import load_recording
 
     rec = load_recording(args.trial)
     protocol = find_protocol(rec, args.protocol)
-    trial = trial_of(rec)
+    trial = recording_trial(rec.path.name, rec.trial)
     inputs = view_inputs(rec, protocol, args.results, trial)
     series = view_series(rec, trial, protocol, inputs.calibration, inputs.gh, inputs.mvc_v)
     m = protocol.movement

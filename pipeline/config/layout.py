@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,6 +51,16 @@ def parse_trial_filename(name: str) -> TrialId | None:
     if m is None:
         return None
     return TrialId(m["subject"], m["task"], m["condition"] or "")
+
+
+def recording_trial(name: str, metadata: Mapping[str, str]) -> TrialId:
+    """The trial of a recording: named by its file ``name`` (the study layout), else by its
+    ``trial`` metadata record (subject, task, condition; "" where absent)."""
+    named = parse_trial_filename(name)
+    if named is not None:
+        return named
+    m = metadata
+    return TrialId(m.get("subject", ""), m.get("task", ""), m.get("condition", ""))
 
 
 def check_inside(root: Path, path: Path) -> Path:

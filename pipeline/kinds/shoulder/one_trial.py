@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.config.layout import TrialId, parse_trial_filename
+from pipeline.config.layout import TrialId, recording_trial
 from pipeline.config.schema import ProtocolFile
 from pipeline.core.errors import UsageError
 from pipeline.kinds import load_protocol
@@ -98,15 +98,6 @@ def _payload(value):
     return value.payload if isinstance(value, TrialResult) else value
 
 
-def _trial(rec: Recording) -> TrialId:
-    """The trial named by the file name; the recording's metadata where the name is not one."""
-    named = parse_trial_filename(rec.path.name)
-    if named is not None:
-        return named
-    m = rec.trial
-    return TrialId(m.get("subject", ""), m.get("task", ""), m.get("condition", ""))
-
-
 def analyse_trial(
     recording: Recording | str | os.PathLike,
     protocol: Protocol | str | os.PathLike,
@@ -140,7 +131,7 @@ def analyse_trial(
         raise _refuse(proto.path, proto.protocol.kind)
     _check_mvc(mvc, proto.devices.emg.muscles)
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
-    trial = _trial(rec)
+    trial = recording_trial(rec.path.name, rec.trial)
     if trial.task == "calib":
         outcome = analysis.analyse_calib(rec, proto)
     elif trial.task == "cor":

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.config.layout import TrialId, parse_trial_filename
+from pipeline.config.layout import TrialId
 from pipeline.config.study import load_study
 from pipeline.core.errors import ExocompatError, StageError, UsageError
 from pipeline.kinds.shoulder import trial as analysis
@@ -42,15 +42,6 @@ class ViewInputs:
     gh: SphereFit
     mvc_v: dict[str, float]
     source: dict[str, str]
-
-
-def trial_of(rec: Recording) -> TrialId:
-    """The trial named by the file name (the study layout), else by the recording's metadata."""
-    named = parse_trial_filename(rec.path.name)
-    if named is not None:
-        return named
-    m = rec.trial
-    return TrialId(m.get("subject", ""), m.get("task", ""), m.get("condition", ""))
 
 
 def find_protocol(rec: Recording, given: str | None) -> Protocol:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config.layout import TrialId
+from pipeline.config.layout import TrialId, recording_trial
 from pipeline.core.errors import StageError
 from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.protocol import Protocol
@@ -384,14 +384,14 @@ def live_view(source, channels: dict[str, tuple[str, ...]], context=None, warn=p
     read from beside it (``pipeline.kinds.shoulder.view.inputs``) where they exist; ``warn`` gets one line
     saying what is left out when they do not."""
     from pipeline.core.errors import ExocompatError
-    from pipeline.kinds.shoulder.view.inputs import find_protocol, trial_of, view_inputs
+    from pipeline.kinds.shoulder.view.inputs import find_protocol, view_inputs
 
     try:
         protocol = find_protocol(source, None)
     except ExocompatError as exc:
         warn(f"no derived view channels: {exc}")
         return None
-    trial = trial_of(source)
+    trial = recording_trial(source.path.name, source.trial)
     if not trial.condition:
         return None
     calib = gh = None
