@@ -159,8 +159,7 @@ def _long_runs(x: np.ndarray, valid: np.ndarray, nper: int) -> list:
     if valid.all() and np.isfinite(x.sum()):  # no term is NaN or infinite (one pass, no mask)
         runs = [(0, x.size)]
     else:  # a sum that overflowed comes here too, and is decided by the mask
-        usable = valid & np.isfinite(x)
-        runs = [(0, x.size)] if usable.all() else true_runs(usable).tolist()
+        runs = true_runs(valid & np.isfinite(x)).tolist()
     return [(a, b) for a, b in runs if b - a >= nper]
 
 
@@ -301,8 +300,8 @@ def fast_band_power_ratio(
     in_mains, in_band = _band_masks(rate_hz, nper, mains_hz, half_width_hz, tuple(band_hz))
     if not runs or not in_band.any():
         return float("nan"), 0.0
-    needed = np.flatnonzero(in_mains | in_band)
-    power = welch_power(x, runs, nper, bool(needed[0] < 2), dtype)
+    detrend = bool((in_mains | in_band)[:2].any())  # a band reaches bin 0 or 1
+    power = welch_power(x, runs, nper, detrend, dtype)
     k = np.arange(power.size)
     power[(k > 0) & (2 * k != nper)] *= 2.0  # one-sided: all but DC (and Nyquist, nper even)
     total, band, mains = power.sum(), power[in_band].sum(), power[in_mains].sum()
