@@ -243,9 +243,11 @@ def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
 
 def welch_rows(monkeypatch):
     """Make check_mains take welch's ratios (the check before issue 30) for its rows."""
-    monkeypatch.setattr(
-        emg_qc, "fast_band_power_ratio", lambda *a, **kw: (band_power_ratio(*a), float("inf"))
-    )
+
+    def welch_ratio(x, valid, limit, *args, **kw):
+        return band_power_ratio(x, valid, *args)
+
+    monkeypatch.setattr(emg_qc, "mains_ratio", welch_ratio)
 
 
 def limit_amplitude(x, tone, ratio_of) -> float:

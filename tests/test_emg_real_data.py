@@ -20,6 +20,7 @@ from pipeline.stages import emg_qc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import ContractionSettings, mvc_from_trial
 from pipeline.stages.emg_qc import band_power_ratio, channel_qc, is_usable
+from tests.test_emg_qc import welch_rows
 
 REFERENCE = load_protocol("nesm-gamma")
 
@@ -189,9 +190,7 @@ def test_mains_check_equals_scipy_welch_on_real_channels(monkeypatch):
             raw, out.filtered[:, 0], out.valid, rate_hz, name, 50.0, SETTINGS.bandpass_hz, QC
         )
         checked.append((name, rate_hz, raw, out, rows))
-    monkeypatch.setattr(
-        emg_qc, "fast_band_power_ratio", lambda *a, **kw: (band_power_ratio(*a), float("inf"))
-    )
+    welch_rows(monkeypatch)
     assert len(checked) == 15  # 13 recorded pyomeca channels, the biceps, the bursts
     for name, rate_hz, raw, out, rows in checked:
         assert rows == emg_qc.check_mains(
