@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.signal import butter, sosfiltfilt, welch
+from scipy.signal import butter, get_window, sosfiltfilt, welch
 
 from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
@@ -137,7 +137,8 @@ def test_welch_power_is_scipy_welch(n, rate_hz, nper):
     theirs = welch(x, fs=rate_hz, nperseg=nper)[1]
     k = np.arange(nper // 2 + 1)
     one_sided = np.where((k > 0) & (2 * k != nper), 2.0, 1.0)
-    scale = one_sided / (rate_hz * float(emg_qc._hann(nper) @ emg_qc._hann(nper)) * n)
+    win = get_window("hann", nper)  # welch's default window, not the module's copy of it
+    scale = one_sided / (rate_hz * float(win @ win) * n)
     for detrend, first in ((True, 0), (False, 2)):
         ours = welch_power(x, [(0, n)], nper, detrend) * scale
         np.testing.assert_allclose(ours[first:], theirs[first:], rtol=1e-11, atol=0)
