@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.signal import butter, sosfiltfilt, welch
+from scipy.signal import butter, get_window, sosfiltfilt, welch
 
 from pipeline.kinds import load_protocol
 from pipeline.stages import emg_qc
@@ -137,7 +137,8 @@ def test_welch_power_is_scipy_welch(n, rate_hz, nper):
     theirs = welch(x, fs=rate_hz, nperseg=nper)[1]
     k = np.arange(nper // 2 + 1)
     one_sided = np.where((k > 0) & (2 * k != nper), 2.0, 1.0)
-    scale = one_sided / (rate_hz * float(emg_qc._hann(nper) @ emg_qc._hann(nper)) * n)
+    win = get_window("hann", nper)  # welch's default window, not the module's copy of it
+    scale = one_sided / (rate_hz * float(win @ win) * n)
     for detrend, first in ((True, 0), (False, 2)):
         ours = welch_power(x, [(0, n)], nper, detrend) * scale
         np.testing.assert_allclose(ours[first:], theirs[first:], rtol=1e-11, atol=0)
@@ -243,9 +244,11 @@ def test_mains_ratio_falls_back_to_welch_when_unsettled(monkeypatch):
 
 def welch_rows(monkeypatch):
     """Make check_mains take welch's ratios (the check before issue 30) for its rows."""
-    monkeypatch.setattr(
-        emg_qc, "fast_band_power_ratio", lambda *a, **kw: (band_power_ratio(*a), float("inf"))
-    )
+
+    def welch_ratio(x, valid, limit, *args, **kw):
+        return band_power_ratio(x, valid, *args)
+
+    monkeypatch.setattr(emg_qc, "mains_ratio", welch_ratio)
 
 
 def limit_amplitude(x, tone, ratio_of) -> float:
