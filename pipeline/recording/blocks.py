@@ -313,13 +313,13 @@ def _same_structure(u8: np.ndarray, at: np.ndarray, lay: _Layout) -> np.ndarray 
 
 def _templated(u8: np.ndarray, at: np.ndarray, lay: _Layout, spec: KindSpec) -> _Templated:
     """The group, after the checks that send it to the compiled class: a missing flag or a
-    digital level that is not one byte 0 / 1 (a longer varint, a level above 1)."""
-    if "missing" in lay.fields and at.size:
-        if _field(u8, at, lay.fields["missing"], "u1").max() >= 0x80:
-            raise _Slow
-    if spec.layout == "levels" and at.size:
-        if _field(u8, at, lay.fields["values"], "u1").max() > 1:
-            raise _Slow
+    digital level that is not one byte 0 / 1 (a longer varint, a level above 1).
+
+    at: (m,) with m >= 1 (the template's own message always fits it)."""
+    if "missing" in lay.fields and _field(u8, at, lay.fields["missing"], "u1").max() >= 0x80:
+        raise _Slow
+    if spec.layout == "levels" and _field(u8, at, lay.fields["values"], "u1").max() > 1:
+        raise _Slow
     seq = _scalar(u8, at, lay.fields.get("seq"), "<u8").astype(np.int64)
     return _Templated(u8, at, lay, spec.layout, seq)
 
@@ -422,13 +422,13 @@ def _assemble(groups: list[Group], spec: KindSpec, c: int, problems: list[str], 
                 t_end_s=float(time_s[starts[j + 1]]),
             )
         )
+    period = next((p for p in periods if p > 0), None)
     if gaps:
         lost = sum(g.missing_blocks for g in gaps)
         problems.append(f"{len(gaps)} gap(s) in the block sequence, {lost} block(s) missing")
-        _check_jumps(s, time_s, float(np.median(kb)), next((p for p in periods if p > 0), None))
+        _check_jumps(s, time_s, float(np.median(kb)), period)
     problems.extend(time_problems(time_s))
     names = next((g.names for g in groups if g.names), None)
-    period = next((p for p in periods if p > 0), None)
     return Assembled(time_s, data, valid, tuple(gaps), names, period, tuple(problems))
 
 
