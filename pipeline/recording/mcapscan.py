@@ -243,10 +243,9 @@ def _chunk_messages(scan: Scan, records: bytes, base: int, indexed: list[np.ndar
     offs = np.sort(np.concatenate(indexed)) if indexed else np.empty(0, np.int64)
     u8 = np.frombuffer(records, dtype=np.uint8)
     if offs.size and offs[0] >= 0 and offs[-1] + 9 + MESSAGE_HEADER <= size:
-        # Record length (u64) and channel id (u16) of each message, read from 8- and 2-byte
-        # windows of the chunk (a view; the gather copies only those bytes).
-        lens = np.ndarray((size - 7, 8), np.uint8, u8, 0, (1, 1))[offs + 1]
-        lens = lens.view("<u8")[:, 0].astype(np.int64)
+        # Record length (u64) and channel id (u16) of each message, read through a view of
+        # the chunk as one typed item at every byte offset (the gather copies only those).
+        lens = np.ndarray((size - 7,), "<u8", u8, 0, (1,))[offs + 1].astype(np.int64)
         stops = offs + 9 + lens
         ok = (
             np.all(u8[offs] == OP_MESSAGE)
@@ -266,8 +265,7 @@ def _chunk_messages(scan: Scan, records: bytes, base: int, indexed: list[np.ndar
         holes = np.flatnonzero(holes_to > holes_from)
         for a, b in zip(holes_from[holes].tolist(), holes_to[holes].tolist(), strict=True):
             _walk(found, records, a, b, base)
-        cids = np.ndarray((size - 1, 2), np.uint8, u8, 0, (1, 1))[offs + 9]
-        cids = cids.view("<u2")[:, 0].astype(np.int64)
+        cids = np.ndarray((size - 1,), "<u2", u8, 0, (1,))[offs + 9].astype(np.int64)
         found.parts.append((cids, offs + 9 + MESSAGE_HEADER + base, stops + base))
         found.n_messages += int(offs.size)
     scan.schemas.update(found.schemas)
