@@ -43,12 +43,10 @@ def test_met_requirements_pass_and_unmet_ones_are_named(run, tmp_path):
         ],
         extras={"big": ["scipy>=999"], "small": ["scipy>=1.0"]},
     )
-    assert run.unmet_requirements(path) == [
-        f"numpy>=999 (installed: {numpy})",
-        "no-such-package-exocompat>=1 (not installed)",
-    ]
+    base = [f"numpy>=999 (installed: {numpy})", "no-such-package-exocompat>=1 (not installed)"]
+    assert run.unmet_requirements(path) == base
     scipy = metadata.version("scipy")
-    assert run.unmet_requirements(path, ("small",))[2:] == []
+    assert run.unmet_requirements(path, ("small",)) == base  # a met extra adds nothing
     assert run.unmet_requirements(path, ("big", "none")) == [
         "extra 'none' (not defined by REV's pyproject.toml)",
         f"numpy>=999 (installed: {numpy})",

@@ -62,7 +62,9 @@ def test_many_layouts_decode_as_the_protobuf_class_does(tmp_path):
     data = np.concatenate([np.stack(c, axis=1) for c in cols])
     time_s = np.concatenate(
         [
-            np.asarray(m.time_s) if len(m.time_s) else m.t0_s + np.arange(len(m.theta1)) * 0.01
+            np.asarray(m.time_s)
+            if len(m.time_s)
+            else m.t0_s + np.arange(len(m.theta1)) * m.period_s
             for m in blocks
         ]
     )
