@@ -33,6 +33,7 @@ byte-identical (bench/compare_tables.py).
 from __future__ import annotations
 
 import argparse
+import io
 import os
 import resource
 import shutil
@@ -157,11 +158,8 @@ def git(*args: str) -> bytes:
 def extract(rev: str, dest: Path) -> str:
     """REV's tracked files under ``dest`` (``git archive``); returns REV's full commit id."""
     sha = git("rev-parse", "--verify", f"{rev}^{{commit}}").decode().strip()
-    archive = dest / "rev.tar"
-    archive.write_bytes(git("archive", "--format=tar", sha))
-    with tarfile.open(archive) as tar:
+    with tarfile.open(fileobj=io.BytesIO(git("archive", "--format=tar", sha))) as tar:
         tar.extractall(dest / "tree", filter="data")
-    archive.unlink()
     return sha
 
 
@@ -170,8 +168,8 @@ def snapshot(dest: Path) -> Path:
     package, the protocols, the cohort specs), so that editing the tree during a long
     benchmark cannot mix two versions into one figure."""
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for top in ("pipeline",):  # protocols and cohort specs are package data inside it
-        shutil.copytree(REPO / top, dest / top, ignore=skip, dirs_exist_ok=True)
+    # Protocols and cohort specs are package data inside it.
+    shutil.copytree(REPO / "pipeline", dest / "pipeline", ignore=skip, dirs_exist_ok=True)
     return dest
 
 

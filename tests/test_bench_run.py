@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import subprocess
 from importlib import metadata
 from pathlib import Path
 
@@ -71,3 +72,12 @@ def test_pins_that_differ_from_the_installed_versions(run, tmp_path):
         f"# comment\nnumpy=={numpy}\nscipy==0.1  # old\nno-such-package-exocompat==1\npandas>=1\n\n"
     )
     assert run.other_pins(pins) == [f"scipy==0.1 (installed: {metadata.version('scipy')})"]
+
+
+def test_extract_writes_revs_tracked_files(run, tmp_path):
+    git = ["git", "-C", str(REPO)]
+    sha = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+    shown = subprocess.run([*git, "show", "HEAD:pyproject.toml"], capture_output=True, check=True)
+    assert run.extract("HEAD", tmp_path) == sha.stdout.strip()
+    assert (tmp_path / "tree" / "pyproject.toml").read_bytes() == shown.stdout
+    assert [p.name for p in tmp_path.iterdir()] == ["tree"]  # nothing left beside it
