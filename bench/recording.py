@@ -34,6 +34,7 @@ import zstandard
 from pipeline.recording import sample
 from pipeline.recording.proto import exocompat_recording_pb2 as pb2
 from pipeline.recording.reader import load_recording
+from pipeline.recording.schema import JOINT_CHANNELS, POSE_CHANNELS
 
 
 def n_values(arrays: dict) -> int:
@@ -116,12 +117,7 @@ def floor_load(path: Path, offsets: list[int]) -> int:
 
 
 #: Repeated value fields of each block type, in the reader's column order.
-_VALUES = {
-    "JointsBlock": (
-        "theta1", "theta2", "theta3", "theta4", "p1", "theta_p2", "theta_p3", "theta_p4", "p7"
-    ),
-    "PoseBlock": ("x", "y", "z", "qw", "qx", "qy", "qz", "error"),
-}  # fmt: skip
+_VALUES = {"JointsBlock": JOINT_CHANNELS, "PoseBlock": POSE_CHANNELS}
 
 
 def standard_load(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
