@@ -102,7 +102,7 @@ class _Templated:
             out.put("valid", _field(self.u8, at, fields["missing"], "u1") == 0)
         else:
             out.put("valid", True)
-        c = out.data.shape[1]
+        c = out.arrays["data"].shape[1]
         if self.layout == "columns":
             offs = [fields[("col", j)][0] for j in range(c)]
             step = offs[1] - offs[0] if c > 1 else 0
@@ -128,7 +128,6 @@ class _Blocks:
 
     def __init__(self, time, valid, data, at: np.ndarray, k: int) -> None:
         self.arrays = {"time": time, "valid": valid, "data": data}
-        self.data = data
         self.at, self.k = at, k
         self.consecutive = at.size == 1 or bool(np.all(np.diff(at) == k))
 
