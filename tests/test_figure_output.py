@@ -220,7 +220,7 @@ def test_a_figure_without_data_announces_no_size():
     protocol = load_protocol("nesm-gamma")
     figs = _figures({}, protocol, ["sub-01"], None)
     assert [f.fig_id for f in figs if f.size_in is not None] == []
-    assert all(render(f).svg is None for f in figs if f.fig_id in ("fig-8", "fig-9", "fig-11"))
+    assert len(figs) == 5 and all(render(f).svg is None for f in figs)
 
 
 def _titled_figure(title: str) -> Figure:
@@ -333,8 +333,6 @@ def test_one_draw_gives_the_pdf_bytes_and_the_svg_of_separate_saves(monkeypatch)
     assert pdf == pdf_alone
     number = re.compile(rb"-?\d+\.?\d*(?:e-?\d+)?")
     assert number.sub(b"#", svg) == number.sub(b"#", svg_alone)  # same elements, same text
-    a, b = (
-        [float(v) for v in number.findall(s) if b"." in v or v.isdigit()] for s in (svg, svg_alone)
-    )
+    a, b = ([float(v) for v in number.findall(s)] for s in (svg, svg_alone))
     assert len(a) == len(b) and max(abs(u - v) for u, v in zip(a, b, strict=True)) < 0.05
     assert svg.count(b"<text") == svg_alone.count(b"<text") > 20  # text stays text
