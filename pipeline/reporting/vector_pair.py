@@ -25,8 +25,9 @@ BACKEND = "module://pipeline.reporting.vector_pair"
 #: answered by the PDF renderer: both renderers answer them alike at 72 dpi (same font files,
 #: same units), which the byte comparison with separate saves checks. The one that differs,
 #: ``flipy`` (SVG's y runs down), only ``Text.draw`` asks: ``_Both.draw_text`` corrects it.
+#: (``_Both``'s own methods, such as ``draw_text``, are found before ``__getattr__``.)
 _DRAWING = frozenset(
-    [name for name in dir(RendererBase) if name.startswith("draw_") and name != "draw_text"]
+    [name for name in dir(RendererBase) if name.startswith("draw_")]
     + ["open_group", "close_group", "start_rasterizing", "stop_rasterizing"]
     + ["start_filter", "stop_filter", "finalize"]
 )
