@@ -141,8 +141,8 @@ def sync_view(sync: pd.DataFrame, tasks: Sequence[str], conditions: Sequence[str
 
 def _trial_rank(task: str, condition: str, tasks: Sequence[str], conditions: Sequence[str]):
     """Sort key of a trial in protocol order (tasks, then conditions; unknown ones last)."""
-    t = list(tasks).index(task) if task in tasks else len(tasks)
-    c = list(conditions).index(condition) if condition in conditions else len(conditions)
+    t = tasks.index(task) if task in tasks else len(tasks)
+    c = conditions.index(condition) if condition in conditions else len(conditions)
     return (t, c, task, condition)
 
 
