@@ -247,8 +247,8 @@ def _parts(args, result, without_s: float) -> None:
         "figure CPU by step (s, all figures): "
         + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items())
         + f"; total {sum(v for k, v in cpu.items() if k not in _COMPARED):.2f} "
-        f"(one draw for SVG + PDF x{one_draw:.2f} faster than a save each; PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} "
-        "faster from the PDF; "
+        f"(one draw for SVG + PDF x{one_draw:.2f} faster than a save each; "
+        f"PNG x{cpu['png Agg (before)'] / cpu['png PDFium']:.1f} faster from the PDF; "
         f"TrueType subsetting {cpu['pdf Type 42 again'] - cpu['pdf Type 3 (not used)']:.2f} s)"
     )
     _least_report_time(result, per_figure, layout_s, print_s - layout_s, without_s)
