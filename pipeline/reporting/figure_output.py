@@ -1,12 +1,13 @@
 """Rendering and files of the report figures: SVG (HTML report), PDF (PDF report), 300-dpi PNG.
 
-Any ``ReportFigure`` (``pipeline.reporting.figure_registry``) goes through here: ``render`` makes its
-``Figure`` and draws it ONCE into both its SVG and its PDF (``vector_pair``), then rasterises that
-PDF as the PNG (no further draw). The SVG is embedded in report.html; the PDF is stamped, as
-vectors, into report.pdf (``pdf_figures``); ``write_figure_files`` writes these three as
-``OUT/figures/<id>.svg|.pdf|.png`` and the caption as ``<id>.txt``. Text is kept as text in the SVG (DejaVu Sans, searchable, small) and as
-embedded TrueType (Type 42) fonts in the PDF, which journals ask for. No dates or tool versions
-in the files, so the same tables give the same bytes.
+Any ``ReportFigure`` (``pipeline.reporting.figure_registry``) goes through here: ``render``
+makes its ``Figure`` and draws it ONCE into both its SVG and its PDF (``vector_pair``), then
+rasterises that PDF as the PNG (no further draw). The SVG is embedded in report.html; the PDF is
+stamped, as vectors, into report.pdf (``pdf_figures``); ``write_figure_files`` writes these three
+as ``OUT/figures/<id>.svg|.pdf|.png`` and the caption as ``<id>.txt``. Text is kept as text in
+the SVG (DejaVu Sans, searchable, small) and as embedded TrueType (Type 42) fonts in the PDF,
+which journals ask for. No dates or tool versions in the files, so the same tables give the same
+bytes.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import os
 import pickle
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -89,18 +90,7 @@ class RenderedFigure:
 
     def placeholder(self) -> RenderedFigure:
         """The same text and size without the files: enough to lay the PDF out."""
-        files = b"" if self.has_data else None
-        return RenderedFigure(
-            self.fig_id,
-            self.number,
-            self.title,
-            self.caption,
-            files,
-            None,
-            None,
-            self.width_in,
-            self.height_in,
-        )
+        return replace(self, svg=b"" if self.has_data else None, pdf=None, png=None)
 
     @property
     def data_uri(self) -> str:
@@ -203,9 +193,8 @@ def expected(figure: ReportFigure, future: Future) -> RenderedFigure:
     ``size_in`` while still drawn (waiting for the result when it has none)."""
     if figure.size_in is None or future.done():
         return future.result().placeholder()
-    width, height = figure.size_in
     return RenderedFigure(
-        figure.fig_id, figure.number, figure.title, figure.caption, b"", None, None, width, height
+        figure.fig_id, figure.number, figure.title, figure.caption, b"", None, None, *figure.size_in
     )
 
 
