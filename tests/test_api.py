@@ -18,8 +18,9 @@ import pipeline
 from pipeline.config.study import Study
 from pipeline.core.errors import StageError, UsageError
 from pipeline.kinds import load_protocol
+from pipeline.kinds.shoulder.tables import make_table
 from pipeline.recording.types import Gap, Recording, Stream
-from pipeline.results.tables import make_table, qc_row
+from pipeline.results.tables import qc_row
 from pipeline.runner.study import RunResult
 from pipeline.stages import segment
 from pipeline.stages.sync import SyncResult, to_reference_time

@@ -12,7 +12,7 @@ from pipeline.cli import main
 from pipeline.core.errors import ProtocolError
 from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder.protocol import PROTOCOLS_DIR
-from pipeline.results import dictionary
+from pipeline.results.tables import QC_TABLE
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -46,12 +46,17 @@ def test_synth_refuses_a_spec_of_an_unknown_kind(tmp_path, capsys):
     assert f"{spec}:cohort.kind: unknown study kind 'knee-brace'" in capsys.readouterr().err
 
 
-def test_the_shoulder_contract_is_the_documented_tables():
-    """Its tables and cohort tables are those of docs/results-tables.md (the wide tables are
-    the runner's, for any kind), apart from the arm-swing traces the report draws."""
-    kind = kinds.get("shoulder-compatibility")
-    shoulder = set(kind.tables) | set(kind.cohort_tables)
-    assert set(dictionary.tables()) - shoulder == {"swing_traces.csv", "swing_means.csv"}
-    assert shoulder <= set(dictionary.tables())
-    assert "swing_traces.csv" in kinds.get("armswing-induction").tables
-    assert "qc.csv" in kind.tables and kinds.get("armswing-induction").tables[-1] == "qc.csv"
+def test_each_kind_declares_every_table_it_writes():
+    """A kind's table specs are exactly its tables and cohort tables (the wide tables are the
+    runner's, for any kind); the shoulder kind documents all of its own, the arm-swing kind
+    the two of docs/results-tables.md, and both write the shared qc.csv."""
+    for name in kinds.names():
+        kind = kinds.get(name)
+        assert set(kind.table_specs) == set(kind.tables) | set(kind.cohort_tables), name
+        assert kind.table_specs["qc.csv"] is QC_TABLE and kind.tables[-1] == "qc.csv"
+        assert all(spec.name == table for table, spec in kind.table_specs.items())
+    shoulder = kinds.get("shoulder-compatibility").table_specs
+    assert all(spec.fields for spec in shoulder.values())
+    armswing = kinds.get("armswing-induction").table_specs
+    documented = {t for t, spec in armswing.items() if spec.fields}
+    assert documented == {"swing_traces.csv", "swing_means.csv", "qc.csv"}

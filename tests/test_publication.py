@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
+from pipeline.kinds.shoulder.tables import TABLES
 from pipeline.results.dictionary import units
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,7 +60,7 @@ def test_parquet_schema_has_the_dictionarys_units(run):
     assert schema.field("drift_ppm").metadata[b"unit"] == b"ppm"
     from pipeline.results.parquet import read_units
 
-    assert read_units(run / "tables" / "emg_peaks.parquet") == units("emg_peaks.csv")
+    assert read_units(run / "tables" / "emg_peaks.parquet") == units(TABLES["emg_peaks.csv"])
     wide = read_units(run / "tables" / "wide_kinematics.parquet")
     assert wide["abd_frontal_gh_rmse_z_locked"] == "mm"
     assert wide["abd_frontal_limb_angle_rmse_locked"] == "deg"

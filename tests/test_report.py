@@ -26,11 +26,11 @@ from pipeline.kinds.shoulder.report.representative import choose_representative
 from pipeline.kinds.shoulder.report.results import described, emg_view, kinematics_view
 from pipeline.kinds.shoulder.statistics.emg import emg_changes
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
+from pipeline.kinds.shoulder.tables import make_table
 from pipeline.reporting import views
 from pipeline.reporting.figure_output import render
 from pipeline.reporting.figure_registry import ReportFigure
 from pipeline.reporting.views import fmt_p, median_iqr
-from pipeline.results.tables import make_table
 from pipeline.stats.descriptives import group_descriptives, summary
 from pipeline.stats.representative import median_distance_scores
 

@@ -9,12 +9,12 @@ import pandas as pd
 import pytest
 
 from pipeline.core.atomic import csv_text
-from pipeline.results import dictionary, tables
+from pipeline.kinds.shoulder.tables import TABLES, make_table
 from pipeline.runner.parts import SubjectPart, in_subject_order
 from pipeline.runner.stream import TableStream, read_table, typed
 
 NAME = "trajectories.csv"
-TYPES = {c: f.type for c, f in dictionary.fields(NAME).items()}
+TYPES = {c: f.type for c, f in TABLES[NAME].fields.items()}
 
 
 def _rows(subject: str, g: np.random.Generator, *, sd: bool = True) -> list[dict]:
@@ -54,8 +54,8 @@ def _chunks() -> dict[str, list[dict]]:
 
 def test_streamed_table_equals_the_whole_table_byte_for_byte(tmp_path):
     chunks = _chunks()
-    whole = csv_text(tables.make_table(NAME, [r for rows in chunks.values() for r in rows]))
-    stream = TableStream(tmp_path / NAME, tables.make_table, TYPES)
+    whole = csv_text(make_table(NAME, [r for rows in chunks.values() for r in rows]))
+    stream = TableStream(tmp_path / NAME, make_table, TYPES)
     for subject in sorted(chunks):
         stream.add(chunks[subject])
     sha = stream.close()
@@ -78,7 +78,7 @@ def test_stream_read_back_in_several_chunks(tmp_path, monkeypatch):
     """Chunks smaller than the table: the arrays are filled chunk after chunk."""
     monkeypatch.setattr("pipeline.runner.stream.READ_ROWS", 7)
     chunks = _chunks()
-    stream = TableStream(tmp_path / NAME, tables.make_table, TYPES)
+    stream = TableStream(tmp_path / NAME, make_table, TYPES)
     for subject in sorted(chunks):
         stream.add(chunks[subject])
     stream.close()
@@ -89,12 +89,12 @@ def test_stream_read_back_in_several_chunks(tmp_path, monkeypatch):
 
 
 def test_stream_of_no_rows_is_the_header_and_an_aborted_one_leaves_nothing(tmp_path):
-    stream = TableStream(tmp_path / NAME, tables.make_table, TYPES)
+    stream = TableStream(tmp_path / NAME, make_table, TYPES)
     stream.add([])
     stream.close()
-    assert (tmp_path / NAME).read_text() == csv_text(tables.make_table(NAME, []))
+    assert (tmp_path / NAME).read_text() == csv_text(make_table(NAME, []))
     (tmp_path / "aborted").mkdir()
-    aborted = TableStream(tmp_path / "aborted" / NAME, tables.make_table, TYPES)
+    aborted = TableStream(tmp_path / "aborted" / NAME, make_table, TYPES)
     aborted.add(_chunks()["sub-01"])
     aborted.abort()
     assert list((tmp_path / "aborted").iterdir()) == []

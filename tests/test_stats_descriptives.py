@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
-from pipeline.results.tables import make_table
+from pipeline.kinds.shoulder.tables import make_table
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.representative import median_distance_scores
 

@@ -18,9 +18,10 @@ import pytest
 from pipeline.commands.run import table_formats
 from pipeline.core.atomic import csv_text
 from pipeline.core.errors import UsageError
-from pipeline.kinds.shoulder.statistics.replication import COLUMNS as REPLICATION_COLUMNS
+from pipeline.kinds.shoulder.tables import COLUMNS
+from pipeline.kinds.tables_doc import documented_tables, schema_text
 from pipeline.results import dictionary
-from pipeline.results.tables import COLUMNS
+from pipeline.results.tables import TYPES, Field, TableSpec, table_spec
 from pipeline.results.wide import variable_name, wide_table
 
 REPO = Path(__file__).resolve().parents[1]
@@ -144,18 +145,30 @@ def test_wide_table_of_an_empty_table():
 # -- data dictionary -------------------------------------------------------------------------
 
 
-def test_dictionary_covers_every_column_of_every_table():
-    assert set(dictionary.tables()) == set(COLUMNS) | {"replication.csv"}
-    for table in dictionary.tables():
-        f = dictionary.fields(table)
-        expected = REPLICATION_COLUMNS if table == "replication.csv" else COLUMNS[table]
-        assert tuple(f) == expected
-        assert all(x.type in dictionary.TYPES and x.description for x in f.values()), table
+def test_dictionary_covers_every_column_of_every_documented_table():
+    specs = documented_tables()
+    assert set(COLUMNS) | {"qc.csv", "replication.csv"} <= set(specs)
+    for table, spec in specs.items():
+        assert tuple(spec.fields) == spec.columns
+        assert all(x.type in TYPES and x.description for x in spec.fields.values()), table
+
+
+def test_a_spec_refuses_keys_or_fields_that_are_not_its_columns():
+    label = Field("string", "", "a label")
+    with pytest.raises(ValueError, match="t.csv: keys"):
+        TableSpec("t.csv", ("a", "b"), ("c",))
+    with pytest.raises(ValueError, match="t.csv: fields"):
+        TableSpec("t.csv", ("a", "b"), ("a",), {"b": label, "a": label})
+    with pytest.raises(ValueError, match="field type"):
+        Field("text", "", "x")
+    spec = table_spec("t.csv", ("a", "b"), ("a",), {"b": Field("number", "s", "b")}, {"a": label})
+    assert spec.fields == {"a": label, "b": Field("number", "s", "b")}
+    assert dictionary.units(spec) == {"a": "", "b": "s"}
 
 
 def test_schema_json_in_docs_is_generated_from_the_dictionary():
     stored = (REPO / "docs" / "results-tables.schema.json").read_text("utf-8")
-    assert stored == dictionary.data_package_text(), "run: python -m pipeline.results.dictionary"
+    assert stored == schema_text(), "run: python -m pipeline.kinds.tables_doc"
     package = json.loads(stored)
     assert package["profile"] == "tabular-data-package"
     for resource in package["resources"]:
@@ -177,15 +190,15 @@ def _md_sections() -> dict[str, str]:
 
 def test_markdown_and_dictionary_agree():
     sections = _md_sections()
-    for table in dictionary.tables():
+    for table, spec in documented_tables().items():
         assert table in sections, f"docs/results-tables.md has no section for {table}"
         block = sections[table]
-        for column in dictionary.table_columns(table):
+        for column in spec.columns:
             assert column in block, f"{table}: column {column} not in its docs section"
         # where the docs give a "| column | unit | meaning |" table, its units are the dictionary's
         for name, unit in _column_units(block):
-            if name in dictionary.fields(table) and unit != "0–1":
-                assert dictionary.units(table)[name] == unit, (table, name)
+            if name in spec.fields and unit != "0–1":
+                assert dictionary.units(spec)[name] == unit, (table, name)
 
 
 def _column_units(block: str) -> list[tuple[str, str]]:

@@ -14,18 +14,20 @@ import pytest
 from pipeline import kinds
 from pipeline.cli import main
 from pipeline.kinds.api import (
+    QC_TABLE,
     ProtocolFile,
     StudyKind,
+    TableSpec,
     Task,
     TaskResult,
     TrialId,
     TrialInput,
     build,
+    make_table,
     run_trial,
 )
 from pipeline.recording.reader import load_recording
 from pipeline.recording.writer import RecordingWriter
-from pipeline.results.tables import make_table
 from pipeline.runner.study import run_study
 
 META = {"condition": "", "run": "1", "protocol": "toy", "protocol_version": "0.1"}
@@ -92,11 +94,15 @@ def report(tables, protocol, out_dir, inputs):
     (out_dir / "report.pdf").write_bytes(b"%PDF-toy")
 
 
+#: The tables the toy writes: columns and sort keys (no data dictionary: written without units).
+TABLES = {
+    "levels.csv": TableSpec("levels.csv", ("subject", "task", "level"), ("subject", "task")),
+    "qc.csv": QC_TABLE,
+}
+
+
 def toy_table(name, rows):
-    if name == "qc.csv":
-        return make_table(name, rows)
-    frame = pd.DataFrame(rows, columns=["subject", "task", "level"])
-    return frame.sort_values(["subject", "task"], ignore_index=True)
+    return make_table(TABLES[name], rows)
 
 
 TOY = StudyKind(
@@ -107,6 +113,7 @@ TOY = StudyKind(
     plan=plan,
     tables=("levels.csv", "qc.csv"),
     make_table=toy_table,
+    table_specs=TABLES,
     cohort=cohort,
     cohort_tables=("summary.csv",),
     report=report,

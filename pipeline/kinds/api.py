@@ -5,6 +5,8 @@ toy kind in ``tests/test_toy_kind.py``) whose ``KIND`` is a ``StudyKind``. Its p
 ``ProtocolFile`` dataclass built by ``build`` (every key required, ``file:key: rule`` errors via
 ``fail``); its plan is a list of ``Task``\\ s whose trial tasks run through ``run_trial`` (cached
 by ``task_key`` and the settings they read, ``settings_sha256``) and return ``TaskResult``\\ s.
+Its tables are ``TableSpec``\\ s declared in its own package (``table_spec`` with its columns'
+``Field``\\ s; qc.csv is ``QC_TABLE``, its rows ``qc_row``), built by ``make_table``.
 Beyond these, a kind uses the libraries below it (stages, stats, recording, reporting, synth),
 never another kind.
 """
@@ -24,6 +26,15 @@ from pipeline.config.schema import (
     resolve_path,
 )
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
+from pipeline.results.tables import (
+    QC_TABLE,
+    ROW_UNIT,
+    Field,
+    TableSpec,
+    make_table,
+    qc_row,
+    table_spec,
+)
 from pipeline.runner.cache import code_fingerprint, settings_sha256
 from pipeline.runner.plan import Task, TaskResult
 from pipeline.runner.trial import TrialInput, error_row, run_trial, task_key
@@ -32,11 +43,15 @@ __all__ = [
     "MAX_COUNT",
     "MAX_CYCLE_POINTS",
     "MAX_RATE_HZ",
+    "QC_TABLE",
+    "ROW_UNIT",
     "CohortInputs",
+    "Field",
     "ProtocolFile",
     "ProtocolInfo",
     "ReportInputs",
     "StudyKind",
+    "TableSpec",
     "Task",
     "TaskResult",
     "TrialId",
@@ -46,8 +61,11 @@ __all__ = [
     "error_row",
     "fail",
     "load_file",
+    "make_table",
+    "qc_row",
     "resolve_path",
     "run_trial",
     "settings_sha256",
+    "table_spec",
     "task_key",
 ]

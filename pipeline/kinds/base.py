@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 
+from pipeline.results.tables import TableSpec
 from pipeline.runner.plan import Task
 
 
@@ -85,6 +86,10 @@ class StudyKind:
       trial to its file, ``file_hashes`` each file (str) to its sha256.
     - ``tables``: the tables its tasks' rows fill, always written (``qc.csv`` among them);
       ``make_table(name, rows) -> DataFrame`` builds one with its columns and row order.
+    - ``table_specs``: {table: ``TableSpec``} of every table it writes (``qc.csv``:
+      ``pipeline.results.tables.QC_TABLE``), declared in the kind's own package: columns, sort
+      keys and, for a documented table, each column's type, unit and description (the data
+      dictionary: Parquet metadata, docs/results-tables.schema.json).
     - ``cohort(tables, protocol, CohortInputs) -> (new tables, qc rows)``: the statistics;
       ``cohort_tables`` the names it may add.
     - ``report(tables, protocol, out_dir, ReportInputs)``: writes OUT/report.html and .pdf.
@@ -125,3 +130,4 @@ class StudyKind:
     start_report: Callable[..., Any] | None = None
     streamed_tables: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
     wide_tables: Mapping[str, tuple] = field(default_factory=dict)
+    table_specs: Mapping[str, TableSpec] = field(default_factory=dict)

@@ -16,6 +16,7 @@ import pandas as pd
 
 from pipeline.core.atomic import atomic_path
 from pipeline.core.errors import UsageError
+from pipeline.results.tables import TableSpec
 
 UNITS_KEY = b"exocompat.units"
 
@@ -89,21 +90,21 @@ def typed(table: pd.DataFrame, types: Mapping[str, str]) -> pd.DataFrame:
 def write_parquet_tables(
     folder: str | os.PathLike,
     tables: Mapping[str, pd.DataFrame],
+    specs: Mapping[str, TableSpec],
     extra_units: Mapping[str, Mapping[str, str]],
 ) -> None:
     """Write ``folder/NAME.parquet`` beside each ``NAME.csv`` of ``tables``.
 
-    Units and descriptions come from the data dictionary (``pipeline.results.dictionary``) for the
-    documented tables and from ``extra_units`` (table -> column -> unit) for the others.
+    Units, descriptions and types come from the data dictionary (the ``fields`` of the kind's
+    ``specs``: table -> ``TableSpec``) for the documented tables and from ``extra_units``
+    (table -> column -> unit) for the others.
     """
-    from pipeline.results import dictionary
-
     for name, table in tables.items():
-        if name in dictionary.tables():
-            fields = dictionary.fields(name)
-            units = {c: f.unit for c, f in fields.items()}
-            descriptions = {c: f.description for c, f in fields.items()}
-            table = typed(table, {c: f.type for c, f in fields.items()})
+        spec = specs.get(name)
+        if spec is not None and spec.fields:
+            units = {c: f.unit for c, f in spec.fields.items()}
+            descriptions = {c: f.description for c, f in spec.fields.items()}
+            table = typed(table, {c: f.type for c, f in spec.fields.items()})
         else:
             units, descriptions = dict(extra_units.get(name, {})), {}
         target = os.path.join(folder, name.removesuffix(".csv") + ".parquet")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -29,7 +30,7 @@ from pipeline.kinds import load_protocol
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
 from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.trials import discover_trials
-from pipeline.results.tables import qc_row
+from pipeline.results.tables import TableSpec, qc_row
 from pipeline.results.wide import wide_tables
 from pipeline.runner import manifest
 from pipeline.runner.arguments import check_run_arguments
@@ -151,7 +152,9 @@ def run_study(
         wide = wide_tables(tables, kind.wide_tables)
         tables.update({name: table for name, (table, _) in wide.items()})
         units = {n: u for n, (_, u) in wide.items()}
-        write_tables(out_dir, tables, texts, units, formats, streamed=tuple(done.sha256))
+        write_tables(
+            out_dir, tables, texts, kind.table_specs, units, formats, streamed=tuple(done.sha256)
+        )
         hashes.update({n: _sha256(t) for n, t in texts.items()})  # with the cohort's tables
         write_errors_log(out_dir, done.tracebacks)
         if not cohort:
@@ -383,6 +386,7 @@ def write_tables(
     out_dir: Path,
     tables: dict[str, pd.DataFrame],
     texts: dict[str, str],
+    specs: Mapping[str, TableSpec],
     units: dict[str, dict],
     formats: tuple[str, ...],
     streamed: tuple[str, ...] = (),
@@ -391,8 +395,8 @@ def write_tables(
 
     ``texts`` holds the CSV text of the tables as assembled; qc.csv, which the cohort step may
     extend, and the tables it added are rendered here; the ``streamed`` ones are written
-    already. ``units``: column units of the tables the data dictionary does not describe (the
-    wide tables).
+    already. ``specs``: the kind's table specs, whose fields give the Parquet units, descriptions
+    and types; ``units``: column units of the tables they do not describe (the wide tables).
     """
     for name, table in tables.items():
         if name in streamed:
@@ -403,7 +407,7 @@ def write_tables(
     if "parquet" in formats:
         from pipeline.results.parquet import write_parquet_tables
 
-        write_parquet_tables(out_dir / "tables", tables, units)
+        write_parquet_tables(out_dir / "tables", tables, specs, units)
     else:  # no stale Parquet from an earlier run beside these CSVs
         for name in tables:
             (out_dir / "tables" / _parquet_name(name)).unlink(missing_ok=True)

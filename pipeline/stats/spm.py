@@ -41,7 +41,6 @@ from functools import partial
 import numpy as np
 import pandas as pd
 
-from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table
 from pipeline.stats.vocabulary import Vocabulary
 
@@ -69,10 +68,25 @@ CLUSTER_METRIC = "MaxClusterExtent"
 #: Relative band around α in which a normality decision is left to spm1d's full inference.
 K2_MARGIN = 0.05
 
-CLUSTER_COLUMNS = TABLE_COLUMNS[
-    "spm_clusters.csv"
-]  # the results contract, pipeline/results/tables.py
-CURVE_COLUMNS = TABLE_COLUMNS["spm_curves.csv"]
+#: spm_clusters.csv and spm_curves.csv (docs/results-tables.md): one row per cluster (or per
+#: test without one) and per tested cycle point.
+CLUSTER_COLUMNS = (
+    "task",
+    "quantity",
+    "axis",
+    "muscle",
+    "comparison",
+    "test",
+    "alpha",
+    "threshold",
+    "n_subjects",
+    "cluster",
+    "start_pct",
+    "end_pct",
+    "peak_stat",
+    "p",
+)
+CURVE_COLUMNS = ("task", "quantity", "axis", "muscle", "comparison", "test", "point", "statistic")
 
 
 @dataclass(frozen=True)

@@ -28,14 +28,15 @@ from pipeline.kinds.armswing.angles import rest_orientation, swing_angle
 from pipeline.kinds.armswing.cycles import steady_cycles
 from pipeline.kinds.armswing.pendulum import derivatives, pendulum_torque
 from pipeline.kinds.armswing.protocol import ArmswingProtocol, SwingTrial
+from pipeline.kinds.armswing.tables import SWING_TRACES
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Stream
-from pipeline.results.tables import COLUMNS, qc_row
+from pipeline.results.tables import qc_row
 from pipeline.stages.xcorr import cross_correlation
 
 TRACE_CYCLES = 3  # cycles of motor and arm angle kept for the report's Fig. 9 analogue
 #: swing_traces.csv (docs/results-tables.md): the first TRACE_CYCLES analysed cycles per trial.
-SWING_TRACES_COLUMNS = COLUMNS["swing_traces.csv"]
+SWING_TRACES_COLUMNS = SWING_TRACES.columns
 
 
 @dataclass(frozen=True)

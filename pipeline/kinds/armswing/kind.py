@@ -34,16 +34,12 @@ from pipeline.kinds.armswing.protocol import (
     task_frequency,
 )
 from pipeline.kinds.armswing.report import build_armswing_report
+from pipeline.kinds.armswing.tables import TABLES
 from pipeline.results import tables
 
 #: The protocol settings (``ArmswingProtocol`` attributes) a trial's analysis reads, all its
 #: cache key holds of the protocol (tests/test_cache_keys.py checks them against the code).
 TRIAL_SETTINGS = ("analysis", "arm", "devices", "induction")
-
-COLUMNS = {
-    "xcorr.csv": ("subject", "condition", "frequency_hz", "r", "lag_s"),
-    "rom_torque.csv": ("subject", "condition", "frequency_hz", "rom_deg", "peak_torque_nm"),
-}
 
 
 def expected_trials(protocol: ArmswingProtocol, subject: str) -> list[TrialId]:
@@ -97,8 +93,8 @@ def make_table(name: str, rows: list[dict] | pd.DataFrame) -> pd.DataFrame:
     """xcorr.csv / rom_torque.csv / swing_traces.csv with fixed columns, rows sorted by
     subject, condition, frequency (and time); qc.csv as every kind's."""
     if name == "qc.csv":
-        return tables.make_table(name, rows)
-    frame = pd.DataFrame(rows, columns=list(COLUMNS.get(name) or tables.COLUMNS[name]))
+        return tables.make_table(TABLES[name], rows)
+    frame = pd.DataFrame(rows, columns=list(TABLES[name].columns))
     return sort_trial_rows(frame, *(("t_s",) if name == "swing_traces.csv" else ()))
 
 
@@ -147,6 +143,7 @@ KIND = StudyKind(
     tables=("xcorr.csv", "rom_torque.csv", "swing_traces.csv", "qc.csv"),
     cohort_tables=("swing_means.csv",),
     make_table=make_table,
+    table_specs=TABLES,
     cohort=cohort,
     report=report,
     generate=generate,

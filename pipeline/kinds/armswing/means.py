@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from pipeline.results.tables import COLUMNS
+from pipeline.kinds.armswing.tables import SWING_MEANS
 
 #: (table, column) averaged into swing_means.csv, in its column order.
 AVERAGED = (
@@ -36,7 +36,7 @@ def swing_means(xcorr: pd.DataFrame, rom_torque: pd.DataFrame) -> pd.DataFrame:
     n = xcorr.groupby(KEYS, sort=False)["subject"].nunique().rename("n_subjects")
     means = pd.concat([n, *parts], axis=1).reset_index()
     means["n_subjects"] = means["n_subjects"].fillna(0).astype(int)
-    frame = means.reindex(columns=list(COLUMNS["swing_means.csv"]))
+    frame = means.reindex(columns=list(SWING_MEANS.columns))
     order = frame.assign(_f=frame["frequency_hz"].astype(float))
     order = order.sort_values(["condition", "_f"], kind="mergesort")
     return order.drop(columns="_f").reset_index(drop=True)

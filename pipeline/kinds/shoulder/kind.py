@@ -38,7 +38,7 @@ from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.preflight import reference_claims
 from pipeline.kinds.shoulder.protocol import COHORTS_DIR, Protocol, build_reference
 from pipeline.kinds.shoulder.statistics.replication import build_replication
-from pipeline.results import dictionary, tables
+from pipeline.kinds.shoulder.tables import TABLES, make_table
 
 # The tables the trial tasks fill, in the order they are written.
 SUBJECT_TABLES = (
@@ -437,10 +437,9 @@ KIND = StudyKind(
     required_topics=required_topics,
     plan=plan,
     tables=SUBJECT_TABLES,
-    streamed_tables={
-        t: {c: f.type for c, f in dictionary.fields(t).items()} for t in STREAMED_TABLES
-    },
-    make_table=tables.make_table,
+    streamed_tables={t: {c: f.type for c, f in TABLES[t].fields.items()} for t in STREAMED_TABLES},
+    make_table=make_table,
+    table_specs=TABLES,
     wide_tables=WIDE_TABLES,
     cohort=cohort,
     cohort_tables=COHORT_TABLES,

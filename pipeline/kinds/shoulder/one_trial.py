@@ -21,9 +21,9 @@ from pipeline.core.errors import UsageError
 from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
 from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.shoulder.tables import make_table
 from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording
-from pipeline.results.tables import make_table
 from pipeline.stages.calibrate import TrackerCalibration
 from pipeline.stages.emg_mvc import MvcResult
 from pipeline.stages.ghfit import SphereFit

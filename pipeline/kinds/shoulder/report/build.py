@@ -23,6 +23,7 @@ from pipeline.kinds.shoulder.report import cor_tracking, results
 from pipeline.kinds.shoulder.report.methods import methods_paragraphs
 from pipeline.kinds.shoulder.report.representative import choose_representative
 from pipeline.kinds.shoulder.report.spm import spm_paragraph, spm_view
+from pipeline.kinds.shoulder.tables import TABLES
 from pipeline.reporting import builder, qc
 from pipeline.reporting.builder import (
     Callout,
@@ -40,7 +41,6 @@ from pipeline.reporting.figure_output import FigurePool, RenderedFigure, bound_a
 from pipeline.reporting.figure_registry import FigureContext, ReportFigure, report_figures
 from pipeline.reporting.pdf_figures import render_pdf
 from pipeline.reporting.provenance_view import provenance_section
-from pipeline.results.tables import COLUMNS
 
 __all__ = ["ReportPaths", "build_report", "draw_figures", "render_html", "render_pdf"]
 
@@ -55,7 +55,7 @@ FIGURE_SOURCES: tuple[str, ...] = (
 def _table(tables: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
     """``tables[name]`` with every contract column present (empty table when absent)."""
     frame = tables.get(name)
-    columns = list(COLUMNS[name])
+    columns = list(TABLES[name].columns)
     if frame is None:
         return pd.DataFrame({c: pd.Series(dtype=object) for c in columns})
     frame = frame.copy()
@@ -200,7 +200,7 @@ def study_report(
 
 def _figure_context(tables, protocol: Protocol, subjects: list[str], representative):
     """(tables with every contract column, the representative subject, the report's figures)."""
-    t = {name: _table(tables, name) for name in COLUMNS}
+    t = {name: _table(tables, name) for name in TABLES}
     rep = choose_representative(
         subjects, t["representative.csv"], t["trajectories.csv"], representative
     )

@@ -13,7 +13,7 @@ import pandas as pd
 
 from pipeline.kinds.shoulder.statistics.kinematic import compare_kinematics
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
-from pipeline.results.tables import COLUMNS
+from pipeline.kinds.shoulder.tables import COLUMNS
 from pipeline.stats.vocabulary import Vocabulary
 
 TESTED = ("static_offset", "dynamic_rms", "dynamic_max")

@@ -24,11 +24,11 @@ import numpy as np
 import pandas as pd
 
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
-from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
+from pipeline.kinds.shoulder.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table, decision, descriptives
 from pipeline.stats.vocabulary import Vocabulary
 
-COLUMNS = TABLE_COLUMNS["stats_emg.csv"]  # the results contract, pipeline/results/tables.py
+COLUMNS = TABLE_COLUMNS["stats_emg.csv"]  # the kind's table contract, tables.py
 INPUT_COLUMNS = TABLE_COLUMNS["emg_peaks.csv"]
 KEYS = ("task", "muscle")
 CONDITIONS = ("baseline", "unlocked", "locked")

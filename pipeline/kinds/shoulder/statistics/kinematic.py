@@ -27,11 +27,11 @@ import pandas as pd
 
 from pipeline.core.errors import StageError
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
-from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
+from pipeline.kinds.shoulder.tables import COLUMNS as TABLE_COLUMNS
 from pipeline.stats import _table, decision, descriptives
 from pipeline.stats.vocabulary import Vocabulary
 
-COLUMNS = TABLE_COLUMNS["stats_kinematics.csv"]  # the results contract, pipeline/results/tables.py
+COLUMNS = TABLE_COLUMNS["stats_kinematics.csv"]  # the kind's table contract, tables.py
 INPUT_COLUMNS = TABLE_COLUMNS["kinematics.csv"]
 KEYS = ("task", "metric", "axis")
 FIRST, SECOND = "unlocked", "locked"

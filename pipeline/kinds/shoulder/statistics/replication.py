@@ -51,7 +51,7 @@ import pandas as pd
 from pipeline.core.errors import ProtocolError
 from pipeline.kinds.shoulder.statistics import emg as emg_stats
 from pipeline.kinds.shoulder.statistics import kinematic
-from pipeline.results.tables import REPLICATION_COLUMNS
+from pipeline.kinds.shoulder.tables import REPLICATION_COLUMNS
 
 COLUMNS = REPLICATION_COLUMNS
 QUANTITIES = ("change_pct", "change", "median_locked")

@@ -24,7 +24,7 @@ from pipeline.kinds.shoulder.protocol import load as load_protocol
 from pipeline.kinds.shoulder.synth import io as synth_io
 from pipeline.kinds.shoulder.synth import trials, windows
 from pipeline.kinds.shoulder.synth.subject import draw_subject
-from pipeline.results.tables import make_table
+from pipeline.kinds.shoulder.tables import make_table
 from pipeline.synth.spec import CohortSpec, load_cohort_spec
 from pipeline.synth.study import prepare_out, write_study_toml
 
