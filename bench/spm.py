@@ -50,7 +50,6 @@ from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows
 from pipeline.runner.study import run_study
 from pipeline.stats.spm import (
     OMNIBUS,
-    PAIRS,
     SpmSettings,
     _curves,
     anova1rm,
@@ -59,6 +58,8 @@ from pipeline.stats.spm import (
     spm_tables,
 )
 from pipeline.synth.spec import load_cohort_spec
+
+PAIRS = PAPER.pairs  # the shoulder kind's condition pairs
 
 REPO = Path(__file__).resolve().parents[1]
 SPM_COHORT = REPO / "pipeline/kinds/shoulder/cohorts/spm-cohort.toml"

@@ -252,6 +252,39 @@ def test_correction_setting_changes_alpha_and_threshold(curves):
     assert bonf.loc[pair, "threshold"].iloc[0] > sidak.loc[pair, "threshold"].iloc[0]
 
 
+def test_the_vocabulary_names_the_pairs_and_curves(curves):
+    """The library compares the kind's pairs on the kind's curves, under the kind's labels: one
+    pair (so tested at the full alpha, m = 1) on a curve tested from its first point; a
+    vocabulary without pairs is an error."""
+    from dataclasses import replace
+
+    _, emg = _tables(curves)
+    renamed = {"baseline": "off", "unlocked": "low", "locked": "high"}
+    emg = emg.assign(condition=emg["condition"].map(renamed))
+    traj = pd.DataFrame(
+        {"subject": f"sub-{i + 1:02d}", "task": "abd-frontal", "condition": c, "quantity": "angle",
+         "axis": "", "point": k, "mean": curves[i, j, k]}
+        for i in range(curves.shape[0]) for j, c in enumerate(("off", "low", "high"))
+        for k in range(POINTS)
+    )  # fmt: skip
+    words = replace(
+        PAPER,
+        condition=("off", "low", "high"),
+        pairs=(("off", "high"),),
+        curves=(("angle", "", 0),),
+    )
+    clusters, curve_rows, _ = spm.spm_tables(traj, emg, SETTINGS, vocabulary=words)
+    assert list(clusters["comparison"].unique()) == ["off-high", "omnibus"]
+    angle = clusters[clusters["quantity"] == "angle"]
+    assert angle["alpha"].tolist() == [pytest.approx(0.05, abs=1e-15)]
+    assert len(curve_rows) == (1 + 2) * POINTS  # the curve; the EMG omnibus and its one pair
+    direct = spm.paired_t(curves[:, 0], curves[:, 2], 0.05, parametric=True, s=SETTINGS)
+    got = curve_rows.loc[curve_rows["quantity"] == "angle", "statistic"].to_numpy()
+    np.testing.assert_allclose(got, direct.statistic, rtol=0, atol=1e-10)  # point 0 tested
+    with pytest.raises(ValueError, match="condition pairs"):
+        spm.spm_tables(traj, emg, SETTINGS, vocabulary=replace(words, pairs=()))
+
+
 def test_too_few_subjects_gives_no_test_and_a_qc_warning(curves):
     traj, emg = _tables(curves[:2])
     clusters, curves_rows, qc = spm.spm_tables(traj, emg, SETTINGS, vocabulary=PAPER)

@@ -5,8 +5,8 @@ Two rules, so the report's numbers are unambiguous:
 - :func:`describe` summarises each condition on every value available for it (n per row), because
   it describes the condition, not a comparison.
 - :func:`median_change` compares two conditions on the subjects that have both (complete cases,
-  the same subjects as the test), so its medians equal ``median_unlocked`` / ``median_locked`` of
-  stats_kinematics.csv and its n equals the test's n.
+  the same subjects as the test), so its medians equal the test table's medians of the two
+  conditions and its n equals the test's n.
 
 Quartiles use numpy's default ``"linear"`` interpolation (Hyndman & Fan type 7, R's default).
 SD uses ddof = 1. ``change = median_second - median_first`` in the value's unit;

@@ -1,7 +1,7 @@
 """Effect sizes reported beside each test, computed here from the data (not read from pingouin).
 
 Sign convention for every paired effect: ``second - first`` of the comparison as named, so a
-positive value means the later-named condition is higher (``unlocked-locked`` > 0: locked higher).
+positive value means the later-named condition is higher (``a-b`` > 0: ``b`` higher).
 
 | test      | effect size            | name in the tables |
 | --------- | ---------------------- | ------------------ |

@@ -9,14 +9,17 @@ Inputs are the tidy ``trajectories.csv`` and ``emg_profiles.csv`` tables (column
 
 Families and tests:
 
-- Kinematics, per task and curve (θ_lb; ΔP_GH and ΔP_Trk x, y, z): paired SPM{t} for
-  ``unlocked-locked``, ``baseline-unlocked`` and ``baseline-locked`` (second minus first,
-  two-tailed). The three comparisons form a family: each is tested at the corrected α.
-- EMG, per task and muscle: one-way repeated-measures SPM{F} over baseline, unlocked, locked at
-  α, then the same three post hoc paired SPM{t} at the corrected α.
+The study kind's ``Vocabulary`` names what is compared: its ``curves`` (quantity, axis) and
+its condition ``pairs``; this module knows no study's labels.
+
+- Kinematics, per task and curve of ``vocabulary.curves``: a paired SPM{t} for each pair
+  ``first-second`` of ``vocabulary.pairs`` (second minus first, two-tailed). The pairs form a
+  family: each is tested at the corrected α.
+- EMG, per task and muscle: one-way repeated-measures SPM{F} over ``vocabulary.condition`` at
+  α, then the same pairs as post hoc paired SPM{t} at the corrected α.
 
 Correction (protocol ``statistics.spm.correction``): ``bonferroni`` α/m or ``sidak``
-1 - (1 - α)^(1/m), m = 3 comparisons.
+1 - (1 - α)^(1/m), m = the number of pairs.
 
 Normality (the paper's rule, as in :mod:`pipeline.stats.decision`): spm1d's D'Agostino-Pearson K2
 normality SPM at α, on the paired differences (each kinematic comparison) or on the rm-ANOVA
@@ -44,18 +47,7 @@ import pandas as pd
 from pipeline.stats import _table
 from pipeline.stats.vocabulary import Vocabulary
 
-PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
 OMNIBUS = "omnibus"
-#: (quantity, axis) of the kinematic curves in trajectories.csv, in report order.
-KINEMATIC_CURVES = (
-    ("limb_angle", ""),
-    ("delta_gh", "x"),
-    ("delta_gh", "y"),
-    ("delta_gh", "z"),
-    ("delta_trunk", "x"),
-    ("delta_trunk", "y"),
-    ("delta_trunk", "z"),
-)
 EMG_QUANTITY = "emg"
 #: Fewest subjects for spm1d's K2 normality test (D'Agostino's skewness test needs 8).
 MIN_NORMALITY_SUBJECTS = 8
@@ -379,19 +371,20 @@ def _rows(ident: dict, comparison: str, n: int, res: SpmResult) -> tuple[list, l
 def _family_pairs(
     y: np.ndarray,
     conditions: Sequence[str],
+    pairs: Sequence[tuple[str, str]],
     alpha: float,
     s: SpmSettings,
     parametric=None,
     skip: int = 0,
 ):
-    """The three post hoc / kinematic pairs of one family: [(comparison, result)]; ``y``'s
-    second axis holds ``conditions`` in order.
+    """The post hoc / kinematic pairs of one family: [(comparison, result)]; ``y``'s second
+    axis holds ``conditions`` in order.
 
     ``parametric`` None: each pair's own normality test decides (kinematics); else the family's.
     """
-    a = corrected_alpha(alpha, len(PAIRS), s.correction)
+    a = corrected_alpha(alpha, len(pairs), s.correction)
     out = []
-    for first, second in PAIRS:
+    for first, second in pairs:
         i, j = conditions.index(first), conditions.index(second)
         yi, yj = y[:, i], y[:, j]
         par = paired_normal(yi, yj, alpha, skip) if parametric is None else parametric
@@ -414,12 +407,13 @@ def _too_few(task: str, label: str, n: int, conditions: Sequence[str]) -> dict[s
 
 @dataclass(frozen=True)
 class Family:
-    """One SPM family: a task's kinematic curve (quantity, axis) or muscle profile.
+    """One SPM family: a task's curve (quantity, axis) or muscle profile.
 
     ``ident``: its task, quantity, axis and muscle columns; ``y``: the complete-case curves
-    ``(n_subjects, 3 conditions, points)``; ``skip``: leading points not tested (ΔP curves are
-    zero at their first point); ``emg``: an rm-ANOVA family (omnibus, then post hoc pairs);
-    ``conditions``: the conditions along ``y``'s second axis.
+    ``(n_subjects, n_conditions, points)``; ``skip``: leading points not tested (the curve's
+    ``skip`` of the vocabulary); ``emg``: an rm-ANOVA family (omnibus, then post hoc pairs);
+    ``conditions``: the conditions along ``y``'s second axis; ``pairs``: the (first, second)
+    conditions compared pairwise.
     """
 
     ident: dict
@@ -427,6 +421,7 @@ class Family:
     skip: int
     emg: bool
     conditions: tuple[str, ...]
+    pairs: tuple[tuple[str, str], ...]
 
 
 def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
@@ -439,7 +434,9 @@ def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
     curves: list = []
     y, ident, n = family.y, family.ident, family.y.shape[0]
     if not family.emg:
-        pairs = _family_pairs(y, family.conditions, settings.alpha, settings, skip=family.skip)
+        pairs = _family_pairs(
+            y, family.conditions, family.pairs, settings.alpha, settings, skip=family.skip
+        )
         for comparison, res in pairs:
             _extend(clusters, curves, _rows(ident, comparison, n, res))
         return clusters, curves
@@ -447,7 +444,7 @@ def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
     omni = anova1rm(y, settings.alpha, parametric=par, s=settings)
     _extend(clusters, curves, _rows(ident, OMNIBUS, n, omni))
     for comparison, res in _family_pairs(
-        y, family.conditions, settings.alpha, settings, parametric=par
+        y, family.conditions, family.pairs, settings.alpha, settings, parametric=par
     ):
         _extend(clusters, curves, _rows(ident, comparison, n, res))
     return clusters, curves
@@ -456,10 +453,13 @@ def family_rows(family: Family, settings: SpmSettings) -> tuple[list, list]:
 def spm_families(
     trajectories: pd.DataFrame, emg_profiles: pd.DataFrame, vocabulary: Vocabulary
 ) -> tuple[list[Family], list[dict[str, str]]]:
-    """The families to test, in table order (tasks in ``vocabulary`` order; kinematic curves,
-    then muscles), and the qc records of subjects dropped and families with too few subjects;
-    each family compares ``vocabulary.condition``."""
-    conditions = vocabulary.condition
+    """The families to test, in table order (tasks in ``vocabulary`` order; the vocabulary's
+    curves, then muscles), and the qc records of subjects dropped and families with too few
+    subjects; each family compares ``vocabulary.condition`` by ``vocabulary.pairs``
+    (``ValueError`` when it has none)."""
+    conditions, pairs = vocabulary.condition, vocabulary.pairs
+    if not pairs:
+        raise ValueError("SPM needs the vocabulary's condition pairs (none given)")
     families, qc = [], []
     drops: dict[tuple[str, str, str], list[str]] = defaultdict(list)
 
@@ -477,16 +477,14 @@ def spm_families(
     if "axis" not in traj.columns or traj["axis"].isna().any():
         traj = _table.normalise_axis(traj)
     for task in _present(traj["task"], vocabulary.task):
-        for quantity, axis in KINEMATIC_CURVES:
+        for quantity, axis, skip in vocabulary.curves:
             g = traj[
                 (traj["task"] == task) & (traj["quantity"] == quantity) & (traj["axis"] == axis)
             ]
             if g.empty or (y := family(task, f"{quantity} {axis}".strip(), g, "mean")) is None:
                 continue
             ident = {"task": task, "quantity": quantity, "axis": axis, "muscle": ""}
-            # ΔP is offset by its first point: zero there for everyone, so not tested
-            skip = 1 if quantity.startswith("delta_") else 0
-            families.append(Family(ident, y, skip, False, conditions))
+            families.append(Family(ident, y, skip, False, conditions, pairs))
     emg = emg_profiles
     for task in _present(emg["task"], vocabulary.task):
         for muscle in _present(emg.loc[emg["task"] == task, "muscle"], vocabulary.muscle):
@@ -494,7 +492,7 @@ def spm_families(
             if (y := family(task, f"{muscle} profile", g, "mean_pct_mvc")) is None:
                 continue
             ident = {"task": task, "quantity": EMG_QUANTITY, "axis": "", "muscle": muscle}
-            families.append(Family(ident, y, 0, True, conditions))
+            families.append(Family(ident, y, 0, True, conditions, pairs))
     return families, _table.dropped_qc(drops, "SPM", vocabulary) + qc
 
 
@@ -514,7 +512,8 @@ def spm_tables(
         settings: α, correction, permutations and seed (protocol ``[statistics.spm]``).
         map_fn: ``map_fn(fn, families)`` -> each family's rows in the families' order: the
             builtin ``map`` (this process) or the run's workers (``pipeline.runner.execute``).
-        vocabulary: the study's tasks, conditions (compared) and muscles, in table order.
+        vocabulary: the study's tasks, conditions (compared), muscles, condition pairs and
+            curves, in table order.
 
     Returns:
         ``(clusters, curves, qc)`` with :data:`CLUSTER_COLUMNS` and :data:`CURVE_COLUMNS`.

@@ -40,6 +40,9 @@ COHORTS_DIR = package_folder("pipeline.kinds.shoulder", "cohorts")
 
 KNOWN_TASKS = ("abd-frontal", "flex-sagittal", "flex-horizontal")
 KNOWN_CONDITIONS = ("baseline", "unlocked", "locked")
+#: The condition pairs compared pairwise (the waveform statistics, Pan et al. 2023 III-E), in
+#: table order: comparison ``first-second``.
+CONDITION_PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
 
 
 @dataclass(frozen=True)
@@ -544,9 +547,9 @@ def _check_rules(p: Protocol, file: Path) -> None:
 
     spm = p.statistics.spm
     if spm is not None and spm.enabled:
-        from pipeline.stats.spm import PAIRS, corrected_alpha  # the tests' own α′
+        from pipeline.stats.spm import corrected_alpha  # the tests' own α′
 
-        alpha = corrected_alpha(p.statistics.alpha, len(PAIRS), spm.correction)
+        alpha = corrected_alpha(p.statistics.alpha, len(CONDITION_PAIRS), spm.correction)
         if spm.permutations < math.ceil(1 / alpha):  # spm1d refuses fewer draws
             fail(
                 "statistics.spm.permutations",

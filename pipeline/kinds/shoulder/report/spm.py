@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds.shoulder.protocol import CONDITION_PAIRS, Protocol
 from pipeline.kinds.shoulder.report.figures import (
     CONDITION_COLOURS,
     TRAJECTORY_PANELS,
@@ -28,7 +28,7 @@ from pipeline.kinds.shoulder.report.figures import (
 )
 from pipeline.reporting.figure_registry import FigureContext, ReportFigure
 from pipeline.reporting.views import MISSING, TableView
-from pipeline.stats.spm import OMNIBUS, PAIRS, corrected_alpha
+from pipeline.stats.spm import OMNIBUS, corrected_alpha
 
 KINEMATIC_COMPARISON = "unlocked-locked"
 _STAT_LABEL = {"paired-t": "SPM{t}", "anova1rm": "SPM{F}"}
@@ -173,7 +173,7 @@ def spm_paragraph(protocol: Protocol) -> str | None:
     if spm is None or not spm.enabled:
         return None
     alpha = protocol.statistics.alpha
-    m = len(PAIRS)
+    m = len(CONDITION_PAIRS)
     a = corrected_alpha(alpha, m, spm.correction)
     name = {"bonferroni": "Bonferroni", "sidak": "Šidák"}[spm.correction]
     return (
