@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.core.errors import ProtocolError
+from pipeline.kinds.shoulder.passive import gh_point, passive_inverse, sa_axis_azimuth
 from pipeline.robot.fk import forward_kinematics, jacobian
 from pipeline.robot.manipulability import (
     find_singularities,
@@ -20,7 +21,6 @@ from pipeline.robot.manipulability import (
     yoshikawa,
 )
 from pipeline.robot.model import load_device_model, parse_device_model
-from pipeline.robot.passive import gh_point, passive_inverse, sa_axis_azimuth
 from pipeline.robot.rom import coverage_pct
 from pipeline.robot.workspace import (
     area_from_cells,

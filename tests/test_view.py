@@ -15,11 +15,11 @@ from pipeline.cli import main
 from pipeline.config.layout import TrialId
 from pipeline.kinds import load_protocol
 from pipeline.kinds.shoulder import trial as analysis
+from pipeline.kinds.shoulder.passive import gh_point
 from pipeline.kinds.shoulder.view import channels as ch
 from pipeline.kinds.shoulder.view.chain import pose_in, read_transforms
 from pipeline.robot.fk import forward_kinematics
 from pipeline.robot.model import cached_device_model
-from pipeline.robot.passive import gh_point
 from pipeline.stages import cor_tracking
 
 pytest.importorskip("foxglove")

@@ -26,7 +26,17 @@ import roboticstoolbox as rtb
 from roboticstoolbox import ET
 
 HERE = Path(__file__).resolve().parent
-DEVICES = HERE.parents[2] / "pipeline" / "robot" / "devices"  # and beside the kinds' protocols
+ROOT = HERE.parents[2]
+#: Every device model shipped, by file name: the robot package's generic ones and those beside
+#: each kind's protocols (as tests/test_kinematics.py finds them); test-only models live here.
+DEVICES = {
+    p.name: p
+    for p in [
+        *(ROOT / "pipeline" / "robot" / "devices").glob("*.toml"),
+        *(ROOT / "pipeline" / "kinds").glob("*/protocols/devices/*.toml"),
+        *HERE.glob("*.toml"),
+    ]
+}
 MODELS = ("nesm-gamma", "armswing-mdpl", "float-eulerian", "spherical-float", "standard-dh-test")
 N_CONFIGS = 25
 SEED = 20240909
@@ -90,8 +100,9 @@ def reference(doc: dict, q: np.ndarray, upto: str | None):
 def main() -> None:
     rng = np.random.default_rng(SEED)
     for name in MODELS:
-        path = DEVICES / f"{name}.toml"
-        path = path if path.exists() else HERE / f"{name}.toml"  # test-only models live here
+        path = DEVICES.get(f"{name}.toml")
+        if path is None:
+            raise SystemExit(f"{name}.toml: no such device model (looked in {sorted(DEVICES)})")
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
         kinds = [j["type"] for j in doc["joints"]]
         half = np.array([math.pi if k == "revolute" else 0.2 for k in kinds])

@@ -2,7 +2,7 @@
 
 - unlocked: the passive chain follows the GH centre: P1 tracks its height, P2-P4 reach its
   horizontal position with the sA/A axis parallel to the trunk (axis azimuth = 90° + trunk yaw),
-  by ``pipeline.robot.passive.passive_inverse``;
+  by ``pipeline.kinds.shoulder.passive.passive_inverse``;
 - locked: the passive joints keep the values they had at the trial's first robot sample.
 Active joints are set so that eq. 12 returns the true limb angle: θ1 = π/2 - θ_lb (abd-frontal,
 arm lateral: θ2 = π/2), θ2 = π/2 - θ_lb (flex-sagittal, θ1 = π/2), θ2 = π/2 - θ_lb + θp2 + θp3 +
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.kinds.shoulder.passive import passive_inverse
 from pipeline.robot.model import DeviceModel
-from pipeline.robot.passive import passive_inverse
 
 
 def passive_joints(model: DeviceModel, gh: np.ndarray, yaw: np.ndarray, locked: bool, elbow: int):

@@ -1,5 +1,8 @@
 """NESM-γ passive chain: GH point from P1-P4 and its closed-form inverse (Pan et al. 2023, eq. 5, II-E).
 
+The shoulder kind's, not the robot library's: it names the NESM-γ frames (P2-P4, O_GH) and
+passive joints, and reads them from any ``DeviceModel`` (``pipeline.robot``) that has them.
+
 The passive chain is a vertical slider P1 followed by three parallel vertical revolute joints
 P2-P4 (a planar RRR arm) and a fixed offset P4 -> O_GH (horizontal length l4 = r2, height 261 mm).
 In frame O (x lateral, y anterior, z up) the horizontal GH position is
