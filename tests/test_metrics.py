@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.stages import metrics as m
+from pipeline.kinds.shoulder import metrics as m
 
 N = 101
 PHASE = np.linspace(0, 1, N)

@@ -15,7 +15,7 @@ self-aligning chain exists to remove (docs/method.md, "CoR tracking"):
 - lag: the delay of the robot CoR behind P_GH by normalised cross-correlation with parabolic
   sub-sample refinement (``pipeline.stages.xcorr``), per axis and for the 3-D vector signal, s
   (> 0: the CoR follows). An axis (or the whole CoR) that moves less than a threshold has no
-  lag: a frozen chain (the locked condition) has nothing to correlate; nor has a peak at the
+  lag: a frozen chain (passive joints held fixed) has nothing to correlate; nor has a peak at the
   edge of the searched range (the true lag lies beyond it).
 
 Pure arrays in and out; the encoder gap policy follows the tracker's (``pipeline.stages.gaps``):

@@ -1,8 +1,8 @@
 """Device clocks of a synthetic trial and regular sample times that the recording writer stores
 compactly.
 
-The true clock of a trial is the robot's clock (it exists even in baseline trials, where the robot
-is not recorded). Every other device samples regularly on its own clock, which relates to the
+The true clock of a trial is the robot's clock (it exists even in trials where the robot is not
+recorded). Every other device samples regularly on its own clock, which relates to the
 true clock by the sync convention of docs/results-tables.md::
 
     t_true = t_dev + offset_s + drift_ppm * 1e-6 * (t_dev - t0_dev)

@@ -23,6 +23,7 @@ import pandas as pd
 
 from pipeline.config.layout import TrialId
 from pipeline.core.errors import StageError
+from pipeline.kinds.shoulder import metrics
 from pipeline.kinds.shoulder.passive import gh_point
 from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.shoulder.statistics.cor_tracking import compare_cor_tracking
@@ -33,7 +34,7 @@ from pipeline.recording.reader import load_recording
 from pipeline.recording.types import Recording, Stream
 from pipeline.results.tables import qc_row
 from pipeline.robot.model import cached_device_model
-from pipeline.stages import angles, calibrate, cor_tracking, gaps, ghfit, metrics, segment, sync
+from pipeline.stages import angles, calibrate, cor_tracking, gaps, ghfit, segment, sync
 from pipeline.stages.emg_cycles import cycle_profiles, normalise_to_mvc
 from pipeline.stages.emg_filters import emg_envelope
 from pipeline.stages.emg_mvc import MvcResult, mvc_from_trial

@@ -1,5 +1,7 @@
 """Kinematic metrics of one subject and task, as tidy kinematics.csv rows (docs/results-tables.md).
 
+The shoulder kind's (its conditions, GH and trunk curves), not a generic stage.
+
 * ``limb_angle_rmse`` (deg): RMSE over the 101 normalised points between a condition's mean
   theta_lb cycle and the baseline's.
 * ``gh_rmse`` / ``trunk_rmse`` (mm, axis x/y/z): the same for each axis of ΔP_GH and ΔP_Trk
@@ -16,7 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-KINEMATICS_COLUMNS = ("subject", "task", "condition", "metric", "axis", "value", "unit")
+from pipeline.kinds.shoulder.tables import COLUMNS
+
+KINEMATICS_COLUMNS = COLUMNS["kinematics.csv"]
 AXES = ("x", "y", "z")
 HIL_CONDITIONS = ("unlocked", "locked")
 
