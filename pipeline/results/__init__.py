@@ -1,1 +1,1 @@
-"""The results tables' contract: names, columns, row order, the data dictionary and the Parquet and wide forms."""
+"""The results tables' machinery: table specs, ``make_table``, the shared qc.csv, the data-dictionary renderer and the Parquet and wide forms; each kind declares its own tables."""
