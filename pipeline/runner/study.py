@@ -22,13 +22,13 @@ import pandas as pd
 
 from pipeline import kinds
 from pipeline.config.layout import Discovery, check_out_dir
+from pipeline.config.schema import ProtocolFile as Protocol
 from pipeline.config.study import Study, load_study
 from pipeline.core.atomic import csv_text, write_text
 from pipeline.core.errors import StudyError, UsageError
 from pipeline.core.progress import Progress
 from pipeline.kinds import load_protocol
 from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
-from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.trials import discover_trials
 from pipeline.results.tables import TableSpec, qc_row
 from pipeline.results.wide import wide_tables
