@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.results.tables import COLUMNS as TABLE_COLUMNS
-from pipeline.stats import _table
+from pipeline.stats import _table, rft
 from pipeline.stats.vocabulary import Vocabulary
 
 PAIRS = (("unlocked", "locked"), ("baseline", "unlocked"), ("baseline", "locked"))
@@ -256,6 +256,14 @@ def _k2_rejects(spm, alpha: float) -> bool:
     return bool(spm.inference(alpha).h0reject)
 
 
+def _rft_threshold(spm):
+    """``spm`` (a parametric 1-D SPM{t} or SPM{F}) with its RFT threshold search done by
+    :func:`pipeline.stats.rft.spm_isf`: the same threshold, bit for bit, ten times faster.
+    Its clusters and their p-values are still spm1d's own."""
+    spm._isf = partial(rft.spm_isf, spm)
+    return spm
+
+
 def _one_response_per_cell(fn):
     """``fn()`` without spm1d's warning that each subject x condition has one curve: that is
     this design (one mean cycle per trial), for which its rm-ANOVA is documented."""
@@ -290,7 +298,8 @@ def paired_t(
     st = _spm1d().stats
     first, second = first[:, skip:], second[:, skip:]
     if parametric:
-        spmi = st.ttest_paired(second, first).inference(alpha, two_tailed=True, interp=True)
+        spm = _rft_threshold(st.ttest_paired(second, first))
+        spmi = spm.inference(alpha, two_tailed=True, interp=True)
         return _result(spmi, "spm-paired-t", alpha, skip)
     spm = st.nonparam.ttest_paired(second, first)
     total = spm.nPermUnique
@@ -309,7 +318,8 @@ def anova1rm(y: np.ndarray, alpha: float, *, parametric: bool, s: SpmSettings) -
     st = _spm1d().stats
     Y, A, S = _stack(y)
     if parametric:
-        spmi = _one_response_per_cell(lambda: st.anova1rm(Y, A, S)).inference(alpha, interp=True)
+        spm = _rft_threshold(_one_response_per_cell(lambda: st.anova1rm(Y, A, S)))
+        spmi = spm.inference(alpha, interp=True)
         return _result(spmi, "spm-anova1rm", alpha, 0)
     spm = _one_response_per_cell(lambda: st.nonparam.anova1rm(Y, A, S))
     total = spm.nPermUnique
