@@ -10,6 +10,8 @@ duplicates): pingouin's repeated-measures functions pivot long tables with ``piv
 would average duplicate cells silently, so they are only ever given a wide matrix here.
 Effect sizes are not read from pingouin where its definition differs from the one reported
 (its ``cohen_d`` is unsigned and uses averaged SDs); see :mod:`pipeline.stats.effect_sizes`.
+The paired t and Wilcoxon tests call the scipy functions that pingouin's call, with pingouin's
+handling of missing pairs, so their numbers are pingouin's without its extra outputs' cost.
 """
 
 from __future__ import annotations
@@ -103,10 +105,25 @@ def shapiro_p(values: np.ndarray) -> float:
     return float(sps.shapiro(np.asarray(values, dtype=float)).pvalue)
 
 
+def _complete_pairs(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(second, first)`` without the pairs where either is NaN (pingouin's ``remove_na``)."""
+    x, y = np.asarray(second, float), np.asarray(first, float)
+    both = ~(np.isnan(x) | np.isnan(y))
+    return (x, y) if both.all() else (x[both], y[both])
+
+
 def paired_t(first: np.ndarray, second: np.ndarray) -> TwoSample:
-    """Paired t-test of ``second - first``: (n,) arrays, same subjects in the same order."""
-    out = _pg().ttest(np.asarray(second, float), np.asarray(first, float), paired=True)
-    return TwoSample(statistic=_col(out, "T"), p=_col(out, "p_val"), method="t")
+    """Paired t-test of ``second - first``: (n,) arrays, same subjects in the same order.
+
+    scipy's ``ttest_rel`` on the complete pairs, NaN for identical samples: the T and p that
+    ``pingouin.ttest(paired=True)`` returns (it calls the same function), without its Bayes
+    factor and power (15 ms a call, 1.4 s of the paper cohort's statistics).
+    """
+    x, y = _complete_pairs(first, second)
+    if np.array_equal(x, y):
+        return TwoSample(statistic=float("nan"), p=float("nan"), method="t")
+    res = sps.ttest_rel(x, y)
+    return TwoSample(statistic=float(res.statistic), p=float(res.pvalue), method="t")
 
 
 def wilcoxon_method(diff: np.ndarray) -> str:
@@ -134,15 +151,17 @@ def wilcoxon(first: np.ndarray, second: np.ndarray) -> TwoSample:
     second = np.asarray(second, float)
     method = wilcoxon_method(second - first)
     scipy_method = sps.PermutationMethod(n_resamples=9999) if method == "permutation" else method
-    out = _pg().wilcoxon(
-        second,
-        first,
+    # scipy's test on the complete pairs: what pingouin.wilcoxon returns (it calls the same)
+    x, y = _complete_pairs(first, second)
+    out = sps.wilcoxon(
+        x,
+        y,
         alternative="two-sided",
         zero_method=WILCOXON_ZERO_METHOD,
         correction=WILCOXON_CORRECTION,
         method=scipy_method,
     )
-    return TwoSample(statistic=_col(out, "W_val"), p=_col(out, "p_val"), method=method)
+    return TwoSample(statistic=float(out.statistic), p=float(out.pvalue), method=method)
 
 
 def _wide(values: np.ndarray) -> pd.DataFrame:
