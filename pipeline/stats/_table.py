@@ -91,6 +91,25 @@ def check_duplicates(table: pd.DataFrame, keys: Sequence[str], what: str) -> Non
         )
 
 
+def pivot_grid(
+    codes: Sequence[np.ndarray], shape: tuple[int, ...], values: np.ndarray
+) -> np.ndarray:
+    """The cells of a ``pivot_table`` of ``values`` (mean per cell), without its cost.
+
+    ``codes``: one ``(rows,)`` integer array per axis of ``shape`` (e.g. sorted subject and
+    point codes). Returns a ``shape`` float64 array, NaN where no row falls. A cell of several
+    rows holds pandas' groupby mean of them in row order, which is what ``pivot_table``
+    computes; a cell of one row holds its value.
+    """
+    grid = np.full(int(np.prod(shape)), np.nan)
+    flat = np.ravel_multi_index(tuple(codes), shape) if len(values) else np.zeros(0, np.int64)
+    if len(flat) and np.bincount(flat).max() > 1:
+        means = pd.Series(values).groupby(flat, sort=True).mean()
+        flat, values = means.index.to_numpy(), means.to_numpy(float)
+    grid[flat] = values
+    return grid.reshape(shape)
+
+
 def complete_cases(
     group: pd.DataFrame, value_col: str, conditions: Sequence[str]
 ) -> tuple[np.ndarray, list[str], dict[str, list[str]]]:

@@ -55,13 +55,7 @@ def _wide(subject: np.ndarray, point: np.ndarray, value: np.ndarray):
     (None when no cell has a value). ``subject``, ``point``: (rows,) sort-order codes."""
     s, si = np.unique(subject, return_inverse=True)
     p, pi = np.unique(point, return_inverse=True)
-    cell = si * len(p) + pi
-    if len(cell) and np.bincount(cell).max() > 1:  # duplicates: pivot_table's groupby mean
-        means = pd.Series(value).groupby(cell, sort=True).mean()
-        cell, value = means.index.to_numpy(), means.to_numpy(float)
-        si, pi = np.divmod(cell, len(p))
-    grid = np.full((len(s), len(p)), np.nan)
-    grid[si, pi] = value
+    grid = _table.pivot_grid((si, pi), (len(s), len(p)), value)
     has = ~np.isnan(grid)
     rows, columns = has.any(axis=1), has.any(axis=0)
     if not columns.any():

@@ -343,23 +343,30 @@ def _curves(
 ) -> tuple[np.ndarray, list[str], dict[str, list[str]]]:
     """(n_subjects, k, points) complete-case curves of one family, kept subjects, dropped ones.
 
-    A subject lacks a condition when it has no curve there or any point is NaN.
+    A subject lacks a condition when it has no curve there or any point is NaN. The cells are
+    those of ``pivot_table(index=["subject", "condition"], columns="point", dropna=False)``
+    (every subject x condition of the group, every point of it; a duplicate cell averaged).
     """
-    wide = group.pivot_table(
-        index=["subject", "condition"], columns="point", values=value, dropna=False
-    )
-    curves = {key: row.to_numpy(float) for key, row in wide.iterrows()}
+    subject, subjects = pd.factorize(group["subject"], sort=True)
+    condition, present = pd.factorize(group["condition"], sort=True)
+    point, points = pd.factorize(group["point"], sort=True)
+    rows = (subject >= 0) & (condition >= 0) & (point >= 0)
+    shape = (len(subjects), len(present), len(points))
+    codes = (subject[rows], condition[rows], point[rows])
+    grid = _table.pivot_grid(codes, shape, group[value].to_numpy(float)[rows])
+    complete = np.isfinite(grid).all(axis=2)  # (subjects, present conditions)
     ok = pd.DataFrame(
-        [
-            {"subject": s, "condition": c, "ok": 0.0 if np.all(np.isfinite(v)) else np.nan}
-            for (s, c), v in curves.items()
-        ],
-        columns=["subject", "condition", "ok"],
+        {
+            "subject": np.repeat(subjects.to_numpy(), len(present)),
+            "condition": np.tile(present.to_numpy(), len(subjects)),
+            "ok": np.where(complete.ravel(), 0.0, np.nan),
+        }
     )
     _, kept, dropped = _table.complete_cases(ok, "ok", conditions)
-    points = wide.shape[1]
-    y = np.array([[curves[(s, c)] for c in conditions] for s in kept], float)
-    return y.reshape(len(kept), len(conditions), points), kept, dropped
+    at = {str(s): i for i, s in enumerate(subjects)}
+    columns = [present.get_loc(c) for c in conditions] if kept else []
+    y = grid[[at[s] for s in kept]][:, columns] if kept else np.zeros((0, len(conditions), 0))
+    return y.reshape(len(kept), len(conditions), len(points)), kept, dropped
 
 
 def _rows(ident: dict, comparison: str, n: int, res: SpmResult) -> tuple[list, list]:
