@@ -8,6 +8,7 @@ import pytest
 
 from pipeline.kinds.shoulder.statistics.vocabulary import PAPER
 from pipeline.results.tables import make_table
+from pipeline.stats import representative
 from pipeline.stats.descriptives import group_descriptives
 from pipeline.stats.representative import median_distance_scores
 
@@ -105,3 +106,16 @@ def test_representative_scores_equal_a_direct_computation(inputs):
         want[s] = np.mean(dists) if dists else np.nan
     assert list(got.index) == list(want)
     np.testing.assert_allclose(got.to_numpy(float), list(want.values()), rtol=1e-12)
+
+
+def test_representative_iqr_is_series_quantiles_bit_for_bit():
+    """The per-group IQR equals pandas' ``Series.quantile(0.75) - quantile(0.25)`` (==), on
+    groups of 1 to 12 values (odd and even, ties), so the scores are the same floats."""
+    g = np.random.default_rng(6)
+    groups = [np.round(g.normal(5.0, 2.0, n), 2 if n % 3 else 12) for n in range(1, 13)]
+    values = np.concatenate(groups)
+    rows = np.split(g.permutation(values.size), np.cumsum([len(v) for v in groups])[:-1])
+    got = representative._iqr(values, rows)
+    for r in rows:
+        v = pd.Series(values[r])
+        assert (got[r] == v.quantile(0.75) - v.quantile(0.25)).all()

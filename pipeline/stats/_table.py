@@ -126,11 +126,15 @@ def complete_cases(
         with the kept subjects sorted as strings; ``subjects`` their ids (as strings); ``dropped``
         maps each dropped subject to the conditions it lacks (absent or NaN).
     """
-    rows = group[group["condition"].isin(conditions)]
-    subjects = sorted({str(s) for s in group["subject"]})
+    # the three columns only: a take of the whole group is most of this function's cost
+    compared = group["condition"].isin(conditions).to_numpy()
+    subject = group["subject"].to_numpy()
+    condition = group["condition"].to_numpy()[compared]
+    value = group[value_col].to_numpy()[compared]
+    subjects = sorted({str(s) for s in subject})
     cell = {
         (str(s), c): float(v)
-        for s, c, v in zip(rows["subject"], rows["condition"], rows[value_col], strict=True)
+        for s, c, v in zip(subject[compared], condition, value, strict=True)
         if pd.notna(v)
     }
     kept, dropped = [], {}
