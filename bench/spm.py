@@ -23,8 +23,19 @@ cost.
      variance in their first principal component; and, as the reference where RFT's
      assumptions hold, the RFT test on smooth Gaussian null fields of that FWHM.
 
+4. Cost of the RFT critical threshold (spm1d's Nelder-Mead search, rft1d.prob.isf) against
+   pipeline.stats.rft's, which runs the same search on an objective without scipy.stats'
+   per-call overhead: every parametric SPM{t} and SPM{F} of the SPM cohort's noise-free curves
+   (--threshold-seeds seeds), thresholds asserted equal (==), time per search and per
+   objective evaluation. Here (2 shared cores, load ~2): 23.8 -> 1.7 ms a search, 315 -> 12 us
+   an evaluation; on the 8-subject paper cohort the SPM step's 97 searches went from 4.1 s to
+   0.3 s (cProfile) and its statistics step (kind.cohort, serial) from 6.4 s to 3.2 s.
+   Section 2 on the same machine: the SPM step (cohort_spm, with group_curves) 4.2 -> 1.1 s
+   (median of 3), the run 8.8 -> 7.3 s (48 % -> 16 % of it).
+
 Run: .venv/bin/python bench/spm.py [--seeds 20] [--null-seeds 100] [--null-pipeline-seeds 1]
      [--null-pipeline-log FILE]   (resumable: seeds already in FILE are not run again)
+     [--threshold-seeds 1]
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ import argparse
 import json
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -48,14 +60,18 @@ from pipeline.kinds.shoulder.synth.cohort import generate_study
 from pipeline.kinds.shoulder.synth.curves import truth_curves
 from pipeline.kinds.shoulder.synth.windows import load_windows, truth_rows
 from pipeline.runner.study import run_study
+from pipeline.stats import rft
 from pipeline.stats.spm import (
     OMNIBUS,
     PAIRS,
     SpmSettings,
     _curves,
+    _one_response_per_cell,
+    _stack,
     anova1rm,
     corrected_alpha,
     paired_t,
+    spm_families,
     spm_tables,
 )
 from pipeline.synth.spec import load_cohort_spec
@@ -394,6 +410,53 @@ def bench_null(n_seeds: int, s: SpmSettings, n_ideal: int) -> None:
     print(f"  {cost:.2f} s per seed")
 
 
+def _threshold_cases(n_seeds: int, s: SpmSettings) -> list:
+    """The parametric SPM objects and one-tailed alphas whose threshold the SPM step searches:
+    each curve's three paired SPM{t} (corrected alpha, halved: two-tailed) and each muscle's
+    SPM{F} (alpha), on the SPM cohort's noise-free curves."""
+    a = corrected_alpha(s.alpha, len(PAIRS), s.correction)
+    cases = []
+    for seed in range(1, n_seeds + 1):
+        traj, emg = truth_curves(SPM_COHORT, SUBJECTS, seed)
+        families = spm_families(traj, emg, PAPER)[0]
+        for f in families:
+            for first, second in PAIRS:
+                i, j = f.conditions.index(first), f.conditions.index(second)
+                ti = stats.ttest_paired(f.y[:, j, f.skip :], f.y[:, i, f.skip :])
+                cases.append((ti, 0.5 * a))
+            if f.emg:
+                anova = partial(stats.anova1rm, *_stack(f.y))
+                cases.append((_one_response_per_cell(anova), s.alpha))
+    return cases
+
+
+def bench_threshold(n_seeds: int, s: SpmSettings) -> None:
+    """spm1d's threshold search against pipeline.stats.rft's on the SPM step's cases."""
+    cases = _threshold_cases(n_seeds, s)
+    t0 = time.perf_counter()
+    ref = [type(spm)._isf(spm, a, True) for spm, a in cases]
+    t1 = time.perf_counter()
+    got = [rft.spm_isf(spm, a, True) for spm, a in cases]
+    t2 = time.perf_counter()
+    same = sum(g == r for g, r in zip(got, ref, strict=True))
+    u = np.linspace(2.0, 8.0, 500)
+    spm, _ = cases[0]
+    df, res = (1, spm.df[1]), tuple(spm.resels)
+    t3 = time.perf_counter()
+    slow = [rft1d.prob.rft(1, 0, "T", x, df, res, 1, float(spm.Q))[0] for x in u]
+    t4 = time.perf_counter()
+    p_max = rft.field_max_p("T", df, res, float(spm.Q))
+    fast = [p_max(x) for x in u]
+    t5 = time.perf_counter()
+    print(
+        f"RFT threshold, {len(cases)} searches of the SPM cohort ({n_seeds} seed(s)): equal "
+        f"(==) {same}/{len(cases)}; spm1d {1e3 * (t1 - t0) / len(cases):.1f} ms a search, "
+        f"pipeline.stats.rft {1e3 * (t2 - t1) / len(cases):.2f} ms; one objective evaluation "
+        f"{1e6 * (t4 - t3) / u.size:.0f} -> {1e6 * (t5 - t4) / u.size:.1f} us "
+        f"(equal: {slow == fast})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -406,6 +469,7 @@ def main() -> None:
     )
     ap.add_argument("--ideal-fields", type=int, default=300, help="Gaussian reference fields")
     ap.add_argument("--no-pipeline", action="store_true", help="skip the full-pipeline run")
+    ap.add_argument("--threshold-seeds", type=int, default=1, help="RFT threshold cost (0: skip)")
     args = ap.parse_args()
     s = settings()
     if args.seeds:
@@ -416,6 +480,8 @@ def main() -> None:
         bench_null_pipeline(args.null_pipeline_seeds, s, args.null_pipeline_log)
     if args.null_seeds:
         bench_null(args.null_seeds, s, args.ideal_fields)
+    if args.threshold_seeds:
+        bench_threshold(args.threshold_seeds, s)
 
 
 if __name__ == "__main__":
