@@ -9,5 +9,6 @@ Public entry points (tidy DataFrames in, tidy DataFrames and qc records out):
 - ``replication.load_reference``, ``replication.build_replication`` -> replication.csv rows
 
 Rules are documented in :mod:`pipeline.stats.decision`, effect sizes in
-:mod:`pipeline.stats.effect_sizes`; pingouin is reached only through ``_pingouin``.
+:mod:`pipeline.stats.effect_sizes`; pingouin is reached only through ``_pingouin``; the SPM
+step's RFT threshold (spm1d's search, bit for bit) is computed in :mod:`pipeline.stats.rft`.
 """
