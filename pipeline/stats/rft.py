@@ -111,8 +111,8 @@ def _densities_t(df: Sequence[float]) -> tuple[Callable, Callable]:
 
 
 def _densities_f(df: Sequence[float]) -> tuple[Callable, Callable]:
-    """As :func:`_densities_t` for SPM{F} (rft1d's ``ec_density_F``: numerator df at least 1
-    in the densities, as given in the Bonferroni bound)."""
+    """As :func:`_densities_t` for SPM{F}: rft1d's ``ec_density_F`` (which raises the numerator
+    df to at least 1) and ``f.sf(u, df[0], df[1])`` (which takes it as given)."""
     k, v = map(float, df)
     k = max(k, 1.0)
     a = FOUR_LOG2 / TWO_PI
