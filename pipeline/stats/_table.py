@@ -91,6 +91,25 @@ def check_duplicates(table: pd.DataFrame, keys: Sequence[str], what: str) -> Non
         )
 
 
+def pivot_grid(
+    codes: Sequence[np.ndarray], shape: tuple[int, ...], values: np.ndarray
+) -> np.ndarray:
+    """The cells of a ``pivot_table`` of ``values`` (mean per cell), without its cost.
+
+    ``codes``: one ``(rows,)`` integer array per axis of ``shape`` (e.g. sorted subject and
+    point codes). Returns a ``shape`` float64 array, NaN where no row falls. A cell of several
+    rows holds pandas' groupby mean of them in row order, which is what ``pivot_table``
+    computes; a cell of one row holds its value.
+    """
+    grid = np.full(int(np.prod(shape)), np.nan)
+    flat = np.ravel_multi_index(tuple(codes), shape) if len(values) else np.zeros(0, np.int64)
+    if len(flat) and np.bincount(flat).max() > 1:
+        means = pd.Series(values).groupby(flat, sort=True).mean()
+        flat, values = means.index.to_numpy(), means.to_numpy(float)
+    grid[flat] = values
+    return grid.reshape(shape)
+
+
 def complete_cases(
     group: pd.DataFrame, value_col: str, conditions: Sequence[str]
 ) -> tuple[np.ndarray, list[str], dict[str, list[str]]]:
@@ -107,11 +126,15 @@ def complete_cases(
         with the kept subjects sorted as strings; ``subjects`` their ids (as strings); ``dropped``
         maps each dropped subject to the conditions it lacks (absent or NaN).
     """
-    rows = group[group["condition"].isin(conditions)]
-    subjects = sorted({str(s) for s in group["subject"]})
+    # the three columns only: a take of the whole group is most of this function's cost
+    compared = group["condition"].isin(conditions).to_numpy()
+    subject = group["subject"].to_numpy()
+    condition = group["condition"].to_numpy()[compared]
+    value = group[value_col].to_numpy()[compared]
+    subjects = sorted({str(s) for s in subject})
     cell = {
         (str(s), c): float(v)
-        for s, c, v in zip(rows["subject"], rows["condition"], rows[value_col], strict=True)
+        for s, c, v in zip(subject[compared], condition, value, strict=True)
         if pd.notna(v)
     }
     kept, dropped = [], {}
