@@ -336,3 +336,40 @@ def test_one_draw_gives_the_pdf_bytes_and_the_svg_of_separate_saves(monkeypatch)
     a, b = ([float(v) for v in number.findall(s)] for s in (svg, svg_alone))
     assert len(a) == len(b) and max(abs(u - v) for u, v in zip(a, b, strict=True)) < 0.05
     assert svg.count(b"<text") == svg_alone.count(b"<text") > 20  # text stays text
+
+
+def test_font_subsets_without_shaping_tables_draw_the_same_pixels():
+    """The figure PDF's fonts carry no shaping tables (``SHAPING_TABLES``), and PDFium draws
+    it pixel for pixel as matplotlib's own PDF save, whose fonts keep them."""
+    import matplotlib
+    import numpy as np
+    import pypdf
+    from PIL import Image
+
+    from pipeline.reporting.figure_output import _RC, SHAPING_TABLES, save_svg_and_pdf
+    from pipeline.reporting.raster import pixel_size, png_from_pdf
+
+    def table_tags(pdf: bytes) -> set[str]:
+        from fontTools.ttLib import TTFont
+
+        tags = set()
+        for font in pypdf.PdfReader(io.BytesIO(pdf)).pages[0]["/Resources"]["/Font"].values():
+            descendant = font.get_object()["/DescendantFonts"][0].get_object()
+            data = descendant["/FontDescriptor"].get_object()["/FontFile2"].get_object()
+            tags |= set(TTFont(io.BytesIO(data.get_data())).keys())
+        return tags
+
+    with matplotlib.rc_context(_RC):
+        fig = _busy_figure()
+        stock = io.BytesIO()
+        fig.savefig(stock, format="pdf", dpi=72)
+        _, ours = save_svg_and_pdf(fig)
+    assert {"GSUB", "GPOS", "GDEF"} <= table_tags(stock.getvalue())  # DejaVu has them
+    assert not table_tags(ours) & set(SHAPING_TABLES)
+    size = pixel_size(*fig.get_size_inches(), 300)
+    a, b = (
+        np.asarray(Image.open(io.BytesIO(png_from_pdf(p, size, 300))))
+        for p in (stock.getvalue(), ours)
+    )
+    assert a.shape == b.shape and (a != 255).any()
+    assert np.array_equal(a, b)

@@ -17,8 +17,9 @@ import hashlib
 import io
 import os
 import pickle
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -57,6 +58,12 @@ _RC = {
 #: glyphs matplotlib puts in a second subset of the same font (fontTools subsets DejaVu Sans
 #: once more per figure), and which editors and text search see as one odd character.
 NO_LIGATURES = ("-liga",)
+#: TrueType tables that only text shaping reads (glyph substitution and positioning, kerning,
+#: justification, baselines). matplotlib has placed every glyph before it writes the PDF, and a
+#: PDF viewer draws each glyph where the page puts it, so the font subset a figure embeds needs
+#: none of them; fontTools parsed and subset them anew for every figure and font, 60 % of the
+#: subsetting time (tests/test_figure_output.py renders both alike).
+SHAPING_TABLES = ("GSUB", "GPOS", "GDEF", "kern", "JSTF", "BASE")
 _METADATA = {
     "svg": {"Date": None, "Creator": None},
     "pdf": {"CreationDate": None, "Creator": None, "Producer": None},
@@ -107,11 +114,28 @@ class RenderedFigure:
 FILE_SUFFIXES = (".svg", ".pdf", ".png", ".txt")
 
 
+@contextmanager
+def _font_subsets_without_shaping() -> Iterator[None]:
+    """While in this context, fontTools' subsetting (which matplotlib's PDF backend calls for
+    each embedded font) drops ``SHAPING_TABLES`` as well as its own defaults. The figures are
+    drawn in single-threaded processes, so the class default is changed only while one
+    figure is saved."""
+    from fontTools import subset
+
+    default = subset.Options._drop_tables_default
+    subset.Options._drop_tables_default = [*default, *SHAPING_TABLES]
+    try:
+        yield
+    finally:
+        subset.Options._drop_tables_default = default
+
+
 def _save(fig: Figure, fmt: str) -> bytes:
     """``fig`` saved as ``fmt`` alone (a draw of its own): what ``save_svg_and_pdf`` does in one
     draw for both, kept for its tests and bench/report.py's comparison."""
     buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=72, metadata=_METADATA[fmt])
+    with _font_subsets_without_shaping():
+        fig.savefig(buf, format=fmt, dpi=72, metadata=_METADATA[fmt])
     return buf.getvalue()
 
 
@@ -127,15 +151,16 @@ def draw(figure: ReportFigure) -> Figure | None:
 def save_svg_and_pdf(fig: Figure) -> tuple[bytes, bytes]:
     """(SVG, PDF) bytes of ``fig`` from one draw (``vector_pair``; call within ``_RC``)."""
     pdf, svg = io.BytesIO(), io.BytesIO()
-    fig.savefig(
-        pdf,
-        format="pdf",
-        backend=vector_pair.BACKEND,
-        dpi=72,
-        metadata=_METADATA["pdf"],
-        svg_file=svg,
-        svg_metadata=_METADATA["svg"],
-    )
+    with _font_subsets_without_shaping():
+        fig.savefig(
+            pdf,
+            format="pdf",
+            backend=vector_pair.BACKEND,
+            dpi=72,
+            metadata=_METADATA["pdf"],
+            svg_file=svg,
+            svg_metadata=_METADATA["svg"],
+        )
     return svg.getvalue(), pdf.getvalue()
 
 
