@@ -35,6 +35,9 @@ from pipeline.stages.emg_filters import emg_envelope
 REFERENCE = load_protocol("nesm-gamma")
 FS = 1000.0
 ROOT = Path(__file__).resolve().parents[1]
+#: Modules the earlier revisions import under the names they had before the package-per-kind
+#: layout (docs/developing.md): their names today.
+MOVED = {"pipeline.protocol_keys": "pipeline.config.keys"}
 
 
 def module_at(rev: str) -> types.ModuleType:
@@ -46,9 +49,12 @@ def module_at(rev: str) -> types.ModuleType:
     )
     if done.returncode != 0:
         sys.exit(f"bench/mains.py: cannot read emg_qc.py at {rev}: {done.stderr.strip()}")
+    source = done.stdout
+    for old, new in MOVED.items():
+        source = source.replace(f"from {old} import", f"from {new} import")
     module = types.ModuleType(f"emg_qc_at_{rev}")
     sys.modules[module.__name__] = module  # dataclasses look their module up
-    exec(compile(done.stdout, f"{rev}:pipeline/stages/emg_qc.py", "exec"), module.__dict__)
+    exec(compile(source, f"{rev}:pipeline/stages/emg_qc.py", "exec"), module.__dict__)
     return module
 
 
