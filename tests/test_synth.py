@@ -13,9 +13,10 @@ from scipy.signal import welch
 from scipy.stats import ttest_rel
 from statsmodels.stats.anova import AnovaRM
 
-from pipeline.core.errors import UsageError
+from pipeline.core.errors import ProtocolError, UsageError
 from pipeline.core.rotations import quat_to_matrix
 from pipeline.kinds import load_protocol
+from pipeline.kinds import resolve_cohort_path as cohort_path
 from pipeline.kinds.shoulder.synth import trials
 from pipeline.kinds.shoulder.synth.cohort import (
     emg_median_changes,
@@ -350,3 +351,34 @@ def _toml_string(text: str) -> str:
     import json
 
     return json.dumps(text, ensure_ascii=False)
+
+
+@pytest.mark.parametrize(
+    "name", sorted(p.stem for p in Path(cohort_path("paper-cohort")).parent.glob("*.toml"))
+)
+def test_every_shipped_cohort_spec_passes_the_key_check(name):
+    """``exocompat synth --cohort NAME`` checks the spec's keys against the paper cohort's; each
+    shipped spec passes (the SPM cohorts' ``[[spm_windows]]`` is checked by its own module)."""
+    from pipeline.kinds.shoulder.kind import COHORT_FREE_FORM, COHORTS_DIR
+    from pipeline.synth.spec import check_known_keys
+
+    check_known_keys(
+        load_cohort_spec(cohort_path(name)), COHORTS_DIR / "paper-cohort.toml", COHORT_FREE_FORM
+    )
+
+
+def test_a_misspelt_cohort_key_is_refused_beside_free_form_ones(tmp_path):
+    from pipeline.kinds.shoulder.kind import COHORT_FREE_FORM, COHORTS_DIR
+    from pipeline.synth.spec import check_known_keys
+
+    source = cohort_path("spm-cohort")
+    text = source.read_text().replace(
+        '"paper-cohort.toml"', f'"{source.parent / "paper-cohort.toml"}"'
+    )
+    text = text.replace("[cohort]", "[cohort]\nseedz = 1", 1)
+    spec = tmp_path / "typo.toml"
+    spec.write_text(text)
+    with pytest.raises(ProtocolError, match="typo.toml:cohort.seedz: unknown key"):
+        check_known_keys(
+            load_cohort_spec(spec), COHORTS_DIR / "paper-cohort.toml", COHORT_FREE_FORM
+        )

@@ -103,9 +103,6 @@ def load_cohort_spec(path: str | Path) -> CohortSpec:
     return spec
 
 
-FREE_FORM = ("faults",)  # entries checked by the fault injector itself
-
-
 def _key_paths(node: dict, prefix: str = "") -> set[str]:
     out = set()
     for k, v in node.items():
@@ -116,15 +113,16 @@ def _key_paths(node: dict, prefix: str = "") -> set[str]:
     return out
 
 
-def check_known_keys(spec: CohortSpec, reference: Path) -> None:
+def check_known_keys(spec: CohortSpec, reference: Path, free_form: tuple[str, ...] = ()) -> None:
     """Raise ``ProtocolError`` naming ``file:key`` for a key the ``reference`` spec lacks.
 
     Every model parameter of a generator has a value in its reference spec (the shoulder's:
     ``pipeline/kinds/shoulder/cohorts/paper-cohort.toml``), so a key it does not know is a typo
-    that would otherwise be ignored silently.
+    that would otherwise be ignored silently. ``free_form``: top-level keys whose entries the
+    generator checks itself (arrays of tables such as a fault list), skipped here.
     """
     known = _key_paths(load_cohort_spec(reference).data)
-    data = {k: v for k, v in spec.data.items() if k not in FREE_FORM}
+    data = {k: v for k, v in spec.data.items() if k not in free_form}
     unknown = sorted(_key_paths(data) - known)
     if unknown:
         raise ProtocolError(

@@ -416,12 +416,17 @@ def summary(result) -> list[str]:
     return lines
 
 
+#: Cohort-spec keys whose entries the generator checks itself: the fault injector's list and the
+#: SPM effect windows (pipeline.kinds.shoulder.synth.windows); the paper cohort has neither.
+COHORT_FREE_FORM = ("faults", "spm_windows")
+
+
 def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, progress) -> None:
     """A synthetic cohort with its ground truth (pipeline.kinds.shoulder.synth, the specs in pipeline/kinds/shoulder/cohorts/)."""
     from pipeline.kinds.shoulder.synth.cohort import generate_study
     from pipeline.synth.spec import check_known_keys
 
-    check_known_keys(spec, COHORTS_DIR / "paper-cohort.toml")
+    check_known_keys(spec, COHORTS_DIR / "paper-cohort.toml", free_form=COHORT_FREE_FORM)
     generate_study(spec.path, n_subjects, seed, out, force=force, jobs=jobs, progress=progress)
 
 
