@@ -33,12 +33,12 @@ demo: install
 # so its module fixtures are built once; the cohorts and runs that several files read are built
 # once per run, tests/conftest.py). 780 CPU-s in all (945 before the shared fixtures).
 test: install
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
 # Over two processes as well: about 95 CPU-s, 58-66 s on this idle 2-core machine.
 test-fast: install
-	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow"
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow"
 
 # The report's headless-browser test: installs Debian's chromium (needs root), then runs it.
 test-browser: install

@@ -169,9 +169,33 @@ def faults_run(tmp_path_factory, faults_study) -> Iterator[tuple[Path, int]]:
         yield out, code
 
 
+#: The session fixtures built once per test run by ``shared`` (one worker builds, the others wait).
+SHARED_FIXTURES = frozenset(
+    ("paper_study", "paper_run", "small_study", "small_run", "faults_study", "faults_run")
+)
+
+
+@pytest.hookimpl(trylast=True)  # after -m and -k have deselected: order what runs
 def pytest_collection_modifyitems(config, items):
-    """Test files with slow tests first, each file's tests in their order: under ``-n 2 --dist
-    loadfile`` the long files then start at once and the many short ones fill the other worker,
-    instead of one long file running alone at the end (a stable sort, the same in every worker)."""
+    """Order the test files for ``-n 2 --dist loadfile --no-loadscope-reorder`` (the Makefile):
+    files with slow tests first, so that the long ones start at once and the many short ones
+    fill the other worker instead of one long file running alone at the end; and within each
+    group, first the file that first needs each shared fixture (it builds it), then the files
+    that need none, then the other files that need one. A worker that reaches a fixture which
+    the other is still building waits for it: so the file after a builder needs nothing
+    shared. A stable sort on each file's first position, the same in every worker."""
     slow_files = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow_files)
+    builders, uses = set(), {}
+    seen: set[str] = set()
+    for item in items:
+        needed = SHARED_FIXTURES.intersection(item.fixturenames)
+        uses[item.path] = uses.get(item.path, False) or bool(needed)
+        if needed - seen:
+            builders.add(item.path)
+            seen |= needed
+
+    def rank(item) -> tuple[bool, int]:
+        role = 0 if item.path in builders else 2 if uses[item.path] else 1
+        return item.path not in slow_files, role
+
+    items.sort(key=rank)

@@ -71,6 +71,10 @@ def generate_subject(
     return out
 
 
+#: Every test here reads a generated subject and a view built from it (make test, not test-fast).
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory) -> Path:
     return generate_subject(tmp_path_factory.mktemp("view") / "study")
