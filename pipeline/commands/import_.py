@@ -34,6 +34,7 @@ from pipeline.importers.batch import load_batch
 from pipeline.importers.bids import import_bids_dataset
 from pipeline.importers.common import DEFAULT_MAPS, load_map, maps_by_format
 from pipeline.importers.trial import import_trial, study_protocol
+from pipeline.kinds import DEFAULT_PROTOCOL
 
 HELP = "import XDF, NDI Track CSV, C3D, CSV or exocompat BIDS recordings into a study folder"
 
@@ -62,7 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=Path, help="IMPORT.toml listing the sources per trial")
     parser.add_argument("--out", type=Path, help="study folder to write into (created)")
     parser.add_argument(
-        "--protocol", default="nesm-gamma", help="protocol of a new study (default nesm-gamma)"
+        "--protocol",
+        default=DEFAULT_PROTOCOL,
+        help=f"protocol of a new study (default {DEFAULT_PROTOCOL})",
     )
     parser.add_argument("--force", action="store_true", help="replace existing recordings")
     parser.add_argument(

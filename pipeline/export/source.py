@@ -4,22 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline import kinds
 from pipeline.config.study import load_study
 from pipeline.core.errors import StudyError
 from pipeline.export.staging import StudySource
 from pipeline.kinds import load_protocol
-from pipeline.kinds.shoulder.protocol import Protocol
 from pipeline.kinds.trials import discover_trials
 
 
 def open_study(study_root: Path) -> StudySource:
-    """Load ``study_root``; StudyError when it is not a reference-protocol study with trials."""
+    """Load ``study_root``; StudyError when its kind's studies are not exported (no
+    ``StudyKind.interchange``) or it holds no trials."""
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
-    if not isinstance(protocol, Protocol):
+    if kinds.of(protocol).interchange is None:
         raise StudyError(
             f"{study.root}: protocol {study.protocol_ref!r} is of kind "
-            f"{protocol.protocol.kind!r}; export supports the reference protocol's studies only"
+            f"{protocol.protocol.kind!r}, whose studies export does not write"
         )
     disc = discover_trials(study.root, protocol, study.subjects)
     if not disc.found:

@@ -36,6 +36,7 @@ from pipeline.core.errors import ExocompatError
 from pipeline.core.units import LENGTH_TO_M
 from pipeline.importers.common import Part, SourceError, Topic, source_error, write_trial
 from pipeline.importers.trial import add_subject, study_protocol, trial_path
+from pipeline.kinds import DEFAULT_PROTOCOL
 from pipeline.kinds.trials import required_topics, trial_problems
 from pipeline.recording.writer import trial_metadata
 
@@ -422,7 +423,7 @@ def import_foreign_dataset(
     """
     say: Report = report or (lambda line, ok: None)
     cfg = load_bids_map(map_path)
-    protocol, ref = study_protocol(study, "nesm-gamma")
+    protocol, ref = study_protocol(study, DEFAULT_PROTOCOL)
     trials: dict[tuple[TrialId, int], list[tuple[Path, Part]]] = {}
     readers = {"emg": read_emg, "motion": read_motion}
     for datatype, path in _data_files(root, say):

@@ -2,7 +2,7 @@
 
 The recording gets the study's file name (docs/recording-format.md); run 1 keeps the plain name
 the analysis reads, a repeated run N > 1 is kept apart as ``..._run-N.mcap``. The subject is
-added to ``STUDY/study.toml``, which is created (protocol ``nesm-gamma`` unless told) when absent.
+added to ``STUDY/study.toml``, which is created (protocol ``pipeline.kinds.DEFAULT_PROTOCOL``, the reference study's, unless told) when absent.
 """
 
 from __future__ import annotations
@@ -11,13 +11,16 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline import kinds
 from pipeline.config.layout import TrialId, check_inside
+from pipeline.config.schema import ProtocolFile
 from pipeline.config.study import load_study
 from pipeline.core import toml_write
 from pipeline.core.atomic import write_bytes
+from pipeline.core.errors import UsageError
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
-from pipeline.kinds import load_protocol
-from pipeline.kinds.shoulder.protocol import Protocol
+from pipeline.kinds import DEFAULT_PROTOCOL, load_protocol
+from pipeline.kinds.base import Interchange
 from pipeline.kinds.trials import check_trial, required_topics
 from pipeline.recording.writer import trial_metadata
 
@@ -32,25 +35,37 @@ class Imported:
     notes: tuple[str, ...]
 
 
+def interchange(protocol: ProtocolFile) -> Interchange:
+    """The channels imported files map onto, from the protocol's kind; ``UsageError`` for a kind
+    whose studies take no imported files."""
+    kind = kinds.of(protocol)
+    if kind.interchange is None:
+        raise UsageError(
+            f"{protocol.path}: protocol {protocol.name!r} is of kind {kind.name!r}, "
+            "whose recordings take no imported files"
+        )
+    return kind.interchange(protocol)
+
+
 def read_source(
-    path: Path, fmt: str, cfg: dict, protocol: Protocol, allow_missing: bool = False
+    path: Path, fmt: str, cfg: dict, channels: Interchange, allow_missing: bool = False
 ) -> Part:
-    """One source file as a Part, by its format's importer (imported only when used).
+    """One source file as a Part, by its format's importer (imported only when used), its
+    channels mapped onto ``channels`` (the study kind's, ``interchange``).
 
     allow_missing: a C3D muscle without a channel is a note, not an error (a foreign file)."""
     if fmt == "xdf":
         from pipeline.importers.xdf import read_xdf
 
-        return read_xdf(path, cfg, protocol.devices.emg.muscles)
+        return read_xdf(path, cfg, channels.muscles)
     if fmt == "ndi-csv":
         from pipeline.importers.ndi_csv import read_ndi_csv
 
-        a = protocol.devices.aurora
-        return read_ndi_csv(path, cfg, (*a.sensors, a.calibration_sensor))
+        return read_ndi_csv(path, cfg, channels.tracker_sensors)
     if fmt == "c3d":
         from pipeline.importers.c3d import read_c3d
 
-        return read_c3d(path, cfg, protocol.devices.emg.muscles, allow_missing=allow_missing)
+        return read_c3d(path, cfg, channels.muscles, allow_missing=allow_missing)
     from pipeline.importers.csv_table import read_csv
 
     return read_csv(path, cfg)
@@ -62,7 +77,7 @@ def trial_path(study_dir: Path, trial: TrialId, run: int) -> Path:
     return path if run == 1 else path.with_name(f"{path.stem}_run-{run}.mcap")
 
 
-def study_protocol(study_dir: Path, default: str) -> tuple[Protocol, str]:
+def study_protocol(study_dir: Path, default: str) -> tuple[ProtocolFile, str]:
     """The study's protocol (from study.toml, else ``default``) and the name to record."""
     if (study_dir / "study.toml").is_file():
         ref = load_study(study_dir).protocol_ref
@@ -110,7 +125,7 @@ def import_trial(
     study_dir: Path,
     maps: dict[str, dict],
     *,
-    protocol: str = "nesm-gamma",
+    protocol: str = DEFAULT_PROTOCOL,
     overwrite: bool = False,
     allow_missing: bool = False,
     where=lambda key: key,
@@ -124,6 +139,7 @@ def import_trial(
     """
     proto, ref = study_protocol(study_dir, protocol)
     check_trial(proto, trial, run, where)
+    channels = interchange(proto)
     out = trial_path(study_dir, trial, run)
     check_inside(study_dir, out)
     parts = []
@@ -131,7 +147,7 @@ def import_trial(
         if not path.is_file():
             raise SourceError(f"{path}: no such source file")
         fmt = fmt or detect_format(path)
-        parts.append(read_source(path, fmt, maps[fmt], proto, allow_missing))
+        parts.append(read_source(path, fmt, maps[fmt], channels, allow_missing))
     info = trial_metadata(trial, run, proto, imported="true")
     out.parent.mkdir(parents=True, exist_ok=True)
     required = () if allow_missing else required_topics(proto, trial)

@@ -30,6 +30,8 @@ COHORT_FOLDERS: dict[str, Path] = {
 }
 
 DEFAULT = "shoulder-compatibility"
+#: The protocol a new study gets when none is named (``exocompat import``): the reference study's.
+DEFAULT_PROTOCOL = "nesm-gamma"
 
 # The kinds shipped: name -> module defining ``KIND`` (imported when first asked for).
 _REGISTRY: dict[str, str | StudyKind] = {

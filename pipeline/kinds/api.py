@@ -25,7 +25,7 @@ from pipeline.config.schema import (
     load_file,
     resolve_path,
 )
-from pipeline.kinds.base import CohortInputs, ReportInputs, StudyKind
+from pipeline.kinds.base import CohortInputs, Interchange, ReportInputs, StudyKind
 from pipeline.results.tables import (
     QC_TABLE,
     ROW_UNIT,
@@ -47,6 +47,7 @@ __all__ = [
     "ROW_UNIT",
     "CohortInputs",
     "Field",
+    "Interchange",
     "ProtocolFile",
     "ProtocolInfo",
     "ReportInputs",

@@ -74,6 +74,16 @@ def _no_recording_check(recording, protocol) -> None:
 
 
 @dataclass(frozen=True)
+class Interchange:
+    """The channels of a kind's recordings that files of other software map onto (``exocompat
+    import``) and that the exports write (``exocompat export``): the EMG muscles and the
+    tracker's sensors, the calibration probe's last."""
+
+    muscles: tuple[str, ...]
+    tracker_sensors: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class StudyKind:
     """One kind of study, named by a protocol's ``[protocol] kind``.
 
@@ -107,6 +117,9 @@ class StudyKind:
       study generator (``exocompat synth``), ``None`` when the kind has none.
     - ``wide_tables``: {wide table: (long table, measure columns, value column, unit)} of the
       JASP/SPSS copies written beside the tables (``pipeline.results.wide``).
+    - ``interchange(protocol) -> Interchange``: optional; the channel names that imported files
+      map onto and exports write; ``None`` when the kind's studies are neither imported nor
+      exported (``pipeline.importers``, ``pipeline.export``).
     - ``streamed_tables``: {table: {column: Table Schema type}} of the tables written subject
       by subject as each is done (``pipeline.runner.stream``), never held whole; their rows
       must sort by subject first in ``make_table``.
@@ -128,6 +141,7 @@ class StudyKind:
     summary: Callable[[Any], list[str]] = _no_summary
     generate: Callable[..., Any] | None = None
     start_report: Callable[..., Any] | None = None
+    interchange: Callable[[Any], Interchange] | None = None
     streamed_tables: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
     wide_tables: Mapping[str, tuple] = field(default_factory=dict)
     table_specs: Mapping[str, TableSpec] = field(default_factory=dict)

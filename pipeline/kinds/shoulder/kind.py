@@ -22,6 +22,7 @@ import pandas as pd
 from pipeline.core.atomic import csv_text, write_text
 from pipeline.kinds.api import (
     CohortInputs,
+    Interchange,
     ReportInputs,
     StudyKind,
     Task,
@@ -430,6 +431,16 @@ def generate(spec, n_subjects: int, seed: int, out, *, force: bool, jobs: int, p
     generate_study(spec.path, n_subjects, seed, out, force=force, jobs=jobs, progress=progress)
 
 
+def interchange(protocol: Protocol) -> Interchange:
+    """The protocol's EMG muscles and Aurora sensors (the calibration probe last): what imported
+    files map onto and the exports write."""
+    aurora = protocol.devices.aurora
+    return Interchange(
+        muscles=tuple(protocol.devices.emg.muscles),
+        tracker_sensors=(*aurora.sensors, aurora.calibration_sensor),
+    )
+
+
 def check(protocol: Protocol) -> None:
     """Before any trial runs: the paper's results file the protocol names must be usable."""
     reference_claims(protocol)
@@ -453,6 +464,7 @@ KIND = StudyKind(
     summary=summary,
     generate=generate,
     start_report=start_report,
+    interchange=interchange,
     check=check,
     check_recording=analysis.check_rates,
 )
