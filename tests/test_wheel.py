@@ -54,7 +54,10 @@ def installed(tmp_path_factory) -> Path:
 def test_the_installed_wheel_runs_a_study_from_an_empty_folder(installed, tmp_path):
     work = tmp_path / "empty"
     work.mkdir()
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    # PYTHONDONTWRITEBYTECODE off: the venv has no .pyc (installed with --no-compile), and the
+    # first command compiles what it imports once for the commands after it.
+    dropped = ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONDONTWRITEBYTECODE")
+    env = {k: v for k, v in os.environ.items() if k not in dropped}
     exo = str(installed)
     _run([exo, "synth", "--cohort", "paper-cohort", "--subjects", "2", "--seed", "1",
           "--out", "study", "--jobs", "2"], work, env)  # fmt: skip
