@@ -36,7 +36,7 @@ test: install
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 # Unit and stage tests only: no generated cohorts, study runs or real-time recordings (-m slow).
-# Over two processes as well: about 95 CPU-s, 58-66 s on this idle 2-core machine.
+# Over two processes as well: about 95 CPU-s, 48-57 s on this idle 2-core machine.
 test-fast: install
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow"
 
