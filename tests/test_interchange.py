@@ -3,19 +3,22 @@ the shoulder's muscles and Aurora sensors; a kind without them is refused in one
 
 from __future__ import annotations
 
+import tomllib
+
 from pipeline.cli import main
-from pipeline.kinds import get, load_protocol
+from pipeline.kinds import interchange, load_protocol
 from pipeline.kinds.base import Interchange
 
 
-def test_the_shoulder_kind_names_its_muscles_and_tracker_sensors():
+def test_the_shoulder_kind_names_the_protocol_files_muscles_and_tracker_sensors():
+    """Against the protocol file as TOML (not the dataclass the kind reads it through)."""
     protocol = load_protocol("nesm-gamma")
-    channels = get(protocol.protocol.kind).interchange(protocol)
-    aurora = protocol.devices.aurora
-    assert channels == Interchange(
-        tuple(protocol.devices.emg.muscles), (*aurora.sensors, aurora.calibration_sensor)
+    toml = tomllib.loads(protocol.path.read_text())["devices"]
+    assert interchange(protocol, "take imported files") == Interchange(
+        tuple(toml["emg"]["muscles"]),
+        (*toml["aurora"]["sensors"], toml["aurora"]["calibration_sensor"]),
     )
-    assert channels.tracker_sensors[-1] == aurora.calibration_sensor
+    assert toml["emg"]["muscles"] == ["TD", "MD", "AD", "PD", "PM"]
 
 
 def test_a_kind_without_interchange_is_refused_by_import_and_export(tmp_path, capsys):
@@ -28,7 +31,7 @@ def test_a_kind_without_interchange_is_refused_by_import_and_export(tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "'armswing-induction' is of kind 'armswing-induction'" in err
-    assert "whose recordings take no imported files" in err
+    assert "whose studies cannot take imported files" in err
     assert not (study / "sub-01").exists()
 
     study.mkdir(exist_ok=True)
@@ -37,5 +40,5 @@ def test_a_kind_without_interchange_is_refused_by_import_and_export(tmp_path, ca
     )
     assert main(["export", str(study), "--to", "bids", str(tmp_path / "bids")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "whose studies export does not write" in err
+    assert len(err.splitlines()) == 1 and "whose studies cannot be exported" in err
     assert not (tmp_path / "bids").exists()

@@ -17,11 +17,7 @@ def open_study(study_root: Path) -> StudySource:
     ``StudyKind.interchange``) or it holds no trials."""
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
-    if kinds.of(protocol).interchange is None:
-        raise StudyError(
-            f"{study.root}: protocol {study.protocol_ref!r} is of kind "
-            f"{protocol.protocol.kind!r}, whose studies export does not write"
-        )
+    kinds.interchange(protocol, "be exported")
     disc = discover_trials(study.root, protocol, study.subjects)
     if not disc.found:
         raise StudyError(f"{study.root}: no trial recordings found to export")

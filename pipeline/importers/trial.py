@@ -17,7 +17,6 @@ from pipeline.config.schema import ProtocolFile
 from pipeline.config.study import load_study
 from pipeline.core import toml_write
 from pipeline.core.atomic import write_bytes
-from pipeline.core.errors import UsageError
 from pipeline.importers.common import Part, SourceError, detect_format, write_trial
 from pipeline.kinds import DEFAULT_PROTOCOL, load_protocol
 from pipeline.kinds.base import Interchange
@@ -33,18 +32,6 @@ class Imported:
     topics: tuple[str, ...]
     unmapped: tuple[str, ...]
     notes: tuple[str, ...]
-
-
-def interchange(protocol: ProtocolFile) -> Interchange:
-    """The channels imported files map onto, from the protocol's kind; ``UsageError`` for a kind
-    whose studies take no imported files."""
-    kind = kinds.of(protocol)
-    if kind.interchange is None:
-        raise UsageError(
-            f"{protocol.path}: protocol {protocol.name!r} is of kind {kind.name!r}, "
-            "whose recordings take no imported files"
-        )
-    return kind.interchange(protocol)
 
 
 def read_source(
@@ -139,7 +126,7 @@ def import_trial(
     """
     proto, ref = study_protocol(study_dir, protocol)
     check_trial(proto, trial, run, where)
-    channels = interchange(proto)
+    channels = kinds.interchange(proto, "take imported files")
     out = trial_path(study_dir, trial, run)
     check_inside(study_dir, out)
     parts = []

@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pipeline.config.schema import ProtocolFile, fail, load_file, resolve_path
+from pipeline.core.errors import StudyError
 from pipeline.core.resources import package_folder
 
 if TYPE_CHECKING:
-    from pipeline.kinds.base import StudyKind
+    from pipeline.kinds.base import Interchange, StudyKind
 
 #: The protocol files shipped with each kind: kind name -> folder.
 PROTOCOL_FOLDERS: dict[str, Path] = {
@@ -68,6 +69,19 @@ def get(name: str) -> StudyKind:
 def of(protocol) -> StudyKind:
     """The kind of a loaded protocol."""
     return get(protocol.protocol.kind)
+
+
+def interchange(protocol, action: str) -> Interchange:
+    """The channels that imported files map onto and exports write (``StudyKind.interchange``)
+    for ``protocol``; ``StudyError`` naming ``action`` ("take imported files", "be exported")
+    when its kind has none."""
+    kind = of(protocol)
+    if kind.interchange is None:
+        raise StudyError(
+            f"{protocol.path}: protocol {protocol.name!r} is of kind {kind.name!r}, "
+            f"whose studies cannot {action}"
+        )
+    return kind.interchange(protocol)
 
 
 def protocol_folders() -> tuple[Path, ...]:

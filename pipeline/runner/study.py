@@ -22,7 +22,7 @@ import pandas as pd
 
 from pipeline import kinds
 from pipeline.config.layout import Discovery, check_out_dir
-from pipeline.config.schema import ProtocolFile as Protocol
+from pipeline.config.schema import ProtocolFile
 from pipeline.config.study import Study, load_study
 from pipeline.core.atomic import csv_text, write_text
 from pipeline.core.errors import StudyError, UsageError
@@ -59,7 +59,7 @@ class RunResult:
     """
 
     study: Study
-    protocol: Protocol
+    protocol: ProtocolFile
     tables: dict[str, pd.DataFrame]
     input_sha256: dict[str, str]
     cache_hits: int
@@ -182,7 +182,7 @@ def run_study(
 
 def open_study(
     study_root: Path, out_dir: Path, representative: str | None
-) -> tuple[Study, Protocol, StudyKind, Path]:
+) -> tuple[Study, ProtocolFile, StudyKind, Path]:
     """The study, its protocol and kind, and the output folder (created); exit-2 errors."""
     study = load_study(study_root)
     protocol = load_protocol(study.protocol_ref, base=study.root)
@@ -200,7 +200,7 @@ def open_study(
     return study, protocol, kind, out_dir
 
 
-def discovery_rows(study: Study, protocol: Protocol, disc: Discovery) -> list[dict]:
+def discovery_rows(study: Study, protocol: ProtocolFile, disc: Discovery) -> list[dict]:
     """qc rows of the study folder: rejected subject labels, missing trials, unexpected files."""
     qc = [
         qc_row(label, "", "", "study", "error", "bad-subject-label", why)
@@ -236,7 +236,7 @@ def discovery_rows(study: Study, protocol: Protocol, disc: Discovery) -> list[di
 def plan_study(
     kind: StudyKind,
     study: Study,
-    protocol: Protocol,
+    protocol: ProtocolFile,
     disc: Discovery,
     file_hashes: dict[str, str],
     cache_root: Path | None,
@@ -342,7 +342,7 @@ def cohort_step(
     kind: StudyKind,
     tables: dict[str, pd.DataFrame],
     hashes: dict[str, str],
-    protocol: Protocol,
+    protocol: ProtocolFile,
     study: Study,
     cache_root: Path | None,
     progress: Progress,
